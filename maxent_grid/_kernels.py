@@ -63,10 +63,15 @@ import math
 import os
 from dataclasses import dataclass
 
-# Idle OpenMP workers sleep instead of spinning (unless the user chose otherwise): the
-# kernels run thousands of short parallel loops, and on a machine whose cores are shared
-# spinning workers starve the working ones (measured: several times slower under load).
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# Idle OpenMP workers spin briefly (GOMP_SPINCOUNT=1000, a few microseconds), then sleep,
+# unless the user chose a wait policy.  The kernels run thousands of short parallel loops:
+# libgomp's default (spin for about 300000 iterations) lets spinning workers starve the
+# working ones when the cores are shared (several times slower under load), while
+# OMP_WAIT_POLICY=PASSIVE (never spin) pays a wake-up of about 100 us per loop on this
+# machine (a 32 x 32 pass: 27 ms against 2.6 ms; 200 x 200: 0.44 s against 0.30 s; with
+# one core busy elsewhere, 0.60 s against 0.69 s).
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 
 import numba
 import numpy as np
@@ -396,20 +401,46 @@ def _take_mass(arrive_prev, pattern, total_s, zero_next, step_weight, s0, n, mas
 
 
 @njit(**_JIT)
-def _push_block(
-    neighbours_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr, nz_neighbour,
-    nz_action, nz_weight, b, s0, n, mass, q, total_sa_t, step_weight, flow, out,
-):  # fmt: skip
-    """``rho = mass * pi`` (``pi`` in ``q``); ``total_sa += step_weight * rho`` and the
-    arrivals ``P^T rho`` into ``out``."""
-    n_actions = q.shape[0]
-    n_nb = neighbours_t.shape[0]
-    for a in range(n_actions):
+def _rho_block(mass, s0, n, q, total_sa_t, step_weight):
+    """``q = rho = mass * pi`` (``pi`` in ``q``) and ``total_sa += step_weight * rho``."""
+    for a in range(q.shape[0]):
         qa = q[a, :n]
         ta = total_sa_t[a, s0 : s0 + n]
         for j in range(n):
             qa[j] = mass[j] * qa[j]
             ta[j] += step_weight * qa[j]
+
+
+@njit(**_JIT)
+def _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight):
+    """``q = rho = mass * pi`` from a stored float64 policy, in one pass (its rows were
+    normalised when stored); ``total`` gets the row sums and ``total_sa += step_weight *
+    rho``."""
+    for j in range(n):
+        total[j] = 0.0
+    for a in range(q.shape[0]):
+        qa = q[a, :n]
+        pa = policy[a, s0 : s0 + n]
+        ta = total_sa_t[a, s0 : s0 + n]
+        for j in range(n):
+            p = pa[j]
+            total[j] += p
+            r = mass[j] * p
+            qa[j] = r
+            ta[j] += step_weight * r
+
+
+@njit(**_JIT)
+def _push_block(
+    neighbours_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr, nz_neighbour,
+    nz_action, nz_weight, b, s0, n, q, flow, out,
+):  # fmt: skip
+    """The arrivals ``P^T rho`` of a block into ``out`` (``rho = D_t pi_t`` in ``q``).
+
+    Entries of states without mass are scattered too (their ``rho`` is 0): a branch per
+    state costs more than the zeros it skips.
+    """
+    n_nb = neighbours_t.shape[0]
     for g in range(group_ptr[b], group_ptr[b + 1]):
         p = group_pattern[g]
         j0 = group_start[g]
@@ -435,21 +466,20 @@ def _push_block(
         idx = neighbours_t[m, s0 : s0 + n]
         fm = flow[m, :n]
         for j in range(n):
-            if mass[j] != 0.0:
-                out[idx[j]] += fm[j]
+            out[idx[j]] += fm[j]
 
 
 @njit(parallel=True, **_JIT)
 def forward_step(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, discount, temperature, v_next, policy,
-    stored, arrive_prev, scatter_out, zero_next, total_sa_t, total_s, step_weight,
+    stored, renormalise, arrive_prev, scatter_out, zero_next, total_sa_t, total_s, step_weight,
     chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size,
 ):  # fmt: skip
     """One forward step ``t``: ``rho_t = D_t pi_t`` and the arrivals ``P^T rho_t``.
 
-    With ``stored``, ``pi_t`` is read from ``policy`` ``(A, S)`` (float64 or float32,
-    rows renormalised); otherwise it is recomputed from ``V_{t+1}`` (``v_next``).
+    With ``stored``, ``pi_t`` is read from ``policy`` ``(A, S)`` (float64, or float32 with
+    ``renormalise``: rows renormalised); otherwise it is recomputed from ``V_{t+1}`` (``v_next``).
     ``arrive_prev`` is the mass that arrived at time ``t`` (``D_t`` at non-terminal states;
     terminal states take no action, so their mass needs no further tracking).
     ``P^T rho_t`` is added into ``scatter_out[chunk_buffer[c]]`` (zero beforehand),
@@ -486,8 +516,12 @@ def forward_step(
                 if live == 0.0:
                     continue
                 done[c] += n
-                if stored:
+                if stored and renormalise:
                     _load_policy(policy, s0, n, q, total)
+                    _rho_block(mass, s0, n, q, total_sa_t, step_weight)
+                elif stored:
+                    _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight)
+                if stored:
                     for j in range(n):
                         if mass[j] != 0.0 and total[j] == 0.0:  # a zero policy row
                             lost_c += mass[j]
@@ -499,9 +533,10 @@ def forward_step(
                     for j in range(n):
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
+                    _rho_block(mass, s0, n, q, total_sa_t, step_weight)
                 _push_block(neighbours_t, group_ptr, group_pattern, group_start, group_stop,
-                            nz_ptr, nz_neighbour, nz_action, nz_weight, b, s0, n, mass, q,
-                            total_sa_t, step_weight, vl, out)  # fmt: skip
+                            nz_ptr, nz_neighbour, nz_action, nz_weight, b, s0, n, q, vl,
+                            out)  # fmt: skip
             lost[c] = lost_c
     return lost.sum(), done.sum()
 
@@ -1061,6 +1096,9 @@ def expected_visitation(
     chunks = (lay.chunk_lo, lay.chunk_hi, lay.chunk_order)
 
     counts = {"backup": 0, "backup_policy": 0, "forward": 0, "forward_stored": 0, "steps": 0}
+    # float32 rows do not sum to 1 exactly: renormalised on reading; float64 rows are used
+    # as stored (normalised when stored, as the numpy path uses them).
+    renormalise = keep_policy and itemsize < 8
 
     no_policy = np.zeros((1, 1), dtype=policy_dtype if keep_policy else np.float64)
     no_values = _readonly(np.zeros(1))
@@ -1134,7 +1172,7 @@ def expected_visitation(
                 v_next, pol = _readonly(values[t + 1]), _readonly(no_policy)
             lost, done = forward_step(
                 cost_t, nb_t, pat, *groups, *nz, plain, gamma, tau, v_next, pol, keep_policy,
-                *flow, *steps,
+                renormalise, *flow, *steps,
             )  # fmt: skip
             counts["forward_stored" if keep_policy else "forward"] += done
             counts["steps"] += 1

@@ -64,6 +64,9 @@ DEFAULT_MAX_ITER = 100_000
 STALL_CHECK_EVERY = 1000
 #: Below this many bytes, expected_visitation keeps every V_t instead of checkpointing.
 STORE_ALL_VALUES_BYTES = 256 * 2**20
+#: Below this many bytes (``8 H S A``), expected_visitation keeps every ``pi_t`` of the
+#: backward pass, so the forward pass recomputes nothing.
+STORE_ALL_POLICIES_BYTES = 256 * 2**20
 
 MSG_LOG_PARTITION_AT_ZERO = (
     "log_partition is undefined at temperature 0 (log Z = -V/tau diverges); "
@@ -727,48 +730,60 @@ def expected_visitation(
         occ = _occupancy(mdp, sol.policy, transpose, terminal_index, dist0, gamma, tol, max_iter)
         return ExpectedVisitation(occ.state_actions, occ.states, sol.values, tau, gamma, None)
 
-    n_states = mdp.n_states
-    if checkpoint_every is None:
-        if (horizon + 1) * n_states * 8 <= STORE_ALL_VALUES_BYTES:
-            spacing = 1
-        else:
-            spacing = max(1, int(np.ceil(np.sqrt(horizon))))
-    else:
-        spacing = checkpoint_every
+    n_states, n_actions = mdp.n_states, mdp.n_actions
 
     def backup(next_values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return _backup(matrix, cost_arr, next_values, tau, gamma, terminal_index, c_term)
 
-    # Backward pass: keep V_t for t = 0, k, 2k, ... and V_H.
-    checkpoints: dict[int, np.ndarray] = {horizon: c_term.copy()}
-    values = c_term.copy()
-    for t in range(horizon - 1, -1, -1):
-        values = backup(values)[0]
-        if t % spacing == 0:
-            checkpoints[t] = values
-    values0 = checkpoints[0]
-
-    total_sa = np.zeros((n_states, mdp.n_actions))
+    total_sa = np.zeros((n_states, n_actions))
     total_s = np.zeros(n_states)
     dist = dist0.copy()
     arrived = dist0.copy()  # visits counted this step (terminal states: on arrival only)
     weight = 1.0
-    for start in range(0, horizon, spacing):
-        stop = min(start + spacing, horizon)
-        # Values V_{start+1} .. V_{stop}: recompute from the checkpoint at `stop`.
-        segment = {stop: checkpoints[stop]}
-        for t in range(stop - 1, start, -1):
-            segment[t] = backup(segment[t + 1])[0]
-        for t in range(start, stop):
-            _, _, policy_t = backup(segment[t + 1])
-            state_actions, next_dist = _forward_step(transpose, dist, policy_t, terminal_index, t)
-            total_sa += weight * state_actions
-            total_s += weight * arrived
-            arrived = next_dist.copy()
-            if terminal_index.size:
-                arrived[terminal_index] -= dist[terminal_index]
-            dist = next_dist
-            weight *= gamma
+
+    def forward(t: int, policy_t: np.ndarray) -> None:
+        nonlocal dist, arrived, weight, total_sa, total_s
+        state_actions, next_dist = _forward_step(transpose, dist, policy_t, terminal_index, t)
+        total_sa += weight * state_actions
+        total_s += weight * arrived
+        arrived = next_dist.copy()
+        if terminal_index.size:
+            arrived[terminal_index] -= dist[terminal_index]
+        dist = next_dist
+        weight *= gamma
+
+    if checkpoint_every is None and horizon * n_states * n_actions * 8 <= STORE_ALL_POLICIES_BYTES:
+        # Small problems: keep pi_0 .. pi_{H-1} from the backward pass (no recomputation).
+        policies: list[np.ndarray] = [np.empty(0)] * horizon
+        values0 = c_term.copy()
+        for t in range(horizon - 1, -1, -1):
+            values0, _, policies[t] = backup(values0)
+        for t in range(horizon):
+            forward(t, policies[t])
+            policies[t] = np.empty(0)  # free as we go
+    else:
+        if checkpoint_every is not None:
+            spacing = checkpoint_every
+        elif (horizon + 1) * n_states * 8 <= STORE_ALL_VALUES_BYTES:
+            spacing = 1
+        else:
+            spacing = max(1, int(np.ceil(np.sqrt(horizon))))
+        # Backward pass: keep V_t for t = 0, k, 2k, ... and V_H.
+        checkpoints: dict[int, np.ndarray] = {horizon: c_term.copy()}
+        values = c_term.copy()
+        for t in range(horizon - 1, -1, -1):
+            values = backup(values)[0]
+            if t % spacing == 0:
+                checkpoints[t] = values
+        values0 = checkpoints[0]
+        for start in range(0, horizon, spacing):
+            stop = min(start + spacing, horizon)
+            # Values V_{start+1} .. V_{stop}: recompute from the checkpoint at `stop`.
+            segment = {stop: checkpoints[stop]}
+            for t in range(stop - 1, start, -1):
+                segment[t] = backup(segment[t + 1])[0]
+            for t in range(start, stop):
+                forward(t, backup(segment[t + 1])[2])
     total_s += weight * arrived
     return ExpectedVisitation(
         state_actions=readonly(total_sa),

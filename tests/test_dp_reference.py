@@ -352,6 +352,36 @@ def test_expected_visitation_is_discounted_sum_of_rho(
     assert_close(ev.values, sol.values[0], atol=0.0)
 
 
+@pytest.mark.parametrize(
+    "budgets",
+    [(0, 2**40), (0, 0)],
+    ids=["values-kept-policies-recomputed", "sqrt-checkpoints"],
+)
+@pytest.mark.parametrize("stochastic", [False, True], ids=["deterministic", "stochastic"])
+def test_expected_visitation_automatic_storage_modes_agree(monkeypatch, stochastic, budgets):
+    """The automatic storage choice (keep every policy, keep every value, or checkpoint every
+    ~sqrt(H) steps) changes only memory and time, never the result."""
+    import maxent_grid.dp as dp
+
+    problem = random_problem(
+        7, stochastic=stochastic, discount=0.9, horizon=9, **VARIANTS["everything"]
+    )
+    kwargs = dict(
+        horizon=problem.horizon,
+        temperature=problem.temperature,
+        discount=problem.discount,
+        terminal_cost=problem.terminal_cost,
+        backend="numpy",
+    )
+    reference = mg.expected_visitation(problem.mdp(), problem.cost, **kwargs)
+    monkeypatch.setattr(dp, "STORE_ALL_POLICIES_BYTES", budgets[0])
+    monkeypatch.setattr(dp, "STORE_ALL_VALUES_BYTES", budgets[1])
+    other = mg.expected_visitation(problem.mdp(), problem.cost, **kwargs)
+    assert_close(other.state_actions, reference.state_actions, atol=0.0)
+    assert_close(other.states, reference.states, atol=0.0)
+    assert_close(other.values, reference.values, atol=0.0)
+
+
 @pytest.mark.parametrize("discount", [1.0, 0.8])
 @pytest.mark.parametrize("stochastic", [False, True], ids=["deterministic", "stochastic"])
 @pytest.mark.parametrize("seed", range(6))
