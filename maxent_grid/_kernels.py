@@ -330,18 +330,21 @@ def _softmin_block(q, n, temperature, row_min, shift, total, values, normalise):
 def soft_backup(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, terminal_cost, discount, temperature,
-    v_next, v_out, chunk_lo, chunk_hi, chunk_order, block_size, first_arrival, t_now,
-    policy_out, want_policy,
+    v_next, v_out, chunk_lo, chunk_hi, chunk_order, block_size, first_arrival, last_live,
+    t_now, policy_out, want_policy,
 ):  # fmt: skip
     """One soft Bellman backup ``V_t = softmin(c + discount P V_{t+1})`` into ``v_out``.
 
     Arguments are in a :class:`Layout`'s internal numbering (``cost_t`` is ``(A, S)``).
     Blocks whose ``first_arrival`` exceeds ``t_now`` are skipped (their entries are left
-    as they were).  Terminal states get ``terminal_cost``.  With ``want_policy``,
-    ``policy_out`` ``(A, S)`` (float64, or float32 rounded on store) receives ``pi_t``
-    (zeros at terminal states and at states with no allowed action); otherwise it is not
-    touched (pass any array of that type).  The chunks are visited in ``chunk_order``
-    (the static split of the parallel loop gives each thread a contiguous part of it).
+    as they were).  Blocks whose ``last_live`` is below ``t_now`` hold no state that can
+    reach a finite terminal cost in the remaining ``H - t_now`` steps: they get
+    ``V_t = +inf`` (and a zero policy) without computing.  Terminal states get
+    ``terminal_cost``.  With ``want_policy``, ``policy_out`` ``(A, S)`` (float64, or
+    float32 rounded on store) receives ``pi_t`` (zeros at terminal states and at states
+    with no allowed action); otherwise it is not touched (pass any array of that type).
+    The chunks are visited in ``chunk_order`` (the static split of the parallel loop gives
+    each thread a contiguous part of it).
     Returns the number of states computed.
     """
     n_actions = cost_t.shape[0]
@@ -360,6 +363,11 @@ def soft_backup(
             if first_arrival[b] > t_now:
                 continue
             n = min(block_size, chunk_hi[c] - s0)
+            if last_live[b] < t_now:  # no finite value: V = +inf, pi = 0
+                v_out[s0 : s0 + n] = np.inf
+                if want_policy:
+                    policy_out[:, s0 : s0 + n] = 0.0
+                continue
             done[c] += n
             _q_block(cost_t, neighbours_t, group_ptr, group_pattern, group_start,
                      group_stop, nz_ptr, nz_neighbour, nz_action, nz_weight, discount, v_next,
@@ -599,6 +607,60 @@ def first_arrival_times(neighbours_t, pattern, initial):
             if dist[r] == UNREACHED:
                 dist[r] = dist[s] + 1
                 queue[tail] = r
+                tail += 1
+    return dist
+
+
+@njit(**_JIT)
+def steps_to_finite(neighbours_t, pattern, finite):
+    """Breadth-first distance (in steps) from each state to the set ``finite`` (states
+    whose terminal cost is finite), following transitions forwards; ``UNREACHED`` where
+    none is reachable.
+
+    ``V_t(s)`` can be finite only if some path reaches ``finite`` within the remaining
+    ``H - t`` steps, so ``V_t(s) = +inf`` whenever this distance exceeds ``H - t``
+    (a necessary condition: forbidden actions are not excluded).  Terminal states are
+    absorbing (no path leaves them).
+    """
+    n_nb, n_states = neighbours_t.shape
+    # Reverse adjacency (predecessors of each state) in CSR form.
+    count = np.zeros(n_states + 1, dtype=np.int64)
+    for s in range(n_states):
+        if pattern[s] == 0:
+            continue
+        for m in range(n_nb):
+            r = neighbours_t[m, s]
+            if r != s:
+                count[r + 1] += 1
+    for s in range(n_states):
+        count[s + 1] += count[s]
+    fill = count[:-1].copy()
+    preds = np.empty(count[-1], dtype=np.int64)
+    for s in range(n_states):
+        if pattern[s] == 0:
+            continue
+        for m in range(n_nb):
+            r = neighbours_t[m, s]
+            if r != s:
+                preds[fill[r]] = s
+                fill[r] += 1
+    dist = np.full(n_states, UNREACHED, dtype=np.int64)
+    queue = np.empty(n_states, dtype=np.int64)
+    head = 0
+    tail = 0
+    for s in range(n_states):
+        if finite[s]:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    while head < tail:
+        r = queue[head]
+        head += 1
+        for k in range(count[r], count[r + 1]):
+            s = preds[k]
+            if dist[s] == UNREACHED:
+                dist[s] = dist[r] + 1
+                queue[tail] = s
                 tail += 1
     return dist
 
@@ -1095,6 +1157,19 @@ def expected_visitation(
     everywhere = _readonly(np.zeros(n_blocks, dtype=np.int64))
     chunks = (lay.chunk_lo, lay.chunk_hi, lay.chunk_order)
 
+    # Backward reach: V_t = +inf on every block whose states all need more than H - t
+    # steps to reach a finite terminal cost (only when some terminal cost is infinite,
+    # e.g. a goal enforced with +inf elsewhere); such blocks are filled, not computed.
+    if np.isinf(c_term).any():
+        to_finite = steps_to_finite(nb_t, pat, _readonly(np.isfinite(c_term)))
+        padded = np.full(n_blocks * bs, UNREACHED, dtype=np.int64)
+        padded[:n_states] = to_finite
+        nearest = padded.reshape(n_blocks, bs).min(axis=1)
+        last_live = np.where(nearest == UNREACHED, -1, horizon - np.minimum(nearest, horizon))
+    else:
+        last_live = np.full(n_blocks, horizon, dtype=np.int64)
+    last_live = _readonly(last_live.astype(np.int64))
+
     counts = {"backup": 0, "backup_policy": 0, "forward": 0, "forward_stored": 0, "steps": 0}
     # float32 rows do not sum to 1 exactly: renormalised on reading; float64 rows are used
     # as stored (normalised when stored, as the numpy path uses them).
@@ -1105,7 +1180,7 @@ def expected_visitation(
 
     def backup(v_next, v_out, first, t_now, policy_out=None):
         head = (cost_t, nb_t, pat, *groups, *nz, plain, c_term, gamma, tau, _readonly(v_next))
-        tail = (v_out, *chunks, bs, first, t_now)
+        tail = (v_out, *chunks, bs, first, last_live, t_now)
         if policy_out is None:
             counts["backup"] += soft_backup(*head, *tail, no_policy, False)
         else:
@@ -1128,9 +1203,9 @@ def expected_visitation(
         if keep:
             stored[t] = v_out
         if keep_policy and t < first_segment:
-            backup(v_next, v_out, everywhere, UNREACHED, policies[t])
+            backup(v_next, v_out, everywhere, t, policies[t])
         else:
-            backup(v_next, v_out, everywhere, UNREACHED)
+            backup(v_next, v_out, everywhere, t)
     values0 = stored.pop(0)
 
     # Forward pass, segment by segment.  Later segments are recomputed from their

@@ -58,7 +58,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import special, stats
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -825,6 +824,8 @@ def anomaly_roc_auc(scores: Any, is_anomaly: Any) -> float:
     n_normal = labels.size - n_anomalies
     if n_anomalies == 0 or n_normal == 0:
         raise ValueError(MSG_AUC_CLASSES.format(n_anomalies=n_anomalies, n=labels.size))
+    from scipy import stats  # imported on use: scipy.stats costs 0.3 s at import
+
     ranks = stats.rankdata(array)  # average ranks for ties (-inf ties included)
     u_statistic = ranks[~labels].sum() - n_normal * (n_normal + 1) / 2.0
     return float(u_statistic / (n_normal * n_anomalies))
@@ -1283,6 +1284,8 @@ def gradient_diagnostics(
     z[~tiny] = mean[~tiny] / se[~tiny]
     infinite = tiny & ~zero_mean
     z[infinite] = np.copysign(np.inf, mean[infinite])
+    from scipy import stats
+
     p_value = 2.0 * stats.norm.sf(np.abs(z))
     significant = p_value < alpha / d
     return GradientDiagnostics(
@@ -1466,6 +1469,8 @@ def _forecast(
         log_joint = np.log(prior_arr) + log_likelihood
     if not np.isfinite(log_joint).any():
         raise ValueError(MSG_ZERO_POSTERIOR.format(state=last, remaining=horizon - length))
+    from scipy import special
+
     posterior = np.exp(log_joint - special.logsumexp(log_joint))
     posterior /= posterior.sum()
 

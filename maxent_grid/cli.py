@@ -33,7 +33,9 @@ same bytes).
 -------------------
 * cost: ``step_length=1`` plus ``0.5`` for every non-free terrain class (``--cost`` or
   ``--weights`` replace it; unnamed features get weight 0);
-* horizon: ``2 * (n_rows + n_cols)`` actions;
+* horizon: twice the number of moves the farthest start state needs to reach a goal (when
+  the dynamics are deterministic, so that the goal can be reached with certainty), else
+  ``2 * (n_rows + n_cols)`` actions;
 * temperature: 1;
 * goal: when the dynamics are deterministic (``--slip 0``) and every start state can reach a
   goal within the horizon, the goal is *enforced*: a terminal cost of ``+inf`` on every
@@ -338,10 +340,10 @@ def place_endpoints(
     return Endpoints(rebuilt, initial, np.array([state]))
 
 
-def goal_reachable(grid: Any, initial: np.ndarray | None, horizon: int) -> bool:
-    """Whether every start state reaches a goal within ``horizon`` moves with certainty.
+def goal_distance(grid: Any, initial: np.ndarray | None) -> float:
+    """Moves the farthest start state needs to reach a goal with certainty (``inf`` if none).
 
-    True only for deterministic dynamics (with slip no path is certain) and a map with a
+    Finite only for deterministic dynamics (with slip no path is certain) and a map with a
     goal; then it is a breadth-first search backwards from the goals.
     """
     from scipy.sparse import csr_array
@@ -349,7 +351,7 @@ def goal_reachable(grid: Any, initial: np.ndarray | None, horizon: int) -> bool:
 
     mdp = grid.mdp
     if not mdp.terminal.any() or not mdp.is_deterministic:
-        return False
+        return math.inf
     live = np.flatnonzero(~mdp.terminal)
     sources = np.repeat(live, mdp.n_actions)
     targets = mdp.successors[live, :, 0].ravel()
@@ -364,7 +366,25 @@ def goal_reachable(grid: Any, initial: np.ndarray | None, horizon: int) -> bool:
         min_only=True,
     )
     start_mass = mdp.initial if initial is None else initial
-    return bool(np.all(distance[start_mass > 0] <= horizon))
+    return float(np.max(distance[start_mass > 0]))
+
+
+def goal_reachable(grid: Any, initial: np.ndarray | None, horizon: int) -> bool:
+    """Whether every start state reaches a goal within ``horizon`` moves with certainty."""
+    return goal_distance(grid, initial) <= horizon
+
+
+def default_horizon(grid: Any, initial: np.ndarray | None) -> int:
+    """The ``render`` / ``sample`` default horizon: twice the moves the farthest start needs
+    to reach a goal with certainty (room for detours as long as the shortest path), or
+    ``2 * (n_rows + n_cols)`` when no goal can be reached with certainty (slip, no goal)."""
+    return _horizon_for(grid, goal_distance(grid, initial))
+
+
+def _horizon_for(grid: Any, distance: float) -> int:
+    if math.isfinite(distance):
+        return max(1, 2 * int(distance))
+    return 2 * (grid.shape[0] + grid.shape[1])
 
 
 def initial_policy(
@@ -413,7 +433,8 @@ Examples:
   maxent-grid render terrain-64 --connectivity 8 --slip 0.1 --temperature 0.3 \\
       --dpi 300 --figsize 12.8,7.2 -o terrain-4k.png      (a 3840x2160 PNG)
 
-Defaults: cost step_length=1 plus 0.5 per non-free terrain class; horizon 2*(rows+cols);
+Defaults: cost step_length=1 plus 0.5 per non-free terrain class; horizon twice the
+shortest path from the start to the goal (2*(rows+cols) with slip or without a goal);
 temperature 1.  The goal is enforced (terminal cost +inf off the goal) when the dynamics are
 deterministic and every start reaches a goal within the horizon; otherwise the plain horizon
 is used.  With a step cost of 1 at temperature 1, long wandering paths keep much of the
@@ -448,7 +469,8 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         "--horizon",
         type=_positive_int,
         metavar="H",
-        help="number of actions (default 2*(rows+cols))",
+        help="number of actions (default: twice the shortest start-goal path, or "
+        "2*(rows+cols) with slip or without a goal)",
     )
     parser.add_argument(
         "--temperature",
@@ -531,9 +553,10 @@ def run_render(args: argparse.Namespace) -> int:
     # A terrain class can vanish under a moved goal; its weight then has no cell to act on.
     cost = cost_from_weights(grid, weights, option)
     n_rows, n_cols = grid.shape
-    horizon = args.horizon if args.horizon is not None else 2 * (n_rows + n_cols)
+    distance = goal_distance(grid, placed.initial)
+    horizon = args.horizon if args.horizon is not None else _horizon_for(grid, distance)
 
-    if goal_reachable(grid, placed.initial, horizon):
+    if distance <= horizon:
         terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
         goal_note = "goal enforced"
     else:
@@ -965,9 +988,9 @@ def run_sample(args: argparse.Namespace) -> int:
 
     grid = _load_grid(args.map, args.connectivity, args.slip)
     cost = cost_from_weights(grid, default_weights(grid) if user is None else user, option)
-    n_rows, n_cols = grid.shape
-    horizon = args.horizon if args.horizon is not None else 2 * (n_rows + n_cols)
-    enforce = goal_reachable(grid, None, horizon)
+    distance = goal_distance(grid, None)
+    horizon = args.horizon if args.horizon is not None else _horizon_for(grid, distance)
+    enforce = distance <= horizon
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf) if enforce else None
     try:
         sol = mg.soft_value_iteration(

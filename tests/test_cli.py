@@ -61,10 +61,23 @@ def renders(tmp_path_factory):
     return {name: (results[name], paths.get(name)) for name in jobs}
 
 
+def shortest_moves(grid, initial=None):
+    """Moves from the farthest start to the goal, by hard-min value iteration with unit step
+    costs."""
+    terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
+    sol = mg.soft_value_iteration(
+        grid.mdp, np.ones(grid.n_states), horizon=grid.n_states, temperature=0.0,
+        terminal_cost=terminal_cost,
+    )  # fmt: skip
+    starts = (grid.mdp.initial if initial is None else initial) > 0
+    return int(round(float(sol.values[0][starts].max())))
+
+
 def reference_visits(grid):
-    """Expected visits with the documented ``render`` defaults (goal enforced)."""
+    """Expected visits with the documented ``render`` defaults (goal enforced, horizon twice
+    the shortest start-goal path)."""
     weights = {"step_length": 1.0, **{n: 0.5 for n in grid.terrain_names if n != "free"}}
-    horizon = 2 * (grid.shape[0] + grid.shape[1])
+    horizon = 2 * shortest_moves(grid)
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
     return mg.expected_visitation(
         grid.mdp, grid.cost(weights), horizon=horizon, terminal_cost=terminal_cost
@@ -89,7 +102,9 @@ def test_render_default_map_png(renders, invocation):
     assert result.stderr == ""
     summary = result.stdout.strip().splitlines()
     assert len(summary) == 1
-    assert "campus" in summary[0] and "19x32" in summary[0] and "horizon 102" in summary[0]
+    horizon = 2 * shortest_moves(mg.load_map("campus"))
+    assert horizon == 90  # the campus start is 45 moves from the goal
+    assert "campus" in summary[0] and "19x32" in summary[0] and f"horizon {horizon}," in summary[0]
     assert str(path) in summary[0]
     with Image.open(path) as png:
         assert png.format == "PNG"
@@ -282,6 +297,21 @@ def test_place_endpoints_moves_start_and_goal():
     assert placed.grid.start_states.size == 0
     with pytest.raises(cli.CLIError, match="the same cell"):
         cli.place_endpoints(grid, (3, 1), (3, 1))
+
+
+def test_default_horizon_is_twice_the_shortest_path():
+    grid = mg.load_map("classroom")  # shortest start-goal path: 8 moves
+    assert cli.goal_distance(grid, None) == 8 == shortest_moves(grid)
+    assert cli.default_horizon(grid, None) == 16
+    # Two starts: the farther one sets it.
+    near = np.eye(grid.n_states)[grid.state_of(3, 1)]
+    assert shortest_moves(grid, near) == 6
+    assert cli.default_horizon(grid, near) == 12
+    two = (grid.mdp.initial + near) / 2
+    assert cli.default_horizon(grid, two) == 16 == 2 * shortest_moves(grid, two)
+    # No certain path (slip) or no goal: the size-based default.
+    assert cli.default_horizon(grid.with_options(slip=0.1), None) == 2 * (7 + 7)
+    assert cli.default_horizon(mg.GridWorld.from_text("S.."), None) == 2 * (1 + 3)
 
 
 def test_goal_enforced_only_when_feasible():

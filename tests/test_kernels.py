@@ -77,9 +77,7 @@ def test_random_mdps(seed):
     horizon = int(rng.integers(1, 25))
     for temperature in (1.0, 0.3):
         for discount in (1.0, 0.9):
-            ref, fast = both(
-                mdp, cost, horizon=horizon, temperature=temperature, discount=discount
-            )
+            ref, fast = both(mdp, cost, horizon=horizon, temperature=temperature, discount=discount)
             assert_same(ref, fast)
 
 
@@ -137,6 +135,62 @@ def test_must_reach_goal():
         assert_same(ref, fast)
 
 
+@pytest.mark.parametrize("slip", [0.0, 0.1])
+@pytest.mark.parametrize("block_size", [4, 16])
+def test_goal_enforced_blocks_out_of_reach_are_skipped(slip, block_size):
+    """With ``+inf`` terminal costs (here: off the right third of the map), blocks that
+    cannot reach a finite terminal cost in the remaining steps are filled with ``+inf``
+    instead of computed: same results, fewer states computed (the counters show it)."""
+    grid = mg.make_random_map((12, 30), rng=5, connectivity=8, slip=slip)
+    cols = grid.cell_of(np.arange(grid.n_states))[:, 1]
+    terminal_cost = np.where(cols >= 20, 0.0, np.inf)
+    cost = grid.cost(np.linspace(0.5, 2.0, len(grid.feature_names)))
+    horizon, tau, gamma = 24, 0.7, 0.95
+    values = mg.soft_value_iteration(
+        grid.mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+    ).values
+    assert np.isinf(values[-3]).any() and np.isfinite(values[0]).any()
+    initial = np.isfinite(values[0]) / np.isfinite(values[0]).sum()  # feasible starts
+    kwargs = dict(horizon=horizon, terminal_cost=terminal_cost, temperature=tau, discount=gamma)
+    ref = mg.expected_visitation(grid.mdp, cost, backend="numpy", initial=initial, **kwargs)
+    stats: dict = {}
+    fast_sa, fast_s, fast_v = _kernels.expected_visitation(
+        grid.mdp, np.asarray(cost), terminal_cost, initial, horizon, tau, gamma,
+        block_size=block_size, checkpoint_every=7, stats=stats,
+    )  # fmt: skip
+    assert_close(fast_sa, ref.state_actions)
+    assert_close(fast_s, ref.states)
+    assert_close(fast_v, ref.values)
+    assert stats["backup"] < horizon * grid.n_states
+
+
+def test_steps_to_finite_is_a_breadth_first_distance():
+    """Against scipy's unweighted shortest paths on the reversed successor graph."""
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import dijkstra
+
+    grid = mg.make_random_map((9, 11), rng=2, connectivity=4, slip=0.1)
+    mdp = grid.mdp
+    lay = _kernels.layout_of(mdp)
+    rng = np.random.default_rng(0)
+    finite = (rng.random(mdp.n_states) < 0.05) & ~mdp.terminal
+    assert mdp.terminal.any()  # absorbing goal(s): they reach nothing
+    distance = _kernels.steps_to_finite(lay.neighbours_t, lay.pattern, finite[lay.perm])[lay.inv]
+    live = np.flatnonzero(~mdp.terminal)
+    src = np.repeat(live, mdp.n_actions * mdp.successors.shape[2])
+    dst = mdp.successors[live].ravel()
+    keep = mdp.probabilities[live].ravel() > 0
+    graph = csr_array((np.ones(keep.sum()), (src[keep], dst[keep])), shape=(mdp.n_states,) * 2)
+    sources = np.flatnonzero(finite)
+    expected = dijkstra(
+        graph.T.tocsr(), directed=True, unweighted=True, indices=sources, min_only=True
+    )
+    reached = np.isfinite(expected)
+    assert reached.any() and not reached.all()
+    np.testing.assert_array_equal(distance[reached], expected[reached].astype(np.int64))
+    assert np.all(distance[~reached] == _kernels.UNREACHED)
+
+
 @pytest.mark.parametrize("horizon", [1, 2, 3])
 def test_short_horizons(horizon):
     grid = mg.GridWorld.from_text(GRID, connectivity=8, slip=0.1)
@@ -149,9 +203,7 @@ def test_short_horizons(horizon):
 def test_checkpoint_spacings(checkpoint_every):
     grid = mg.make_random_map((9, 13), rng=4, connectivity=8, slip=0.1)
     cost = grid.cost(np.linspace(0.5, 2.0, len(grid.feature_names)))
-    ref, fast = both(
-        grid.mdp, cost, horizon=40, discount=0.97, checkpoint_every=checkpoint_every
-    )
+    ref, fast = both(grid.mdp, cost, horizon=40, discount=0.97, checkpoint_every=checkpoint_every)
     assert_same(ref, fast)
 
 
