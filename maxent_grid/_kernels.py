@@ -52,7 +52,10 @@ the forward pass needs (its values, or its policies).  Each later segment is rec
 once from its checkpoint, only on the blocks that the initial distribution can have reached
 by then (a breadth-first bound), keeping either its values (the forward step then
 recomputes ``Q`` and the exponentials) or its policies (the forward step only reads them;
-the default).  Policies are kept as float64: float32 ones (rows renormalised on reading)
+the default).  When some terminal costs are ``+inf`` (a goal that must be reached), a block
+whose states all need more than ``H - t`` steps to reach a finite terminal cost (a
+breadth-first distance, :func:`steps_to_finite`) has ``V_t = +inf`` and is filled rather
+than computed, in both backward passes.  Policies are kept as float64: float32 ones (rows renormalised on reading)
 drift from the float64 result by 2e-7 at horizon 160 and 1.1e-6 at horizon 640 on
 8-connected grids, past the 1e-6 that would make them acceptable.
 """

@@ -632,7 +632,8 @@ def expected_visitation(
     Memory is ``O((H / k + k) S + S A)`` for checkpoint spacing ``k`` (default about
     ``sqrt(H)``): the backward pass keeps every ``k``-th value vector, and the forward pass
     recomputes each segment's values from its checkpoint.  Small problems keep every
-    ``V_t`` and skip the recomputation.  The compiled backend (``backend="numba"``) keeps
+    ``pi_t`` of the backward pass (``8 H S A`` bytes up to ``STORE_ALL_POLICIES_BYTES``) and
+    recompute nothing; mid-sized ones keep every ``V_t``.  The compiled backend (``backend="numba"``) keeps
     each recomputed segment's policies instead, within a fixed memory budget (see
     :mod:`maxent_grid._kernels`).
 
