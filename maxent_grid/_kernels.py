@@ -55,9 +55,9 @@ recomputes ``Q`` and the exponentials) or its policies (the forward step only re
 the default).  When some terminal costs are ``+inf`` (a goal that must be reached), a block
 whose states all need more than ``H - t`` steps to reach a finite terminal cost (a
 breadth-first distance, :func:`steps_to_finite`) has ``V_t = +inf`` and is filled rather
-than computed, in both backward passes.  Policies are kept as float64: float32 ones (rows renormalised on reading)
-drift from the float64 result by 2e-7 at horizon 160 and 1.1e-6 at horizon 640 on
-8-connected grids, past the 1e-6 that would make them acceptable.
+than computed, in both backward passes.  Policies are kept as float64: float32 ones (rows
+renormalised on reading) drift from the float64 result by 2e-7 at horizon 160 and 1.1e-6
+at horizon 640 on 8-connected grids, past the 1e-6 that would make them acceptable.
 """
 
 from __future__ import annotations

@@ -633,9 +633,9 @@ def expected_visitation(
     ``sqrt(H)``): the backward pass keeps every ``k``-th value vector, and the forward pass
     recomputes each segment's values from its checkpoint.  Small problems keep every
     ``pi_t`` of the backward pass (``8 H S A`` bytes up to ``STORE_ALL_POLICIES_BYTES``) and
-    recompute nothing; mid-sized ones keep every ``V_t``.  The compiled backend (``backend="numba"``) keeps
-    each recomputed segment's policies instead, within a fixed memory budget (see
-    :mod:`maxent_grid._kernels`).
+    recompute nothing; mid-sized ones keep every ``V_t``.  The compiled backend
+    (``backend="numba"``) keeps each recomputed segment's policies instead, within a fixed
+    memory budget (see :mod:`maxent_grid._kernels`).
 
     Parameters
     ----------
