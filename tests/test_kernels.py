@@ -135,9 +135,10 @@ def test_must_reach_goal():
         assert_same(ref, fast)
 
 
+@pytest.mark.parametrize("tau", [0.0, 0.7])
 @pytest.mark.parametrize("slip", [0.0, 0.1])
 @pytest.mark.parametrize("block_size", [4, 16])
-def test_goal_enforced_blocks_out_of_reach_are_skipped(slip, block_size):
+def test_goal_enforced_blocks_out_of_reach_are_skipped(slip, block_size, tau):
     """With ``+inf`` terminal costs (here: off the right third of the map), blocks that
     cannot reach a finite terminal cost in the remaining steps are filled with ``+inf``
     instead of computed: same results, fewer states computed (the counters show it)."""
@@ -145,7 +146,7 @@ def test_goal_enforced_blocks_out_of_reach_are_skipped(slip, block_size):
     cols = grid.cell_of(np.arange(grid.n_states))[:, 1]
     terminal_cost = np.where(cols >= 20, 0.0, np.inf)
     cost = grid.cost(np.linspace(0.5, 2.0, len(grid.feature_names)))
-    horizon, tau, gamma = 24, 0.7, 0.95
+    horizon, gamma = 24, 0.95
     values = mg.soft_value_iteration(
         grid.mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
     ).values
@@ -315,6 +316,27 @@ def test_exp_and_log_primitives_are_accurate():
 
 
 # ------------------------------------------------------------------- errors
+@pytest.mark.parametrize("block_size", [2, 64])
+def test_goal_out_of_reach_raises_like_numpy(block_size):
+    """A start too far from an enforced goal: the skipped (filled) blocks give the same
+    error as the numpy path, naming the start."""
+    grid = mg.GridWorld.from_text("S......G", connectivity=4)
+    terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
+    cost = grid.cost({"step_length": 1.0})
+    start = grid.state_of(0, 0)
+    with pytest.raises(ValueError, match="no allowed action") as reference:
+        mg.expected_visitation(
+            grid.mdp, cost, horizon=5, terminal_cost=terminal_cost, backend="numpy"
+        )
+    for tau in (0.0, 1.0):
+        with pytest.raises(ValueError, match="no allowed action") as info:
+            _kernels.expected_visitation(
+                grid.mdp, np.asarray(cost), terminal_cost, grid.mdp.initial, 5, tau, 1.0,
+                block_size=block_size,
+            )  # fmt: skip
+        assert f"[{start}]" in str(info.value) and f"[{start}]" in str(reference.value)
+
+
 def test_stuck_mass_raises_like_numpy():
     grid = mg.GridWorld.from_text("S.#\n..G", connectivity=4)
     cost = grid.cost({"step_length": 1.0})
