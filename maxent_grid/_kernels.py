@@ -51,13 +51,15 @@ The backward pass stores ``V_t`` at the multiples of ``k`` and, for the first se
 the forward pass needs (its values, or its policies).  Each later segment is recomputed
 once from its checkpoint, only on the blocks that the initial distribution can have reached
 by then (a breadth-first bound), keeping either its values (the forward step then
-recomputes ``Q`` and the exponentials) or its policies (the forward step only reads them;
-the default).  When some terminal costs are ``+inf`` (a goal that must be reached), a block
-whose states all need more than ``H - t`` steps to reach a finite terminal cost (a
-breadth-first distance, :func:`steps_to_finite`) has ``V_t = +inf`` and is filled rather
-than computed, in both backward passes.  Policies are kept as float64: float32 ones (rows
-renormalised on reading) drift from the float64 result by 2e-7 at horizon 160 and 1.1e-6
-at horizon 640 on 8-connected grids, past the 1e-6 that would make them acceptable.
+recomputes ``Q`` and the exponentials) or its policies (the forward step only reads them).
+By default the values are kept when every ``V_t`` fits the memory budget (then nothing is
+recomputed), the policies otherwise.  When some terminal costs are ``+inf`` (a goal that
+must be reached), a block whose states all need more than ``H - t`` steps to reach a
+finite terminal cost (a breadth-first distance, :func:`steps_to_finite`) has
+``V_t = +inf`` and is filled rather than computed, in both backward passes.  Policies are
+kept as float64: float32 ones (rows renormalised on reading) drift from the float64 result
+by 2e-7 at horizon 160 and 1.1e-6 at horizon 640 on 8-connected grids, past the 1e-6 that
+would make them acceptable.
 """
 
 from __future__ import annotations
@@ -1108,7 +1110,7 @@ def expected_visitation(
     discount: float,
     *,
     checkpoint_every: int | None = None,
-    store: str = "policy",
+    store: str | None = None,
     policy_dtype: type = np.float64,
     budget_bytes: int | None = None,
     n_chunks: int | None = None,
@@ -1121,17 +1123,25 @@ def expected_visitation(
     The compiled body of :func:`maxent_grid.expected_visitation`, which validates the
     inputs.  ``store="policy"`` keeps each segment's policies (``policy_dtype``) so the
     forward step does no exponentials; ``store="values"`` keeps its values and recomputes
-    ``Q`` in the forward step (less memory per step, so longer segments).
+    ``Q`` in the forward step (less memory per step, so longer segments).  ``None``
+    chooses ``"values"`` when every ``V_t`` fits the budget (one segment: nothing is
+    recomputed, and the forward step's exponentials cost less than streaming stored
+    policies: 15-24% faster on 80x80-320x320 8-connected grids, 3% at 448x448), else
+    ``"policy"`` (at 640x640 the stored policies are as fast or faster).
     ``checkpoint_every`` fixes the segment length (else :func:`plan_segments` with
     ``budget_bytes``); ``n_chunks``, ``block_size`` and ``scatter`` tune the layout.
     A ``stats`` dict receives counters: states computed by each kind of kernel call, the
     bytes they stream (:func:`streamed_bytes`), the segment length and the storage mode.
     """
-    if store not in ("policy", "values"):
-        raise ValueError(f"store == {store!r}, must be 'policy' or 'values'.")
+    if store not in (None, "policy", "values"):
+        raise ValueError(f"store == {store!r}, must be None, 'policy' or 'values'.")
     local = local_transitions(mdp)
     lay = layout_of(mdp, n_chunks=n_chunks, block_size=block_size, scatter=scatter)
     n_states, n_actions = cost.shape
+    if store is None:
+        all_values = checkpoint_every is None or int(checkpoint_every) >= horizon
+        fits = plan_segments(horizon, n_states, 8 * n_states, budget_bytes) >= horizon
+        store = "values" if all_values and fits else "policy"
     keep_policy = store == "policy"
     itemsize = np.dtype(policy_dtype).itemsize
     if checkpoint_every is None:

@@ -165,6 +165,25 @@ def test_goal_enforced_blocks_out_of_reach_are_skipped(slip, block_size, tau):
     assert stats["backup"] < horizon * grid.n_states
 
 
+def test_default_storage_keeps_values_when_they_all_fit():
+    """``store=None``: every ``V_t`` when they fit the budget (one segment), the policies of
+    each segment otherwise; both give the numpy result."""
+    grid = mg.make_random_map((9, 13), rng=4, connectivity=8, slip=0.1)
+    cost = np.asarray(grid.cost(np.linspace(0.5, 2.0, len(grid.feature_names))))
+    ref = mg.expected_visitation(grid.mdp, cost, horizon=30, backend="numpy")
+    tc, start = np.zeros(grid.n_states), grid.mdp.initial
+    for budget, store in ((2**30, "values"), (8 * grid.n_states * 12, "policy")):
+        stats: dict = {}
+        sa, visits, values = _kernels.expected_visitation(
+            grid.mdp, cost, tc, start, 30, 1.0, 1.0, budget_bytes=budget, stats=stats
+        )
+        assert stats["store"] == store
+        assert (stats["segment"] == 30) == (store == "values")  # values: one segment
+        assert_close(sa, ref.state_actions)
+        assert_close(visits, ref.states)
+        assert_close(values, ref.values)
+
+
 def test_steps_to_finite_is_a_breadth_first_distance():
     """Against scipy's unweighted shortest paths on the reversed successor graph."""
     from scipy.sparse import csr_array
