@@ -290,6 +290,7 @@ COLUMNS = (
     ("ms/step", 9),
     ("RSS GiB", 8),
     ("MB/step", 8),
+    ("GB/s", 5),
     ("bound ms", 9),
     ("ratio", 6),
     ("load", 5),
@@ -339,22 +340,32 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"# maxent_grid dp_scaling: {os.cpu_count()} cores, python {sys.version.split()[0]}")
     print(f"# one gradient evaluation, 8-connected N x N random map, slip {SLIP}, horizon 2N")
-    bandwidth = run_child(sys.executable, ["bandwidth"], 300)
-    if "error" in bandwidth:
-        print(f"# copy bandwidth: not measured ({bandwidth['error']})")
-        best = None
-    else:
-        for name, value in bandwidth.items():
-            if name not in ("rss_peak", "cpu"):
-                print(f"# copy bandwidth (read + write), {name}: {value / 1e9:.1f} GB/s")
-        best = max(v for k, v in bandwidth.items() if k not in ("rss_peak", "cpu"))
-    print("# bound = bytes the compiled kernels stream per step / the best copy bandwidth")
+    best_seen = 0.0  # the best copy bandwidth measured so far in this run
+
+    def measure_bandwidth(label: str) -> float | None:
+        """Copy bandwidth now (best of numpy and numba), printed; ``None`` if unmeasured."""
+        nonlocal best_seen
+        bandwidth = run_child(sys.executable, ["bandwidth"], 300)
+        if "error" in bandwidth:
+            print(f"# copy bandwidth {label}: not measured ({bandwidth['error']})")
+            return None
+        values = {k: v for k, v in bandwidth.items() if k not in ("rss_peak", "cpu")}
+        text = ", ".join(f"{name} {value / 1e9:.1f}" for name, value in values.items())
+        print(f"# copy bandwidth (read + write) {label}: {text} GB/s")
+        best_seen = max(best_seen, *values.values())
+        return max(values.values())
+
+    measure_bandwidth("at the start")
+    print("# before each compiled run the copy bandwidth is measured again (GB/s column);")
+    print("# bound = bytes the compiled kernels stream per step / the best bandwidth so far")
     print("# ratio = measured ms/step / bound; load = 1-minute load average before the run")
+    print("# (the last lines repeat the ratios against the best bandwidth of the whole run)")
     print_row([name for name, _ in COLUMNS])
 
     runners = [(f"maxent_grid/{b}", sys.executable, ["maxent_grid", b]) for b in backends]
     peer_modules = {"imitation": "imitation.algorithms.mce_irl", "irl-maxent": "irl_maxent"}
     stopped: dict[str, str] = {}
+    compiled: list[tuple[int, float, float]] = []  # (N, s per step, bytes per step)
     for peer in peers:
         if peer not in peer_modules:
             print(f"# {peer}: unknown peer, skipped")
@@ -375,22 +386,27 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             if name == "maxent_grid/numpy" and n > args.numpy_max:
                 continue
+            now = None
+            if name == "maxent_grid/numba":
+                now = measure_bandwidth(f"before N={n}")
             load = os.getloadavg()[0]
             timeout = args.peer_timeout if is_peer else args.timeout
             res = run_child(python, [child[0], str(n), *child[1:]], timeout)
             if "error" in res:
-                print_row([n, "", name, "", "", "", "", "", "", "", f"{load:.1f}", res["error"]])
+                blank = [""] * (len(COLUMNS) - 5)
+                print_row([n, "", name, *blank, f"{load:.1f}", res["error"]])
                 if is_peer:
                     stopped[name] = f"stopped at N={n}: {res['error']}"
                 continue
             per_step = res["gradient"] / res["horizon"] if res["horizon"] else None
             mb = bound = ratio = ""
-            if "bytes" in res and best:
+            if "bytes" in res and best_seen:
                 stream = res["bytes"] / res["horizon"]
                 mb = f"{stream / 1e6:.1f}"
-                bound_s = stream / best
+                bound_s = stream / best_seen
                 bound = f"{bound_s * 1e3:.3f}"
                 ratio = f"{per_step / bound_s:.2f}"
+                compiled.append((n, per_step, stream))
             note = res.get("note", "")
             if "segment" in res:
                 note = f"segment {res['segment']}; cpu {res['cpu']:.0f} s"
@@ -404,6 +420,7 @@ def main(argv: list[str] | None = None) -> int:
                     "" if per_step is None else f"{per_step * 1e3:.2f}",
                     f"{res['rss_peak']:.2f}",
                     mb,
+                    "" if now is None else f"{now / 1e9:.0f}",
                     bound,
                     ratio,
                     f"{load:.1f}",
@@ -412,6 +429,12 @@ def main(argv: list[str] | None = None) -> int:
             )
     for name, why in stopped.items():
         print(f"# {name}: {why}")
+    if compiled:
+        text = ", ".join(f"N={n} {t / (b / best_seen):.2f}" for n, t, b in compiled)
+        print(
+            f"# ratios against the best copy bandwidth of the run ({best_seen / 1e9:.1f} GB/s): "
+            f"{text}"
+        )
     return 0
 
 
