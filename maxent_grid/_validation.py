@@ -84,6 +84,8 @@ def as_float_array(value: Any, name: str) -> np.ndarray:
     """Convert to a float64 array, with a clear error for non-numeric input."""
     if isinstance(value, np.ndarray) and value.dtype == object:
         raise TypeError(f"{name} must be a numeric array, got an object array.")
+    if np.iscomplexobj(value):
+        raise TypeError(f"{name} must be real, got complex values.")
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:

@@ -21,6 +21,7 @@ never produce NaN: a public function either raises or returns a NaN-free answer.
 from __future__ import annotations
 
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -298,6 +299,20 @@ def test_cost_shape_mismatch_is_rejected(name, cost, match):
 def test_non_numeric_cost_is_a_type_error():
     with raises(TypeError, "cost must be a numeric array"):
         mg.soft_value_iteration(MDP, ["a"] * S, horizon=2)
+
+
+@pytest.mark.parametrize("name", list(cost_consumers(COST)))
+def test_complex_cost_is_a_type_error_not_a_silent_cast(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's ComplexWarning would mean a silent cast
+        with raises(TypeError, "cost must be real"):
+            cost_consumers(np.ones(S) * (1 + 1j))[name]()
+
+
+def test_complex_probabilities_are_a_type_error():
+    dense = np.full((2, 1, 2), 0.5) + 0j
+    with raises(TypeError, "must be real"):
+        mg.TabularMDP.from_dense(dense, np.array([1.0, 0.0]))
 
 
 @pytest.mark.parametrize("weights", [[1.0, np.nan], {"step_length": np.nan}])
