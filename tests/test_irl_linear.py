@@ -197,6 +197,36 @@ def test_several_problems_at_once_average_over_all_demonstrations():
     assert isinstance(fit.cost, tuple) and len(fit.cost) == 2
 
 
+def test_a_grid_brings_its_own_features():
+    a, b = make_grid(), make_grid(slip=0.2)
+    w = np.array([0.5, 2.0, 1.0])
+    da = sample_demos(a, w, 10, 10, seed=8)
+    db = sample_demos(b, w, 10, 30, seed=9)
+    theta = np.array([0.1, 1.0, 0.4])
+    explicit = mg.maxent_loss_and_gradient(a.mdp, a.features, da, theta, horizon=10)
+    short = mg.maxent_loss_and_gradient(a, da, weights=theta, horizon=10)
+    assert short[0] == explicit[0]
+    np.testing.assert_array_equal(short[1], explicit[1])
+    # features given with a grid override the grid's own
+    doubled = mg.maxent_loss_and_gradient(a, 2 * a.features, da, theta / 2, horizon=10)
+    assert doubled[0] == pytest.approx(explicit[0], rel=1e-12)
+    pairs = mg.maxent_loss_and_gradient([(a, da), (b, db)], weights=theta, horizon=10)
+    triples = mg.maxent_loss_and_gradient(
+        [(a.mdp, a.features, da), (b.mdp, b.features, db)], weights=theta, horizon=10
+    )
+    assert pairs[0] == triples[0]
+    np.testing.assert_array_equal(pairs[1], triples[1])
+    fit_short = mg.fit_maxent_linear(a, da, horizon=10)
+    fit_long = mg.fit_maxent_linear(a.mdp, a.features, da, horizon=10)
+    np.testing.assert_array_equal(fit_short.weights, fit_long.weights)
+    learch = mg.fit_maxent_learch(a, da, horizon=10, n_rounds=3)
+    assert learch.cost.shape == (a.n_states, a.n_actions)
+    with pytest.raises(ValueError, match="demonstrations is empty"):
+        mg.fit_maxent_linear(a, [], horizon=10)
+    with pytest.raises(TypeError, match="got a str as the first argument"):
+        mg.fit_maxent_linear("campus", a.features, da, horizon=10)
+
+
 def test_bad_demonstrations_name_the_demonstration_and_step():
     grid = make_grid()
     w = np.zeros(3)

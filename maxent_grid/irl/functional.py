@@ -434,6 +434,8 @@ def fit_maxent_learch(
     ----------
     mdp, features, demonstrations
         One problem, or a list of ``(mdp, features, demonstrations)`` triples as ``mdp``.
+        A :class:`~maxent_grid.GridWorld` as ``mdp`` brings its own features:
+        ``fit_maxent_learch(grid, demonstrations, horizon=...)``.
         ``features`` of shape ``(S, d)`` learn a state cost, ``(S, A, d)`` a state-action
         cost.
     horizon, temperature, discount, terminal_cost

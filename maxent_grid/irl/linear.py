@@ -53,6 +53,7 @@ from .._validation import (
 )
 from ..dp import _check_mdp, expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
+from ..grid import GridWorld
 from ..mdp import TabularMDP
 from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
 
@@ -123,10 +124,37 @@ def make_problem(
     return Problem(mdp, readonly(phi), tuple(demos), readonly(c_term))
 
 
+def _looks_like_demonstrations(value: Any) -> bool:
+    """A Trajectory, a DemonstrationSet, or a list or tuple of Trajectory objects (an empty
+    one too: it cannot be features, and the demonstrations check names the problem)."""
+    if isinstance(value, Trajectory) or hasattr(value, "trajectories"):
+        return True
+    if isinstance(value, (list, tuple)) and len(value) == 0:
+        return True
+    return (
+        isinstance(value, Sequence)
+        and len(value) > 0
+        and all(isinstance(x, Trajectory) for x in value)
+    )
+
+
+def _unpack_world(world: Any, features: Any, demonstrations: Any) -> tuple[Any, Any, Any]:
+    """``(mdp, features, demonstrations)`` of a :class:`GridWorld` call.
+
+    ``fit(grid, demos)`` takes the grid's own features; ``fit(grid, features, demos)``
+    overrides them.
+    """
+    if demonstrations is None and _looks_like_demonstrations(features):
+        features, demonstrations = None, features
+    return world.mdp, world.features if features is None else features, demonstrations
+
+
 def _as_problems(
     problems: Any, features: Any, demonstrations: Any, horizon: int | None, terminal_cost: Any
 ) -> list[Problem]:
-    """Accept ``(mdp, features, demos)`` or a list of such triples."""
+    """Accept ``(mdp, features, demos)``, ``(grid, demos)`` or a list of such tuples."""
+    if isinstance(problems, GridWorld):
+        problems, features, demonstrations = _unpack_world(problems, features, demonstrations)
     if isinstance(problems, TabularMDP):
         return [
             make_problem(
@@ -134,7 +162,10 @@ def _as_problems(
             )
         ]
     if features is not None or demonstrations is not None:
-        raise TypeError("pass either (mdp, features, demonstrations) or a list of problems.")
+        raise TypeError(
+            "pass either (mdp, features, demonstrations), (grid, demonstrations) or a list "
+            f"of problems; got a {type(problems).__name__} as the first argument."
+        )
     if not isinstance(problems, Sequence) or not problems:
         raise TypeError(
             "problems must be a TabularMDP or a non-empty list of "
@@ -145,8 +176,15 @@ def _as_problems(
         if isinstance(item, Problem):
             out.append(item)
             continue
+        if isinstance(item, Sequence) and len(item) == 2 and isinstance(item[0], GridWorld):
+            item = _unpack_world(item[0], item[1], None)
+        elif isinstance(item, Sequence) and len(item) in (3, 4) and isinstance(item[0], GridWorld):
+            item = (*_unpack_world(item[0], item[1], item[2]), *item[3:])
         if not isinstance(item, Sequence) or len(item) not in (3, 4):
-            raise TypeError(f"problems[{k}] must be a (mdp, features, demonstrations) triple.")
+            raise TypeError(
+                f"problems[{k}] must be a (mdp, features, demonstrations) triple or a "
+                "(grid, demonstrations) pair."
+            )
         c_term = item[3] if len(item) == 4 else terminal_cost
         out.append(
             make_problem(
@@ -219,9 +257,11 @@ def maxent_loss_and_gradient(
 
     Parameters
     ----------
-    mdp : TabularMDP, or a list of (mdp, features, demonstrations) triples
-        With a list, ``features`` and ``demonstrations`` are omitted and ``L`` averages over
-        all demonstrations of all problems.
+    mdp : TabularMDP, GridWorld, or a list of (mdp, features, demonstrations) triples
+        With a :class:`~maxent_grid.GridWorld`, ``features`` defaults to the grid's own
+        (``fit(grid, demonstrations)``).  With a list (whose items may also be
+        ``(grid, demonstrations)`` pairs), ``features`` and ``demonstrations`` are omitted
+        and ``L`` averages over all demonstrations of all problems.
     features : array_like, shape (n_states, n_features) or (n_states, n_actions, n_features)
     demonstrations : sequence of Trajectory (or a DemonstrationSet)
     weights : array_like, shape (n_features,)
