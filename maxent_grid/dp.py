@@ -217,7 +217,8 @@ def _operators(mdp: TabularMDP) -> tuple[sp.csr_array, sp.csr_array, np.ndarray]
 
 def _check_mdp(mdp: Any) -> TabularMDP:
     if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}.")
+        hint = " (pass its .mdp)" if isinstance(getattr(mdp, "mdp", None), TabularMDP) else ""
+        raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}{hint}.")
     return mdp
 
 

@@ -309,6 +309,14 @@ def test_complex_cost_is_a_type_error_not_a_silent_cast(name):
             cost_consumers(np.ones(S) * (1 + 1j))[name]()
 
 
+def test_a_grid_in_place_of_its_mdp_is_a_type_error_that_says_what_to_pass():
+    grid = mg.GridWorld.from_text("S.G")
+    with raises(TypeError, r"mdp must be a TabularMDP, got GridWorld \(pass its \.mdp\)"):
+        mg.soft_value_iteration(grid, np.ones(3), horizon=2)
+    with raises(TypeError, r"got GridWorld \(pass its \.mdp\)"):
+        mg.expected_visitation(grid, np.ones(3), horizon=2)
+
+
 def test_complex_probabilities_are_a_type_error():
     dense = np.full((2, 1, 2), 0.5) + 0j
     with raises(TypeError, "must be real"):
