@@ -204,9 +204,16 @@ def test_a_grid_brings_its_own_features():
     db = sample_demos(b, w, 10, 30, seed=9)
     theta = np.array([0.1, 1.0, 0.4])
     explicit = mg.maxent_loss_and_gradient(a.mdp, a.features, da, theta, horizon=10)
-    short = mg.maxent_loss_and_gradient(a, da, weights=theta, horizon=10)
-    assert short[0] == explicit[0]
-    np.testing.assert_array_equal(short[1], explicit[1])
+    for short in (
+        mg.maxent_loss_and_gradient(a, da, weights=theta, horizon=10),
+        mg.maxent_loss_and_gradient(a, da, theta, horizon=10),  # positional, features skipped
+    ):
+        assert short[0] == explicit[0]
+        np.testing.assert_array_equal(short[1], explicit[1])
+    causal = mg.causal_nll_and_gradient(b.mdp, b.features, db, theta, horizon=10)
+    causal_short = mg.causal_nll_and_gradient(b, db, theta, horizon=10)
+    assert causal_short[0] == causal[0]
+    np.testing.assert_array_equal(causal_short[1], causal[1])
     # features given with a grid override the grid's own
     doubled = mg.maxent_loss_and_gradient(a, 2 * a.features, da, theta / 2, horizon=10)
     assert doubled[0] == pytest.approx(explicit[0], rel=1e-12)

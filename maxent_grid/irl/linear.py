@@ -129,13 +129,15 @@ def _looks_like_demonstrations(value: Any) -> bool:
     one too: it cannot be features, and the demonstrations check names the problem)."""
     if isinstance(value, Trajectory) or hasattr(value, "trajectories"):
         return True
-    if isinstance(value, (list, tuple)) and len(value) == 0:
-        return True
-    return (
-        isinstance(value, Sequence)
-        and len(value) > 0
-        and all(isinstance(x, Trajectory) for x in value)
-    )
+    return isinstance(value, (list, tuple)) and all(isinstance(x, Trajectory) for x in value)
+
+
+def _shift_grid_arguments(mdp: Any, features: Any, demonstrations: Any, weights: Any) -> tuple:
+    """``f(grid, demos, weights)`` read as ``f(grid, None, demos, weights)``: the grid's own
+    features fill the skipped slot (see :func:`_unpack_world`)."""
+    if isinstance(mdp, GridWorld) and weights is None and _looks_like_demonstrations(features):
+        return mdp, None, features, demonstrations
+    return mdp, features, demonstrations, weights
 
 
 def _unpack_world(world: Any, features: Any, demonstrations: Any) -> tuple[Any, Any, Any]:
@@ -297,6 +299,9 @@ def maxent_loss_and_gradient(
         raise ValueError(MSG_TEMPERATURE_ZERO)
     gamma = check_discount(discount)
     horizon = check_horizon(horizon, allow_none=True)
+    mdp, features, demonstrations, weights = _shift_grid_arguments(
+        mdp, features, demonstrations, weights
+    )
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     theta = _check_weights(weights, problems[0].n_features)
     return _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
@@ -353,6 +358,9 @@ def causal_nll_and_gradient(
         raise ValueError(MSG_TEMPERATURE_ZERO)
     gamma = check_discount(discount)
     horizon = check_horizon(horizon)
+    mdp, features, demonstrations, weights = _shift_grid_arguments(
+        mdp, features, demonstrations, weights
+    )
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     theta = _check_weights(weights, problems[0].n_features)
     loss, grad, count = 0.0, np.zeros_like(theta), 0
