@@ -91,14 +91,17 @@ print("expected visits to the closed cells:", closed_visits[closed].sum())
 #
 # After rain nobody wants to walk on grass. That is a *cost* term rather than a
 # constraint: add 3 per grass step to the learned weights. Nothing is re-learned. In the
-# maps below the commuters leave the closed road for the row under it, and give the
-# grass a wider berth (white cells: never visited).
+# maps below the commuters leave the closed road for the row under it, and the shortcuts
+# they took across the grass patches (top left, bottom right) are gone: the expected
+# number of grass steps falls from about 2.3 to 0.03 (white cells: never visited).
 
 # %%
 wet = fit.weights.copy()
 wet[grid.feature_names.index("terrain:grass")] += 3.0
 wet_cost = grid.features @ wet
 wet_sol, wet_visits = plan(wet_cost)
+grass = grid.features[:, 0, grid.feature_names.index("terrain:grass")] == 1
+print(f"expected steps on grass: {base_visits[grass].sum():.3f} -> {wet_visits[grass].sum():.3f}")
 
 fig = plot_small_multiples(
     grid,
