@@ -80,7 +80,7 @@ base_sol, base_visits = plan(learned)
 # cells probability 0 without ever producing a NaN.
 
 # %%
-closed = [grid.state_of(7, c) for c in range(8, 21)]
+closed = grid.state_of(7, np.arange(8, 21))  # the states of those cells
 closed_cost = learned.copy()
 closed_cost[closed] = np.inf
 closed_sol, closed_visits = plan(closed_cost)
