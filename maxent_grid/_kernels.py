@@ -1035,16 +1035,20 @@ def plan_segments(
 
     The pass keeps ``V_t`` at the multiples of ``k`` and ``V_H`` (about ``H / k`` vectors),
     ``V_0`` and two scratch vectors, plus ``k`` per-step items of ``bytes_per_step`` bytes
-    (the values ``V_1 .. V_k`` of a segment, ``8 S``, or its policies, ``A S`` floats).  It
-    recomputes about ``H - k`` backups, so the largest ``k`` that fits
-    ``budget_bytes`` (default ``VALUE_MEMORY_BUDGET_BYTES``) is chosen; ``k = H`` stores
-    everything and recomputes nothing.  If nothing fits, the ``k`` of least memory.
+    (the values ``V_1 .. V_k`` of a segment, ``8 S``, or its policies, ``A S`` floats).
+    ``k = H`` stores everything and recomputes nothing; it is chosen when it fits
+    ``budget_bytes`` (default ``VALUE_MEMORY_BUDGET_BYTES``).  Otherwise every ``k``
+    recomputes each step after the first segment once, on the states reachable by then,
+    so a longer segment only saves that recomputation for ``t < k``, when few states are
+    reachable from a point start, and costs memory that has to be touched: the ``k`` of
+    least memory is chosen (terrain-512, horizon 1322: ``k = 18``, 0.56 GiB peak and
+    5.2-5.3 s in a fresh process, against ``k = 215``, 1.8 GiB and 6.6-6.8 s for the
+    longest segment that fits 1.5 GiB).
     """
     budget = VALUE_MEMORY_BUDGET_BYTES if budget_bytes is None else int(budget_bytes)
     k = np.arange(1, horizon + 1, dtype=np.float64)
     need = 8.0 * n_states * (np.ceil(horizon / k) + 3) + k * float(bytes_per_step)
-    fits = np.flatnonzero(need <= budget)
-    return int(fits[-1] + 1) if fits.size else int(np.argmin(need) + 1)
+    return horizon if need[-1] <= budget else int(np.argmin(need) + 1)
 
 
 def streamed_bytes(

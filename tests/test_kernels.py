@@ -307,6 +307,22 @@ def test_plan_segments():
     assert _kernels.plan_segments(100, 1000, 8000, budget_bytes=1) == 10  # least memory
 
 
+def test_plan_segments_takes_least_memory_unless_everything_fits():
+    """Short of storing everything, a longer segment recomputes as much and only costs
+    memory: the segment of least memory, by a brute-force search over the same model."""
+    horizon, n_states, per_step = 1322, 230686, 4 * 230686 * 8  # terrain-512's policies
+
+    def need(k):
+        return 8 * n_states * (-(-horizon // k) + 3) + k * per_step
+
+    best = min(range(1, horizon + 1), key=need)
+    budget = 1536 * 2**20
+    assert need(best) < need(best + 100) <= budget  # longer segments would fit too
+    assert _kernels.plan_segments(horizon, n_states, per_step, budget_bytes=budget) == best
+    everything = need(horizon)
+    assert _kernels.plan_segments(horizon, n_states, per_step, budget_bytes=everything) == horizon
+
+
 # --------------------------------------------------------------- primitives
 def test_exp_and_log_primitives_are_accurate():
     @numba.njit(error_model="numpy")
