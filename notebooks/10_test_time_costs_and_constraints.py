@@ -35,7 +35,7 @@ from maxent_grid.plot import plot_map, plot_small_multiples, plot_trajectories
 # ## A cost learned from demonstrations
 #
 # The commuters cross the campus from the top-left corner to the bottom-right one within
-# 60 steps; they like the road and avoid water. A linear MaxEnt fit recovers a cost from
+# 60 steps; they avoid grass a little and water a lot. A linear MaxEnt fit recovers a cost from
 # their paths; `must_reach_goal` is the terminal cost the set was sampled with ($+\infty$
 # everywhere but the goal, so every modelled path arrives).
 
