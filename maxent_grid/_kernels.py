@@ -1041,8 +1041,8 @@ def plan_segments(
     recomputes each step after the first segment once, on the states reachable by then,
     so a longer segment only saves that recomputation for ``t < k``, when few states are
     reachable from a point start, and costs memory that has to be touched: the ``k`` of
-    least memory is chosen (terrain-512, horizon 1322: ``k = 18``, 0.56 GiB peak and
-    5.2-5.3 s in a fresh process, against ``k = 215``, 1.8 GiB and 6.6-6.8 s for the
+    least memory is chosen (terrain-512, horizon 1322: ``k = 17``, 0.56 GiB peak and
+    4.9-5.3 s in a fresh process, against ``k = 215``, 1.8 GiB and 6.6-6.8 s for the
     longest segment that fits 1.5 GiB).
     """
     budget = VALUE_MEMORY_BUDGET_BYTES if budget_bytes is None else int(budget_bytes)
