@@ -180,12 +180,17 @@ def test_l2_regularisation_shrinks_weights_and_l1_sparsifies():
     assert np.abs(grad).max() <= 0.5 + 1e-5
 
 
-def test_several_problems_at_once_average_over_all_demonstrations():
+def two_problems():
+    """A deterministic and a slippery grid with 10 and 30 demonstrations, and weights."""
     a, b = make_grid(), make_grid(slip=0.2)
     w = np.array([0.5, 2.0, 1.0])
     da = sample_demos(a, w, 10, 10, seed=8)
     db = sample_demos(b, w, 10, 30, seed=9)
-    theta = np.array([0.1, 1.0, 0.4])
+    return a, b, da, db, np.array([0.1, 1.0, 0.4])
+
+
+def test_several_problems_at_once_average_over_all_demonstrations():
+    a, b, da, db, theta = two_problems()
     la, ga = mg.maxent_loss_and_gradient(a.mdp, a.features, da, theta, horizon=10)
     lb, gb = mg.maxent_loss_and_gradient(b.mdp, b.features, db, theta, horizon=10)
     both, gboth = mg.maxent_loss_and_gradient(
@@ -198,11 +203,7 @@ def test_several_problems_at_once_average_over_all_demonstrations():
 
 
 def test_a_grid_brings_its_own_features():
-    a, b = make_grid(), make_grid(slip=0.2)
-    w = np.array([0.5, 2.0, 1.0])
-    da = sample_demos(a, w, 10, 10, seed=8)
-    db = sample_demos(b, w, 10, 30, seed=9)
-    theta = np.array([0.1, 1.0, 0.4])
+    a, b, da, db, theta = two_problems()
     explicit = mg.maxent_loss_and_gradient(a.mdp, a.features, da, theta, horizon=10)
     for short in (
         mg.maxent_loss_and_gradient(a, da, weights=theta, horizon=10),
