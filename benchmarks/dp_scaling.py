@@ -359,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     print("# before each compiled run the copy bandwidth is measured again (GB/s column);")
     print("# bound = bytes the compiled kernels stream per step / the best bandwidth so far")
     print("# ratio = measured ms/step / bound; load = 1-minute load average before the run")
-    print("# (the last lines repeat the ratios against the best bandwidth of the whole run)")
+    print("# (the last line repeats the ratios against the best bandwidth of the whole run)")
     print_row([name for name, _ in COLUMNS])
 
     runners = [(f"maxent_grid/{b}", sys.executable, ["maxent_grid", b]) for b in backends]
