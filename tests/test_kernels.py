@@ -300,6 +300,51 @@ def test_local_transitions_reproduce_the_dynamics():
     assert (local.pattern[mdp.terminal] == 0).all() and (local.pattern[live] > 0).all()
 
 
+@pytest.mark.parametrize("discount", [1.0, 0.95])
+def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
+    """The policy magnifies rounding in ``Q`` by ``1 / tau``, so the kernels compute ``Q``
+    operation for operation as the numpy path does (no fused multiply-add, the same
+    summation order): every finite entry is bit-identical, in wide runs of one pattern
+    (vectorised) and in short ones (state by state)."""
+    grid = mg.make_random_map((30, 40), rng=4, connectivity=8, slip=0.1)
+    mdp = grid.mdp
+    rng = np.random.default_rng(2)
+    cost = rng.random((mdp.n_states, mdp.n_actions)) * 7.0
+    values = rng.standard_normal(mdp.n_states) * 50.0
+    values[rng.random(mdp.n_states) < 0.05] = np.inf
+    matrix = mg.dp._operators(mdp)[0]
+    with np.errstate(invalid="ignore"):
+        expected = (matrix @ values).reshape(cost.shape)
+    expected = expected * discount + cost
+
+    local = _kernels.local_transitions(mdp)
+    layout = _kernels.make_layout(local, block_size=512, n_chunks=2)
+    widths = layout.group_stop - layout.group_start
+    assert widths.min() < _kernels.SMALL_GROUP <= widths.max()  # both code paths run
+    cost_t = np.ascontiguousarray(cost[layout.perm].T)
+    v_int = values[layout.perm]
+    q = np.empty((mdp.n_actions, layout.block_size))
+    vl = np.empty((layout.neighbours_t.shape[0], layout.block_size))
+    got = np.empty((mdp.n_actions, mdp.n_states))
+    nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
+    for b in range(layout.n_blocks):
+        s0 = b * layout.block_size
+        n = min(layout.block_size, mdp.n_states - s0)
+        _kernels._q_block(
+            cost_t, layout.neighbours_t, layout.group_ptr, layout.group_pattern,
+            layout.group_start, layout.group_stop, *nz, local.nz_weight, discount, v_int, b,
+            s0, n, vl, q,
+        )  # fmt: skip
+        got[:, s0 : s0 + n] = q[:, :n]
+    live = ~mdp.terminal[layout.perm]
+    want = expected[layout.perm].T[:, live]
+    got = got[:, live]
+    finite = np.isfinite(want)
+    assert finite.mean() > 0.5
+    assert np.array_equal(np.isfinite(got), finite)
+    assert np.array_equal(got[finite].view(np.uint64), want[finite].view(np.uint64))
+
+
 def test_plan_segments():
     assert _kernels.plan_segments(50, 10, 80, budget_bytes=1 << 30) == 50  # everything fits
     k = _kernels.plan_segments(2000, 10**6, 8 * 10**6 * 8, budget_bytes=1 << 30)
