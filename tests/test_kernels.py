@@ -313,9 +313,7 @@ def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
     values = rng.standard_normal(mdp.n_states) * 50.0
     values[rng.random(mdp.n_states) < 0.05] = np.inf
     matrix = mg.dp._operators(mdp)[0]
-    with np.errstate(invalid="ignore"):
-        expected = (matrix @ values).reshape(cost.shape)
-    expected = expected * discount + cost
+    expected = (matrix @ values).reshape(cost.shape) * discount + cost
 
     local = _kernels.local_transitions(mdp)
     layout = _kernels.make_layout(local, block_size=512, n_chunks=2)
