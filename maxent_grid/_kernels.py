@@ -39,10 +39,18 @@ successors of a chunk stay within its neighbour chunks (true for row-major grids
 odd chunks run in two parallel phases; otherwise each chunk scatters into a private
 buffer, summed afterwards.  Blocks that hold no probability mass are skipped.
 Exponentials and logarithms are vectorisable polynomial evaluations accurate to about one
-ulp (libm's calls do not vectorise); the only fast-math flag is ``contract`` (fused
-multiply-add), never ``nnan``/``ninf`` (``inf`` costs are meaningful) nor ``reassoc``, and
-``Q`` itself is computed operation for operation as the numpy path does (the policy
-magnifies its rounding by ``1 / tau``).
+ulp (libm's calls do not vectorise; :mod:`maxent_grid._kernel_math`), with explicit fused
+multiply-adds; the only fast-math flag is ``contract``, never ``nnan``/``ninf`` (``inf``
+costs are meaningful) nor ``reassoc``, and ``Q`` itself is computed operation for
+operation as the numpy path does (the policy magnifies its rounding by ``1 / tau``).
+
+For the common shapes (8 actions and up to 8 neighbours, 4 actions and up to 5:
+:func:`fused_kind`), a block whose neighbour values are all finite is computed by a
+generated kernel of :mod:`maxent_grid._fused` instead: the whole backup of a state in one
+loop, with ``Q`` in registers, which gives the same bits as the general path in about
+three quarters of its time (N = 640 and 1000, 8-connected, two threads: 18-27% less per
+backup).  Blocks with an infinite neighbour value (where a zero weight times ``+inf``
+would be NaN) and ``tau = 0`` stay on the general path.
 
 Checkpointing
 -------------
@@ -64,7 +72,6 @@ would make them acceptable.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 
@@ -80,10 +87,17 @@ if "OMP_WAIT_POLICY" not in os.environ:
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import njit, prange, types
-from numba.extending import intrinsic
+from numba import njit, prange
 
+from . import _fused
+from ._kernel_math import (
+    EXACT_JIT,
+    exp_nonpositive,
+    float_as_int,
+    int_as_float,
+    log_normal,
+    softmin_value,
+)
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -130,91 +144,11 @@ _JIT = dict(cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")
 
 
 # ------------------------------------------------------------------ scalar primitives
-@intrinsic
-def _int_as_float(typingctx, bits):
-    """Reinterpret the bits of an int64 as a float64 (vectorisable)."""
-    sig = types.float64(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.DoubleType())
-
-    return sig, codegen
-
-
-@intrinsic
-def _float_as_int(typingctx, value):
-    """Reinterpret the bits of a float64 as an int64 (vectorisable)."""
-    sig = types.int64(types.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.IntType(64))
-
-    return sig, codegen
-
-
-_LOG2E = 1.4426950408889634
-_LN2_HI = 6.93147180369123816490e-01
-_LN2_LO = 1.90821492927058770002e-10
-_SQRT2 = 1.4142135623730951
-
-
-@njit(inline="always", **_JIT)
-def _exp_nonpositive(x):
-    """``exp(x)`` for ``x <= 0`` (``-inf`` gives 0), within about 1 ulp, subnormals included.
-
-    Cody-Waite reduction ``x = n ln 2 + r``, ``|r| <= ln(2)/2``, a degree-12 Taylor
-    polynomial (truncation < 2e-17), and ``2**n`` applied as two exact powers of two so that
-    results down to the smallest subnormal are right.
-    """
-    x = max(x, -745.5)
-    n = math.floor(x * _LOG2E + 0.5)
-    r = x - n * _LN2_HI
-    r = r - n * _LN2_LO
-    p = 2.08767569878680989792e-09
-    p = p * r + 2.50521083854417187751e-08
-    p = p * r + 2.75573192239858906526e-07
-    p = p * r + 2.75573192239858906526e-06
-    p = p * r + 2.48015873015873015873e-05
-    p = p * r + 1.98412698412698412698e-04
-    p = p * r + 1.38888888888888888889e-03
-    p = p * r + 8.33333333333333333333e-03
-    p = p * r + 4.16666666666666666667e-02
-    p = p * r + 1.66666666666666666667e-01
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
-    k = np.int64(n)
-    k1 = k >> 1
-    k2 = k - k1
-    return p * _int_as_float((k1 + 1023) << 52) * _int_as_float((k2 + 1023) << 52)
-
-
-@njit(inline="always", **_JIT)
-def _log_normal(x):
-    """``log(x)`` for a positive, normal, finite ``x``, within about 2 ulp.
-
-    ``x = m 2**e`` with ``m`` in ``[sqrt(1/2), sqrt(2))`` and
-    ``log m = 2 atanh(f)``, ``f = (m - 1)/(m + 1)``, ``|f| < 0.172`` (11 odd terms).
-    """
-    bits = _float_as_int(x)
-    e = (bits >> 52) - 1023
-    m = _int_as_float((bits & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000)
-    big = np.float64(m > _SQRT2)
-    m = m * (1.0 - 0.5 * big)
-    ef = np.float64(e) + big
-    f = (m - 1.0) / (m + 1.0)
-    f2 = f * f
-    p = 1.0 / 21.0
-    p = p * f2 + 1.0 / 19.0
-    p = p * f2 + 1.0 / 17.0
-    p = p * f2 + 1.0 / 15.0
-    p = p * f2 + 1.0 / 13.0
-    p = p * f2 + 1.0 / 11.0
-    p = p * f2 + 1.0 / 9.0
-    p = p * f2 + 1.0 / 7.0
-    p = p * f2 + 1.0 / 5.0
-    p = p * f2 + 1.0 / 3.0
-    return ef * _LN2_HI + (2.0 * f + (2.0 * f * f2 * p + ef * _LN2_LO))
+# (in :mod:`maxent_grid._kernel_math`, shared with the generated :mod:`maxent_grid._fused`)
+_int_as_float = int_as_float
+_float_as_int = float_as_int
+_exp_nonpositive = exp_nonpositive
+_log_normal = log_normal
 
 
 # ------------------------------------------------------------------ block primitives
@@ -228,20 +162,25 @@ def _log_normal(x):
 
 @njit(inline="always", **_JIT)
 def _gather(neighbours_t, v_next, s0, n, vl):
-    """``vl[m, j] = V_{t+1}(m-th neighbour of s0 + j)``."""
+    """``vl[m, j] = V_{t+1}(m-th neighbour of s0 + j)``; whether any of them is ``+inf``."""
+    infinite = False
     for m in range(neighbours_t.shape[0]):
         idx = neighbours_t[m, s0 : s0 + n]
         row = vl[m]
         for j in range(n):
-            row[j] = v_next[idx[j]]
+            value = v_next[idx[j]]
+            row[j] = value
+            infinite |= value == np.inf
+    return infinite
 
 
 @njit(cache=True, nogil=True, error_model="numpy")  # no fast-math at all: see below
 def _q_block(
-    cost_t, neighbours_t, group_ptr, group_pattern, group_start, group_stop,
-    nz_ptr, nz_neighbour, nz_action, nz_weight, discount, v_next, b, s0, n, vl, q,
+    cost_t, group_ptr, group_pattern, group_start, group_stop,
+    nz_ptr, nz_neighbour, nz_action, nz_weight, discount, b, s0, n, vl, q,
 ):  # fmt: skip
-    """``q[a, j] = c(s, a) + discount * sum_m P(m | s, a) V_{t+1}(m)`` for ``s = s0 + j``.
+    """``q[a, j] = c(s, a) + discount * sum_m P(m | s, a) V_{t+1}(m)`` for ``s = s0 + j``,
+    from the neighbour values ``vl`` (:func:`_gather`).
 
     Only the non-zero probabilities are used, so ``+inf`` values never meet a zero weight;
     terminal states (pattern 0) get ``+inf``.  The arithmetic is that of the numpy path,
@@ -250,7 +189,6 @@ def _q_block(
     the policy magnifies rounding differences in ``Q`` by ``1 / tau``.
     """
     n_actions = cost_t.shape[0]
-    _gather(neighbours_t, v_next, s0, n, vl)
     for g in range(group_ptr[b], group_ptr[b + 1]):
         p = group_pattern[g]
         j0 = group_start[g]
@@ -280,13 +218,14 @@ def _q_block(
             qa[j] = qa[j] * discount + ca[j]
 
 
-@njit(**_JIT)
+@njit(**EXACT_JIT)
 def _softmin_block(q, n, temperature, row_min, shift, total, values, normalise):
     """Values of a block, and its unnormalised policy weights in place of ``q``.
 
     With ``normalise`` the weights become the policy.  Mirrors ``softmin._softmin_rows``:
     ``values[j] = +inf`` and a zero policy row when the row has no finite entry;
-    ``temperature == 0`` takes the hard minimum with ties split evenly.
+    ``temperature == 0`` takes the hard minimum with ties split evenly.  The arithmetic is
+    that of the generated kernels of :mod:`maxent_grid._fused`, bit for bit.
     """
     n_actions = q.shape[0]
     q0 = q[0, :n]
@@ -319,8 +258,7 @@ def _softmin_block(q, n, temperature, row_min, shift, total, values, normalise):
                 total[j] += w
                 qa[j] = w
         for j in range(n):
-            t = total[j]
-            values[j] = shift[j] - temperature * _log_normal(t) if t > 0.0 else np.inf
+            values[j] = softmin_value(shift[j], temperature, total[j])
     if normalise:
         for j in range(n):
             total[j] = 1.0 / total[j] if total[j] > 0.0 else 1.0
@@ -330,13 +268,49 @@ def _softmin_block(q, n, temperature, row_min, shift, total, values, normalise):
                 qa[j] = qa[j] * total[j]
 
 
+@njit(inline="always", **_JIT)
+def _workspace_stride(block_size):
+    """Row stride of a block's neighbour-value workspace: the generated kernels' constant
+    ``STRIDE`` (they need it), or the block size when blocks are larger (no fused kernel)."""
+    return max(_fused.STRIDE, block_size)
+
+
+@njit(**EXACT_JIT)
+def _fused_block(
+    kind, dense, cost_t, group_ptr, group_pattern, group_start, group_stop, terminal_cost,
+    discount, temperature, b, s0, workspace, v_out, out_lo, policy, pol_lo, want_policy,
+):  # fmt: skip
+    """``V_t`` (and with ``want_policy`` ``pi_t``) of block ``b`` by the generated kernel
+    ``kind``, run by run, from the neighbour values in ``workspace`` (all finite).
+
+    Entry ``j`` of the block goes to ``v_out[out_lo + j]`` and ``policy[:, pol_lo + j]``;
+    terminal states (pattern 0) get their terminal cost and a zero policy row.
+    """
+    scale = -1.0 / temperature
+    for g in range(group_ptr[b], group_ptr[b + 1]):
+        p = group_pattern[g]
+        j0 = group_start[g]
+        width = group_stop[g] - j0
+        if p == 0:
+            for j in range(j0, j0 + width):
+                v_out[out_lo + j] = terminal_cost[s0 + j]
+                if want_policy:
+                    for a in range(policy.shape[0]):
+                        policy[a, pol_lo + j] = 0.0
+            continue
+        _fused.run(
+            kind, want_policy, dense[p], cost_t, workspace, s0 + j0, j0, width, discount,
+            scale, temperature, v_out, out_lo + j0, policy, pol_lo + j0,
+        )  # fmt: skip
+
+
 # ------------------------------------------------------------------------- kernels
 @njit(parallel=True, **_JIT)
 def soft_backup(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, terminal_cost, discount, temperature,
     v_next, v_out, chunk_lo, chunk_hi, chunk_order, block_size, first_arrival, last_live,
-    t_now, policy_out, want_policy,
+    t_now, policy_out, want_policy, fused_kind, dense,
 ):  # fmt: skip
     """One soft Bellman backup ``V_t = softmin(c + discount P V_{t+1})`` into ``v_out``.
 
@@ -349,16 +323,22 @@ def soft_backup(
     float32 rounded on store) receives ``pi_t`` (zeros at terminal states and at states
     with no allowed action); otherwise it is not touched (pass any array of that type).
     The chunks are visited in ``chunk_order`` (the static split of the parallel loop gives
-    each thread a contiguous part of it).
+    each thread a contiguous part of it).  A ``fused_kind`` other than 0 (see
+    :func:`fused_kind`) names the generated kernel of :mod:`maxent_grid._fused` that
+    computes the blocks whose neighbour values are all finite, from ``dense`` (the
+    layout's transition weights by neighbour, padded to that kernel's neighbours); it
+    gives the same bits as the general path.
     Returns the number of states computed.
     """
     n_actions = cost_t.shape[0]
     n_nb = neighbours_t.shape[0]
+    stride = _workspace_stride(block_size)
     done = np.zeros(chunk_lo.size, dtype=np.int64)
     for i in prange(chunk_order.size):
         c = chunk_order[i]
         q = np.empty((n_actions, block_size))
-        vl = np.empty((n_nb, block_size))
+        workspace = np.zeros(max(n_nb, dense.shape[1]) * stride)
+        vl = workspace[: n_nb * stride].reshape((n_nb, stride))
         row_min = np.empty(block_size)
         shift = np.empty(block_size)
         total = np.empty(block_size)
@@ -374,9 +354,14 @@ def soft_backup(
                     policy_out[:, s0 : s0 + n] = 0.0
                 continue
             done[c] += n
-            _q_block(cost_t, neighbours_t, group_ptr, group_pattern, group_start,
-                     group_stop, nz_ptr, nz_neighbour, nz_action, nz_weight, discount, v_next,
-                     b, s0, n, vl, q)  # fmt: skip
+            infinite = _gather(neighbours_t, v_next, s0, n, vl)
+            if fused_kind != 0 and not infinite:
+                _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern, group_start,
+                             group_stop, terminal_cost, discount, temperature, b, s0, workspace,
+                             v_out, s0, policy_out, s0, want_policy)  # fmt: skip
+                continue
+            _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr,
+                     nz_neighbour, nz_action, nz_weight, discount, b, s0, n, vl, q)  # fmt: skip
             _softmin_block(q, n, temperature, row_min, shift, total, values, want_policy)
             v_b = v_out[s0 : s0 + n]
             pattern_b = pattern[s0 : s0 + n]
@@ -487,7 +472,7 @@ def forward_step(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, discount, temperature, v_next, policy,
     stored, renormalise, arrive_prev, scatter_out, zero_next, total_sa_t, total_s, step_weight,
-    chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size,
+    chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size, fused_kind, dense,
 ):  # fmt: skip
     """One forward step ``t``: ``rho_t = D_t pi_t`` and the arrivals ``P^T rho_t``.
 
@@ -502,11 +487,15 @@ def forward_step(
     Chunks run phase by phase (``phase_ptr`` into ``phase_chunks``); chunks of one phase
     must not scatter into the same entries.
 
+    ``fused_kind`` and ``dense`` choose the generated kernel that recomputes the policy,
+    as in :func:`soft_backup`.
+
     Returns the mass that sat on non-terminal states with no allowed action, and the
     number of states whose policy was used (those of blocks holding mass).
     """
     n_actions = cost_t.shape[0]
     n_nb = neighbours_t.shape[0]
+    stride = _workspace_stride(block_size)
     lost = np.zeros(chunk_lo.size)
     done = np.zeros(chunk_lo.size, dtype=np.int64)
     for ph in range(phase_ptr.size - 1):
@@ -514,7 +503,8 @@ def forward_step(
             c = phase_chunks[i]
             out = scatter_out[chunk_buffer[c]]
             q = np.empty((n_actions, block_size))
-            vl = np.empty((n_nb, block_size))
+            workspace = np.zeros(max(n_nb, dense.shape[1]) * stride)
+            vl = workspace[: n_nb * stride].reshape((n_nb, stride))
             row_min = np.empty(block_size)
             shift = np.empty(block_size)
             total = np.empty(block_size)
@@ -539,10 +529,17 @@ def forward_step(
                         if mass[j] != 0.0 and total[j] == 0.0:  # a zero policy row
                             lost_c += mass[j]
                 else:
-                    _q_block(cost_t, neighbours_t, group_ptr, group_pattern, group_start,
-                             group_stop, nz_ptr, nz_neighbour, nz_action, nz_weight, discount,
-                             v_next, b, s0, n, vl, q)  # fmt: skip
-                    _softmin_block(q, n, temperature, row_min, shift, total, values, True)
+                    infinite = _gather(neighbours_t, v_next, s0, n, vl)
+                    if fused_kind != 0 and not infinite:
+                        # (V_{t+1} at a terminal state is its terminal cost)
+                        _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern,
+                                     group_start, group_stop, v_next, discount, temperature, b,
+                                     s0, workspace, values, 0, q, 0, True)  # fmt: skip
+                    else:
+                        _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop,
+                                 nz_ptr, nz_neighbour, nz_action, nz_weight, discount, b, s0,
+                                 n, vl, q)  # fmt: skip
+                        _softmin_block(q, n, temperature, row_min, shift, total, values, True)
                     for j in range(n):
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
@@ -1077,6 +1074,35 @@ def streamed_bytes(
 
 
 # -------------------------------------------------------------------- the fused pass
+def fused_kind(
+    n_actions: int, n_neighbours: int, temperature: float, block_size: int, policy_itemsize: int
+) -> int:
+    """Which generated kernel of :mod:`maxent_grid._fused` fits (1-based), or 0 for none.
+
+    One fits when its shape has ``n_actions`` actions and at least ``n_neighbours``
+    neighbours, the temperature is positive (the hard minimum has its own tie rule), the
+    blocks fit its workspace stride and policies are stored as float64.
+    """
+    if temperature <= 0.0 or block_size > _fused.STRIDE or policy_itemsize != 8:
+        return 0
+    for kind, (a, m) in enumerate(_fused.SHAPES, start=1):
+        if a == n_actions and n_neighbours <= m:
+            return kind
+    return 0
+
+
+def fused_weights(local: LocalTransitions, kind: int) -> np.ndarray:
+    """The transition weights by neighbour ``(n_patterns, M, A)`` that kernel ``kind``
+    reads, padded with zero weights to its ``M`` neighbours (an empty table for 0)."""
+    n_patterns, n_nb, n_actions = local.dense.shape
+    if kind == 0:
+        return np.zeros((1, n_nb, n_actions))
+    width = _fused.SHAPES[kind - 1][1]
+    dense = np.zeros((n_patterns, width, n_actions))
+    dense[:, :n_nb, :] = local.dense
+    return dense
+
+
 class StuckMassError(ValueError):
     """Probability mass reached a non-terminal state with no allowed action."""
 
@@ -1120,6 +1146,7 @@ def expected_visitation(
     n_chunks: int | None = None,
     block_size: int | None = None,
     scatter: str = "auto",
+    fused: bool = True,
     stats: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(sum_t discount**t rho_t, visits, V_0)`` of a finite-horizon problem (trusted input).
@@ -1134,6 +1161,8 @@ def expected_visitation(
     ``"policy"`` (at 640x640 the stored policies are as fast or faster).
     ``checkpoint_every`` fixes the segment length (else :func:`plan_segments` with
     ``budget_bytes``); ``n_chunks``, ``block_size`` and ``scatter`` tune the layout.
+    ``fused=False`` keeps every block on the general backup (the generated per-shape
+    kernels of :func:`fused_kind` give the same bits; this is for testing that).
     A ``stats`` dict receives counters: states computed by each kind of kernel call, the
     bytes they stream (:func:`streamed_bytes`), the segment length and the storage mode.
     """
@@ -1187,6 +1216,9 @@ def expected_visitation(
         last_live = np.full(n_blocks, horizon, dtype=np.int64)
     last_live = _readonly(last_live.astype(np.int64))
 
+    kind = fused_kind(n_actions, nb_t.shape[0], tau, lay.block_size, itemsize) if fused else 0
+    dense = _readonly(fused_weights(local, kind))
+
     counts = {"backup": 0, "backup_policy": 0, "forward": 0, "forward_stored": 0, "steps": 0}
     # float32 rows do not sum to 1 exactly: renormalised on reading; float64 rows are used
     # as stored (normalised when stored, as the numpy path uses them).
@@ -1199,9 +1231,9 @@ def expected_visitation(
         head = (cost_t, nb_t, pat, *groups, *nz, plain, c_term, gamma, tau, _readonly(v_next))
         tail = (v_out, *chunks, bs, first, last_live, t_now)
         if policy_out is None:
-            counts["backup"] += soft_backup(*head, *tail, no_policy, False)
+            counts["backup"] += soft_backup(*head, *tail, no_policy, False, kind, dense)
         else:
-            counts["backup_policy"] += soft_backup(*head, *tail, policy_out, True)
+            counts["backup_policy"] += soft_backup(*head, *tail, policy_out, True, kind, dense)
 
     # Backward pass.  Kept: V_t at the multiples of k (and V_H, V_0), and for segment 0
     # either V_1 .. V_k or pi_0 .. pi_{k-1}.
@@ -1264,7 +1296,7 @@ def expected_visitation(
                 v_next, pol = _readonly(values[t + 1]), _readonly(no_policy)
             lost, done = forward_step(
                 cost_t, nb_t, pat, *groups, *nz, plain, gamma, tau, v_next, pol, keep_policy,
-                renormalise, *flow, *steps,
+                renormalise, *flow, *steps, kind, dense,
             )  # fmt: skip
             counts["forward_stored" if keep_policy else "forward"] += done
             counts["steps"] += 1

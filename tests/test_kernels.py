@@ -328,10 +328,10 @@ def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
         n = min(layout.block_size, mdp.n_states - s0)
+        _kernels._gather(layout.neighbours_t, v_int, s0, n, vl)
         _kernels._q_block(
-            cost_t, layout.neighbours_t, layout.group_ptr, layout.group_pattern,
-            layout.group_start, layout.group_stop, *nz, local.nz_weight, discount, v_int, b,
-            s0, n, vl, q,
+            cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
+            layout.group_stop, *nz, local.nz_weight, discount, b, s0, n, vl, q,
         )  # fmt: skip
         got[:, s0 : s0 + n] = q[:, :n]
     live = ~mdp.terminal[layout.perm]
@@ -341,6 +341,117 @@ def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
     assert finite.mean() > 0.5
     assert np.array_equal(np.isfinite(got), finite)
     assert np.array_equal(got[finite].view(np.uint64), want[finite].view(np.uint64))
+
+
+# ----------------------------------------------------- generated fused kernels
+def test_fused_module_is_what_its_generator_writes():
+    """``maxent_grid/_fused.py`` is generated: edit ``_fused_source.py`` and rerun it."""
+    from pathlib import Path
+
+    from maxent_grid import _fused, _fused_source
+
+    assert Path(_fused.__file__).read_text() == _fused_source.render()
+    assert _fused.SHAPES == _fused_source.SHAPES and _fused.STRIDE == _fused_source.STRIDE
+
+
+def test_fused_kind_rules():
+    kind = _kernels.fused_kind
+    assert kind(8, 8, 1.0, 4096, 8) == 1 and kind(8, 6, 1e-6, 256, 8) == 1
+    assert kind(4, 5, 1.0, 4096, 8) == 2 and kind(4, 3, 1.0, 64, 8) == 2
+    assert kind(8, 9, 1.0, 4096, 8) == 0  # more neighbours than the kernel has
+    assert kind(5, 5, 1.0, 4096, 8) == 0  # no kernel for 5 actions
+    assert kind(8, 8, 0.0, 4096, 8) == 0  # the hard minimum: general path (its tie rule)
+    assert kind(8, 8, 1.0, 8192, 8) == 0  # blocks larger than the workspace stride
+    assert kind(8, 8, 1.0, 4096, 4) == 0  # float32 policies
+
+
+@pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (8, 0.0), (4, 0.2)])
+@pytest.mark.parametrize("want_policy", [False, True])
+def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_policy):
+    """One block by the generated kernel and by the general path (``_q_block`` then
+    ``_softmin_block``): values and policy bit-identical, terminal states and forbidden
+    actions (``+inf`` costs, some rows entirely) included."""
+    grid = mg.make_random_map((40, 50), rng=3, connectivity=connectivity, slip=slip)
+    mdp = grid.mdp
+    local = _kernels.local_transitions(mdp)
+    layout = _kernels.make_layout(local, block_size=512, n_chunks=2)
+    n_nb = layout.neighbours_t.shape[0]
+    kind = _kernels.fused_kind(mdp.n_actions, n_nb, 0.3, layout.block_size, 8)
+    assert kind != 0
+    dense = _kernels.fused_weights(local, kind)
+    rng = np.random.default_rng(5)
+    cost = rng.random((mdp.n_states, mdp.n_actions)) * 4.0 - 1.0
+    cost[rng.random(cost.shape) < 0.1] = np.inf
+    cost[rng.random(mdp.n_states) < 0.02] = np.inf  # no allowed action at all
+    cost_t = np.ascontiguousarray(cost[layout.perm].T)
+    v_next = rng.standard_normal(mdp.n_states) * 30.0
+    terminal_cost = rng.random(mdp.n_states)
+    stride = _kernels._workspace_stride(layout.block_size)
+    nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
+    scratch = [np.empty(layout.block_size) for _ in range(4)]
+    n_terminal = 0
+    for b in range(layout.n_blocks):
+        s0 = b * layout.block_size
+        n = min(layout.block_size, mdp.n_states - s0)
+        workspace = np.zeros(dense.shape[1] * stride)
+        vl = workspace[: n_nb * stride].reshape((n_nb, stride))
+        assert not _kernels._gather(layout.neighbours_t, v_next, s0, n, vl)
+        q = np.empty((mdp.n_actions, layout.block_size))
+        _kernels._q_block(
+            cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
+            layout.group_stop, *nz, local.nz_weight, 0.9, b, s0, n, vl, q,
+        )  # fmt: skip
+        values = scratch[3]
+        _kernels._softmin_block(q, n, 0.3, *scratch[:3], values, want_policy)
+        live = layout.pattern[s0 : s0 + n] != 0
+        n_terminal += (~live).sum()
+        want_v = np.where(live, values[:n], terminal_cost[s0 : s0 + n])
+        got_v = np.full(n, np.nan)
+        got_pi = np.full((mdp.n_actions, n), np.nan)
+        _kernels._fused_block(
+            kind, dense, cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
+            layout.group_stop, terminal_cost, 0.9, 0.3, b, s0, workspace, got_v, 0, got_pi, 0,
+            want_policy,
+        )  # fmt: skip
+        assert np.array_equal(got_v.view(np.uint64), want_v.view(np.uint64))
+        if want_policy:
+            want_pi = np.where(live, q[:, :n], 0.0)
+            assert np.array_equal(got_pi.view(np.uint64), want_pi.view(np.uint64))
+        else:
+            assert np.isnan(got_pi).all()  # not touched
+    assert n_terminal > 0
+
+
+@pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
+@pytest.mark.parametrize("store", ["values", "policy"])
+def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
+    """The whole pass with and without the generated kernels: identical arrays, with
+    ``+inf`` costs and a band of states forbidden at the horizon (``+inf`` terminal
+    costs), so that some blocks see infinite neighbour values and take the general path."""
+    grid = mg.make_random_map((30, 36), rng=8, connectivity=connectivity, slip=slip)
+    mdp = grid.mdp
+    rng = np.random.default_rng(1)
+    cost = rng.uniform(0.5, 3.0, (mdp.n_states, mdp.n_actions))
+    cost[rng.random(cost.shape) < 0.05] = np.inf
+    cols = grid.cell_of(np.arange(grid.n_states))[:, 1]
+    terminal_cost = np.where((cols >= 12) & (cols < 16), np.inf, 0.0)
+    horizon = 120
+    values = mg.soft_value_iteration(
+        mdp, cost, horizon=horizon, temperature=0.7, terminal_cost=terminal_cost
+    ).values
+    assert np.isinf(values[horizon // 2]).any() and np.isfinite(values[0]).mean() > 0.5
+    initial = np.isfinite(values[0]) / np.isfinite(values[0]).sum()
+    args = (mdp, cost, terminal_cost, initial, horizon, 0.7, 0.97)
+    kwargs = dict(store=store, checkpoint_every=9, block_size=128)
+    fused = _kernels.expected_visitation(*args, **kwargs)
+    general = _kernels.expected_visitation(*args, fused=False, **kwargs)
+    for a, b in zip(fused, general, strict=True):
+        assert np.array_equal(a, b)
+    ref = mg.expected_visitation(
+        mdp, cost, horizon=horizon, temperature=0.7, discount=0.97,
+        terminal_cost=terminal_cost, initial=initial, backend="numpy",
+    )  # fmt: skip
+    assert_close(fused[0], ref.state_actions)
 
 
 def test_plan_segments():

@@ -1,0 +1,604 @@
+"""The soft Bellman backup fused per state, one function per shape (GENERATED FILE).
+
+Do not edit: written by ``python -m maxent_grid._fused_source``, whose docstring explains
+what the functions compute and why they are generated.  A test checks that this file is
+what the generator writes.
+"""
+
+import numpy as np
+from numba import njit
+
+from ._kernel_math import EXACT_JIT, exp_nonpositive, load_input, softmin_value, store_output
+
+#: Distance between the rows of the neighbour-value workspace.
+STRIDE = 4096
+#: The shapes ``(n_actions, n_neighbours)`` that have a fused kernel.
+SHAPES = ((8, 8), (4, 5))
+
+
+@njit(**EXACT_JIT)
+def backup_8x8(dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo):
+    """V_t of the ``width`` states of one run (8 actions, 8 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w0_4 = dense_p[0, 4]
+    w0_5 = dense_p[0, 5]
+    w0_6 = dense_p[0, 6]
+    w0_7 = dense_p[0, 7]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w1_4 = dense_p[1, 4]
+    w1_5 = dense_p[1, 5]
+    w1_6 = dense_p[1, 6]
+    w1_7 = dense_p[1, 7]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w2_4 = dense_p[2, 4]
+    w2_5 = dense_p[2, 5]
+    w2_6 = dense_p[2, 6]
+    w2_7 = dense_p[2, 7]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w3_4 = dense_p[3, 4]
+    w3_5 = dense_p[3, 5]
+    w3_6 = dense_p[3, 6]
+    w3_7 = dense_p[3, 7]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    w4_4 = dense_p[4, 4]
+    w4_5 = dense_p[4, 5]
+    w4_6 = dense_p[4, 6]
+    w4_7 = dense_p[4, 7]
+    w5_0 = dense_p[5, 0]
+    w5_1 = dense_p[5, 1]
+    w5_2 = dense_p[5, 2]
+    w5_3 = dense_p[5, 3]
+    w5_4 = dense_p[5, 4]
+    w5_5 = dense_p[5, 5]
+    w5_6 = dense_p[5, 6]
+    w5_7 = dense_p[5, 7]
+    w6_0 = dense_p[6, 0]
+    w6_1 = dense_p[6, 1]
+    w6_2 = dense_p[6, 2]
+    w6_3 = dense_p[6, 3]
+    w6_4 = dense_p[6, 4]
+    w6_5 = dense_p[6, 5]
+    w6_6 = dense_p[6, 6]
+    w6_7 = dense_p[6, 7]
+    w7_0 = dense_p[7, 0]
+    w7_1 = dense_p[7, 1]
+    w7_2 = dense_p[7, 2]
+    w7_3 = dense_p[7, 3]
+    w7_4 = dense_p[7, 4]
+    w7_5 = dense_p[7, 5]
+    w7_6 = dense_p[7, 6]
+    w7_7 = dense_p[7, 7]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    for j in range(width):
+        v0 = load_input(vl, 0 + j_lo + j)
+        v1 = load_input(vl, 4096 + j_lo + j)
+        v2 = load_input(vl, 8192 + j_lo + j)
+        v3 = load_input(vl, 12288 + j_lo + j)
+        v4 = load_input(vl, 16384 + j_lo + j)
+        v5 = load_input(vl, 20480 + j_lo + j)
+        v6 = load_input(vl, 24576 + j_lo + j)
+        v7 = load_input(vl, 28672 + j_lo + j)
+        q0 = 0.0 + w0_0 * v0
+        q0 = q0 + w1_0 * v1
+        q0 = q0 + w2_0 * v2
+        q0 = q0 + w3_0 * v3
+        q0 = q0 + w4_0 * v4
+        q0 = q0 + w5_0 * v5
+        q0 = q0 + w6_0 * v6
+        q0 = q0 + w7_0 * v7
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + w0_1 * v0
+        q1 = q1 + w1_1 * v1
+        q1 = q1 + w2_1 * v2
+        q1 = q1 + w3_1 * v3
+        q1 = q1 + w4_1 * v4
+        q1 = q1 + w5_1 * v5
+        q1 = q1 + w6_1 * v6
+        q1 = q1 + w7_1 * v7
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + w0_2 * v0
+        q2 = q2 + w1_2 * v1
+        q2 = q2 + w2_2 * v2
+        q2 = q2 + w3_2 * v3
+        q2 = q2 + w4_2 * v4
+        q2 = q2 + w5_2 * v5
+        q2 = q2 + w6_2 * v6
+        q2 = q2 + w7_2 * v7
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + w0_3 * v0
+        q3 = q3 + w1_3 * v1
+        q3 = q3 + w2_3 * v2
+        q3 = q3 + w3_3 * v3
+        q3 = q3 + w4_3 * v4
+        q3 = q3 + w5_3 * v5
+        q3 = q3 + w6_3 * v6
+        q3 = q3 + w7_3 * v7
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + w0_4 * v0
+        q4 = q4 + w1_4 * v1
+        q4 = q4 + w2_4 * v2
+        q4 = q4 + w3_4 * v3
+        q4 = q4 + w4_4 * v4
+        q4 = q4 + w5_4 * v5
+        q4 = q4 + w6_4 * v6
+        q4 = q4 + w7_4 * v7
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + w0_5 * v0
+        q5 = q5 + w1_5 * v1
+        q5 = q5 + w2_5 * v2
+        q5 = q5 + w3_5 * v3
+        q5 = q5 + w4_5 * v4
+        q5 = q5 + w5_5 * v5
+        q5 = q5 + w6_5 * v6
+        q5 = q5 + w7_5 * v7
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + w0_6 * v0
+        q6 = q6 + w1_6 * v1
+        q6 = q6 + w2_6 * v2
+        q6 = q6 + w3_6 * v3
+        q6 = q6 + w4_6 * v4
+        q6 = q6 + w5_6 * v5
+        q6 = q6 + w6_6 * v6
+        q6 = q6 + w7_6 * v7
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + w0_7 * v0
+        q7 = q7 + w1_7 * v1
+        q7 = q7 + w2_7 * v2
+        q7 = q7 + w3_7 * v3
+        q7 = q7 + w4_7 * v4
+        q7 = q7 + w5_7 * v5
+        q7 = q7 + w6_7 * v6
+        q7 = q7 + w7_7 * v7
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_8x8_policy(
+    dense_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of the ``width`` states of one run (8 actions, 8 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w0_4 = dense_p[0, 4]
+    w0_5 = dense_p[0, 5]
+    w0_6 = dense_p[0, 6]
+    w0_7 = dense_p[0, 7]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w1_4 = dense_p[1, 4]
+    w1_5 = dense_p[1, 5]
+    w1_6 = dense_p[1, 6]
+    w1_7 = dense_p[1, 7]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w2_4 = dense_p[2, 4]
+    w2_5 = dense_p[2, 5]
+    w2_6 = dense_p[2, 6]
+    w2_7 = dense_p[2, 7]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w3_4 = dense_p[3, 4]
+    w3_5 = dense_p[3, 5]
+    w3_6 = dense_p[3, 6]
+    w3_7 = dense_p[3, 7]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    w4_4 = dense_p[4, 4]
+    w4_5 = dense_p[4, 5]
+    w4_6 = dense_p[4, 6]
+    w4_7 = dense_p[4, 7]
+    w5_0 = dense_p[5, 0]
+    w5_1 = dense_p[5, 1]
+    w5_2 = dense_p[5, 2]
+    w5_3 = dense_p[5, 3]
+    w5_4 = dense_p[5, 4]
+    w5_5 = dense_p[5, 5]
+    w5_6 = dense_p[5, 6]
+    w5_7 = dense_p[5, 7]
+    w6_0 = dense_p[6, 0]
+    w6_1 = dense_p[6, 1]
+    w6_2 = dense_p[6, 2]
+    w6_3 = dense_p[6, 3]
+    w6_4 = dense_p[6, 4]
+    w6_5 = dense_p[6, 5]
+    w6_6 = dense_p[6, 6]
+    w6_7 = dense_p[6, 7]
+    w7_0 = dense_p[7, 0]
+    w7_1 = dense_p[7, 1]
+    w7_2 = dense_p[7, 2]
+    w7_3 = dense_p[7, 3]
+    w7_4 = dense_p[7, 4]
+    w7_5 = dense_p[7, 5]
+    w7_6 = dense_p[7, 6]
+    w7_7 = dense_p[7, 7]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    p4 = policy[4]
+    p5 = policy[5]
+    p6 = policy[6]
+    p7 = policy[7]
+    for j in range(width):
+        v0 = load_input(vl, 0 + j_lo + j)
+        v1 = load_input(vl, 4096 + j_lo + j)
+        v2 = load_input(vl, 8192 + j_lo + j)
+        v3 = load_input(vl, 12288 + j_lo + j)
+        v4 = load_input(vl, 16384 + j_lo + j)
+        v5 = load_input(vl, 20480 + j_lo + j)
+        v6 = load_input(vl, 24576 + j_lo + j)
+        v7 = load_input(vl, 28672 + j_lo + j)
+        q0 = 0.0 + w0_0 * v0
+        q0 = q0 + w1_0 * v1
+        q0 = q0 + w2_0 * v2
+        q0 = q0 + w3_0 * v3
+        q0 = q0 + w4_0 * v4
+        q0 = q0 + w5_0 * v5
+        q0 = q0 + w6_0 * v6
+        q0 = q0 + w7_0 * v7
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + w0_1 * v0
+        q1 = q1 + w1_1 * v1
+        q1 = q1 + w2_1 * v2
+        q1 = q1 + w3_1 * v3
+        q1 = q1 + w4_1 * v4
+        q1 = q1 + w5_1 * v5
+        q1 = q1 + w6_1 * v6
+        q1 = q1 + w7_1 * v7
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + w0_2 * v0
+        q2 = q2 + w1_2 * v1
+        q2 = q2 + w2_2 * v2
+        q2 = q2 + w3_2 * v3
+        q2 = q2 + w4_2 * v4
+        q2 = q2 + w5_2 * v5
+        q2 = q2 + w6_2 * v6
+        q2 = q2 + w7_2 * v7
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + w0_3 * v0
+        q3 = q3 + w1_3 * v1
+        q3 = q3 + w2_3 * v2
+        q3 = q3 + w3_3 * v3
+        q3 = q3 + w4_3 * v4
+        q3 = q3 + w5_3 * v5
+        q3 = q3 + w6_3 * v6
+        q3 = q3 + w7_3 * v7
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + w0_4 * v0
+        q4 = q4 + w1_4 * v1
+        q4 = q4 + w2_4 * v2
+        q4 = q4 + w3_4 * v3
+        q4 = q4 + w4_4 * v4
+        q4 = q4 + w5_4 * v5
+        q4 = q4 + w6_4 * v6
+        q4 = q4 + w7_4 * v7
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + w0_5 * v0
+        q5 = q5 + w1_5 * v1
+        q5 = q5 + w2_5 * v2
+        q5 = q5 + w3_5 * v3
+        q5 = q5 + w4_5 * v4
+        q5 = q5 + w5_5 * v5
+        q5 = q5 + w6_5 * v6
+        q5 = q5 + w7_5 * v7
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + w0_6 * v0
+        q6 = q6 + w1_6 * v1
+        q6 = q6 + w2_6 * v2
+        q6 = q6 + w3_6 * v3
+        q6 = q6 + w4_6 * v4
+        q6 = q6 + w5_6 * v5
+        q6 = q6 + w6_6 * v6
+        q6 = q6 + w7_6 * v7
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + w0_7 * v0
+        q7 = q7 + w1_7 * v1
+        q7 = q7 + w2_7 * v2
+        q7 = q7 + w3_7 * v3
+        q7 = q7 + w4_7 * v4
+        q7 = q7 + w5_7 * v5
+        q7 = q7 + w6_7 * v6
+        q7 = q7 + w7_7 * v7
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+        store_output(p4, pol_lo + j, e4 * inverse)
+        store_output(p5, pol_lo + j, e5 * inverse)
+        store_output(p6, pol_lo + j, e6 * inverse)
+        store_output(p7, pol_lo + j, e7 * inverse)
+
+
+@njit(**EXACT_JIT)
+def backup_4x5(dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo):
+    """V_t of the ``width`` states of one run (4 actions, 5 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    for j in range(width):
+        v0 = load_input(vl, 0 + j_lo + j)
+        v1 = load_input(vl, 4096 + j_lo + j)
+        v2 = load_input(vl, 8192 + j_lo + j)
+        v3 = load_input(vl, 12288 + j_lo + j)
+        v4 = load_input(vl, 16384 + j_lo + j)
+        q0 = 0.0 + w0_0 * v0
+        q0 = q0 + w1_0 * v1
+        q0 = q0 + w2_0 * v2
+        q0 = q0 + w3_0 * v3
+        q0 = q0 + w4_0 * v4
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + w0_1 * v0
+        q1 = q1 + w1_1 * v1
+        q1 = q1 + w2_1 * v2
+        q1 = q1 + w3_1 * v3
+        q1 = q1 + w4_1 * v4
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + w0_2 * v0
+        q2 = q2 + w1_2 * v1
+        q2 = q2 + w2_2 * v2
+        q2 = q2 + w3_2 * v3
+        q2 = q2 + w4_2 * v4
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + w0_3 * v0
+        q3 = q3 + w1_3 * v1
+        q3 = q3 + w2_3 * v2
+        q3 = q3 + w3_3 * v3
+        q3 = q3 + w4_3 * v4
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_4x5_policy(
+    dense_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of the ``width`` states of one run (4 actions, 5 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    for j in range(width):
+        v0 = load_input(vl, 0 + j_lo + j)
+        v1 = load_input(vl, 4096 + j_lo + j)
+        v2 = load_input(vl, 8192 + j_lo + j)
+        v3 = load_input(vl, 12288 + j_lo + j)
+        v4 = load_input(vl, 16384 + j_lo + j)
+        q0 = 0.0 + w0_0 * v0
+        q0 = q0 + w1_0 * v1
+        q0 = q0 + w2_0 * v2
+        q0 = q0 + w3_0 * v3
+        q0 = q0 + w4_0 * v4
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + w0_1 * v0
+        q1 = q1 + w1_1 * v1
+        q1 = q1 + w2_1 * v2
+        q1 = q1 + w3_1 * v3
+        q1 = q1 + w4_1 * v4
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + w0_2 * v0
+        q2 = q2 + w1_2 * v1
+        q2 = q2 + w2_2 * v2
+        q2 = q2 + w3_2 * v3
+        q2 = q2 + w4_2 * v4
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + w0_3 * v0
+        q3 = q3 + w1_3 * v1
+        q3 = q3 + w2_3 * v2
+        q3 = q3 + w3_3 * v3
+        q3 = q3 + w4_3 * v4
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+
+
+@njit(**EXACT_JIT)
+def run(
+    kind, want_policy, dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale,
+    temperature, v_out, out_lo, policy, pol_lo,
+):  # fmt: skip
+    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy."""
+    args = (
+        dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out,
+        out_lo,
+    )  # fmt: skip
+    if kind == 1 and want_policy:
+        backup_8x8_policy(*args, policy, pol_lo)
+    elif kind == 1:
+        backup_8x8(*args)
+    elif kind == 2 and want_policy:
+        backup_4x5_policy(*args, policy, pol_lo)
+    elif kind == 2:
+        backup_4x5(*args)

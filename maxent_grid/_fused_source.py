@@ -1,0 +1,159 @@
+"""Generator of :mod:`maxent_grid._fused`, the soft Bellman backup fused per state.
+
+Run ``python -m maxent_grid._fused_source`` to rewrite ``maxent_grid/_fused.py``; a test
+checks that the committed file is what this module renders.
+
+Why generated code
+------------------
+The general backup of :mod:`maxent_grid._kernels` makes a dozen passes over a block's
+buffers (fill ``Q``, one multiply-add pass per non-zero transition weight, the cost pass,
+the row minimum, the exponentials, the normalisation).  A backup that keeps the
+``A`` values of ``Q`` of one state in registers does all of it in one loop, but LLVM only
+vectorises that loop over the states if the ``A x M`` weights and the ``A`` accumulators
+are separate scalars.  numba has no templates, so each supported shape
+``(n_actions, n_neighbours)`` gets its own straight-line source, written out here.
+
+What each generated function computes (the general path's arithmetic, bit for bit)
+--------------------------------------------------------------------------------------
+For the states ``j`` of one run of a pattern, with ``W = dense[pattern]`` ``(M, A)``::
+
+    Q[a] = ((0.0 + W[0, a] v_0) + W[1, a] v_1) + ... ) * discount + c[a]
+    V    = softmin: shift = min_a Q[a] (0 if +inf), e[a] = exp((Q[a] - shift) / -tau),
+           V = shift - tau log(sum_a e[a])          (+inf if the sum is 0)
+    pi   = e[a] / sum_a e[a]                        (only in the ``_policy`` variant)
+
+The sum over the neighbours runs in the order of the numpy path's sparse product (the
+neighbours are sorted by state); the zero weights of the dense table add exact zeros, so
+``Q`` is the numpy path's ``Q`` bit for bit.  A zero weight times ``+inf`` would be NaN,
+so the caller uses these functions only on blocks whose neighbour values are all finite.
+The neighbour values come from a workspace with rows ``STRIDE`` apart (one row per
+neighbour); a shape with fewer neighbours pads the table with zero weights.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+#: ``(n_actions, n_neighbours)`` of the generated kernels: 8-connected grids (8 moves, up
+#: to 8 distinct successors) and 4-connected grids (4 moves, up to 5 with staying put).
+SHAPES = ((8, 8), (4, 5))
+#: Distance between workspace rows (the largest block of the kernels' layout).
+STRIDE = 4096
+
+HEADER = '''\
+"""The soft Bellman backup fused per state, one function per shape (GENERATED FILE).
+
+Do not edit: written by ``python -m maxent_grid._fused_source``, whose docstring explains
+what the functions compute and why they are generated.  A test checks that this file is
+what the generator writes.
+"""
+
+import numpy as np
+from numba import njit
+
+from ._kernel_math import EXACT_JIT, exp_nonpositive, load_input, softmin_value, store_output
+
+#: Distance between the rows of the neighbour-value workspace.
+STRIDE = {stride}
+#: The shapes ``(n_actions, n_neighbours)`` that have a fused kernel.
+SHAPES = {shapes}
+'''
+
+
+def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
+    name = f"backup_{n_actions}x{n_neighbours}" + ("_policy" if policy else "")
+    args = "dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
+    if policy:
+        args += ", policy, pol_lo"
+    out = "V_t and pi_t" if policy else "V_t"
+    signature = f"def {name}({args}):"
+    if len(signature) > 100:  # one argument per line, as ruff formats it
+        signature = "\n".join([f"def {name}("] + [f"    {a}," for a in args.split(", ")] + ["):"])
+    lines = [
+        "",
+        "",
+        "@njit(**EXACT_JIT)",
+        signature,
+        f'    """{out} of the ``width`` states of one run ({n_actions} actions, '
+        f'{n_neighbours} neighbours)."""',
+    ]
+    for m in range(n_neighbours):
+        for a in range(n_actions):
+            lines.append(f"    w{m}_{a} = dense_p[{m}, {a}]")
+    for a in range(n_actions):
+        lines.append(f"    c{a} = cost_t[{a}]")
+    if policy:
+        for a in range(n_actions):
+            lines.append(f"    p{a} = policy[{a}]")
+    lines.append("    for j in range(width):")
+    for m in range(n_neighbours):
+        lines.append(f"        v{m} = load_input(vl, {m * STRIDE} + j_lo + j)")
+    for a in range(n_actions):
+        lines.append(f"        q{a} = 0.0 + w0_{a} * v0")
+        for m in range(1, n_neighbours):
+            lines.append(f"        q{a} = q{a} + w{m}_{a} * v{m}")
+        lines.append(f"        q{a} = q{a} * discount + load_input(c{a}, c_lo + j)")
+    lines.append("        low = q0")
+    for a in range(1, n_actions):
+        lines.append(f"        low = q{a} if q{a} < low else low")
+    lines.append("        shift = low if low < np.inf else 0.0")
+    for a in range(n_actions):
+        lines.append(f"        e{a} = exp_nonpositive((q{a} - shift) * scale)")
+    lines.append("        total = e0")
+    for a in range(1, n_actions):
+        lines.append(f"        total = total + e{a}")
+    lines.append(
+        "        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))"
+    )
+    if policy:
+        lines.append("        inverse = 1.0 / total if total > 0.0 else 1.0")
+        for a in range(n_actions):
+            lines.append(f"        store_output(p{a}, pol_lo + j, e{a} * inverse)")
+    return lines
+
+
+def _dispatcher() -> list[str]:
+    lines = [
+        "",
+        "",
+        "@njit(**EXACT_JIT)",
+        "def run(",
+        "    kind, want_policy, dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale,",
+        "    temperature, v_out, out_lo, policy, pol_lo,",
+        "):  # fmt: skip",
+        '    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy."""',
+        "    args = (",
+        "        dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out,",
+        "        out_lo,",
+        "    )  # fmt: skip",
+    ]
+    for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):
+        name = f"backup_{n_actions}x{n_neighbours}"
+        lines += [
+            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and want_policy:",
+            f"        {name}_policy(*args, policy, pol_lo)",
+            f"    elif kind == {kind}:",
+            f"        {name}(*args)",
+        ]
+    return lines
+
+
+def render() -> str:
+    """The source text of :mod:`maxent_grid._fused`."""
+    lines = [HEADER.format(stride=STRIDE, shapes=repr(SHAPES)).rstrip("\n")]
+    for n_actions, n_neighbours in SHAPES:
+        for policy in (False, True):
+            lines.extend(_function(n_actions, n_neighbours, policy))
+    lines.extend(_dispatcher())
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    target = Path(__file__).with_name("_fused.py")
+    target.write_text(render())
+    sys.stdout.write(f"wrote {target}\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,175 @@
+"""Scalar primitives of the compiled kernels: bit casts, fused multiply-add, tagged memory
+access, and vectorisable ``exp`` and ``log``.
+
+Imported only by the optional numba modules (:mod:`maxent_grid._kernels` and the generated
+:mod:`maxent_grid._fused`), never by ``import maxent_grid``.
+
+Every fused multiply-add here is explicit (:func:`fma`), so the results do not depend on
+whether the calling kernel is compiled with the ``contract`` fast-math flag: the general
+softmin of ``_kernels`` and the generated per-shape kernels of ``_fused`` give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+#: Compile options of kernels whose arithmetic must be exactly as written (no fast-math
+#: flag at all: every fused multiply-add is an explicit :func:`fma`).
+EXACT_JIT = dict(cache=True, nogil=True, error_model="numpy")
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_SQRT2 = 1.4142135623730951
+
+
+@intrinsic
+def int_as_float(typingctx, bits):
+    """Reinterpret the bits of an int64 as a float64 (vectorisable)."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return sig, codegen
+
+
+@intrinsic
+def float_as_int(typingctx, value):
+    """Reinterpret the bits of a float64 as an int64 (vectorisable)."""
+    sig = types.int64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (``llvm.fma.f64``; vectorisable)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fnty = ir.FunctionType(double, [double, double, double])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+def _tbaa_tag(module: ir.Module, name: str):
+    """A TBAA access tag for a scalar type ``name`` under this module's root."""
+    root = module.add_metadata([ir.MetaDataString(module, "maxent_grid kernel memory")])
+    node = module.add_metadata(
+        [ir.MetaDataString(module, name), root, ir.Constant(ir.IntType(64), 0)]
+    )
+    return module.add_metadata([node, node, ir.Constant(ir.IntType(64), 0)])
+
+
+@intrinsic
+def load_input(typingctx, array, index):
+    """``array[index]`` (no wraparound, no bounds check), tagged as kernel *input* memory.
+
+    Loads tagged input and stores tagged output (:func:`store_output`) are promised not to
+    alias (type-based alias analysis), so LLVM vectorises a loop that mixes them without
+    run-time overlap checks (it gives up when a loop writes more than about five arrays).
+    The promise holds by construction: a kernel's outputs are never its inputs.
+    """
+    sig = array.dtype(array, types.intp)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        value = builder.load(builder.gep(ary.data, [args[1]], inbounds=True))
+        value.set_metadata("tbaa", _tbaa_tag(builder.module, "kernel input"))
+        return value
+
+    return sig, codegen
+
+
+@intrinsic
+def store_output(typingctx, array, index, value):
+    """``array[index] = value`` (no wraparound, no bounds check), tagged as kernel *output*
+    memory; see :func:`load_input`."""
+    sig = types.none(array, types.intp, array.dtype)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        store = builder.store(args[2], builder.gep(ary.data, [args[1]], inbounds=True))
+        store.set_metadata("tbaa", _tbaa_tag(builder.module, "kernel output"))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(inline="always", **EXACT_JIT)
+def exp_nonpositive(x):
+    """``exp(x)`` for ``x <= 0`` (``-inf`` gives 0), within about 1 ulp, subnormals included.
+
+    Cody-Waite reduction ``x = n ln 2 + r``, ``|r| <= ln(2)/2``, a degree-12 Taylor
+    polynomial (truncation < 2e-17) in Horner form, and ``2**n`` applied as two exact
+    powers of two so that results down to the smallest subnormal are right.
+    """
+    x = max(x, -745.5)
+    n = math.floor(fma(x, _LOG2E, 0.5))
+    r = fma(-n, _LN2_HI, x)
+    r = fma(-n, _LN2_LO, r)
+    p = 2.08767569878680989792e-09
+    p = fma(p, r, 2.50521083854417187751e-08)
+    p = fma(p, r, 2.75573192239858906526e-07)
+    p = fma(p, r, 2.75573192239858906526e-06)
+    p = fma(p, r, 2.48015873015873015873e-05)
+    p = fma(p, r, 1.98412698412698412698e-04)
+    p = fma(p, r, 1.38888888888888888889e-03)
+    p = fma(p, r, 8.33333333333333333333e-03)
+    p = fma(p, r, 4.16666666666666666667e-02)
+    p = fma(p, r, 1.66666666666666666667e-01)
+    p = fma(p, r, 0.5)
+    p = fma(p, r, 1.0)
+    p = fma(p, r, 1.0)
+    k = np.int64(n)
+    k1 = k >> 1
+    k2 = k - k1
+    return p * int_as_float((k1 + 1023) << 52) * int_as_float((k2 + 1023) << 52)
+
+
+@njit(inline="always", **EXACT_JIT)
+def log_normal(x):
+    """``log(x)`` for a positive, normal, finite ``x``, within about 2 ulp.
+
+    ``x = m 2**e`` with ``m`` in ``[sqrt(1/2), sqrt(2))`` and
+    ``log m = 2 atanh(f)``, ``f = (m - 1)/(m + 1)``, ``|f| < 0.172`` (11 odd terms).
+    """
+    bits = float_as_int(x)
+    e = (bits >> 52) - 1023
+    m = int_as_float((bits & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000)
+    big = np.float64(m > _SQRT2)
+    m = m * (1.0 - 0.5 * big)
+    ef = np.float64(e) + big
+    f = (m - 1.0) / (m + 1.0)
+    f2 = f * f
+    p = 1.0 / 21.0
+    p = fma(p, f2, 1.0 / 19.0)
+    p = fma(p, f2, 1.0 / 17.0)
+    p = fma(p, f2, 1.0 / 15.0)
+    p = fma(p, f2, 1.0 / 13.0)
+    p = fma(p, f2, 1.0 / 11.0)
+    p = fma(p, f2, 1.0 / 9.0)
+    p = fma(p, f2, 1.0 / 7.0)
+    p = fma(p, f2, 1.0 / 5.0)
+    p = fma(p, f2, 1.0 / 3.0)
+    return fma(ef, _LN2_HI, 2.0 * f + fma(2.0 * f * f2, p, ef * _LN2_LO))
+
+
+@njit(inline="always", **EXACT_JIT)
+def softmin_value(shift, temperature, total):
+    """``shift - temperature * log(total)``, or ``+inf`` when ``total`` is 0 (no finite
+    entry in the row)."""
+    return fma(-temperature, log_normal(total), shift) if total > 0.0 else np.inf
