@@ -275,6 +275,16 @@ def _workspace_stride(block_size):
     return max(_fused.STRIDE, block_size)
 
 
+@njit(inline="always", **_JIT)
+def _workspace(n_neighbours, n_rows, stride):
+    """The flat neighbour-value workspace of a block: ``max(n_neighbours, n_rows)`` rows
+    ``stride`` apart; the rows past ``n_neighbours`` (a fused kernel's padding, read with
+    zero weights) are zeros, the others are written by :func:`_gather` before use."""
+    workspace = np.empty(max(n_neighbours, n_rows) * stride)
+    workspace[n_neighbours * stride :] = 0.0
+    return workspace
+
+
 @njit(**EXACT_JIT)
 def _fused_block(
     kind, dense, cost_t, group_ptr, group_pattern, group_start, group_stop, terminal_cost,
@@ -337,7 +347,7 @@ def soft_backup(
     for i in prange(chunk_order.size):
         c = chunk_order[i]
         q = np.empty((n_actions, block_size))
-        workspace = np.zeros(max(n_nb, dense.shape[1]) * stride)
+        workspace = _workspace(n_nb, dense.shape[1], stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
         row_min = np.empty(block_size)
         shift = np.empty(block_size)
@@ -503,7 +513,7 @@ def forward_step(
             c = phase_chunks[i]
             out = scatter_out[chunk_buffer[c]]
             q = np.empty((n_actions, block_size))
-            workspace = np.zeros(max(n_nb, dense.shape[1]) * stride)
+            workspace = _workspace(n_nb, dense.shape[1], stride)
             vl = workspace[: n_nb * stride].reshape((n_nb, stride))
             row_min = np.empty(block_size)
             shift = np.empty(block_size)
