@@ -8,7 +8,16 @@ what the generator writes.
 import numpy as np
 from numba import njit
 
-from ._kernel_math import EXACT_JIT, exp_nonpositive, load_input, softmin_value, store_output
+from ._kernel_math import (
+    EXACT_JIT,
+    exp_nonpositive,
+    fma,
+    load_accumulator,
+    load_input,
+    softmin_value,
+    store_accumulator,
+    store_output,
+)
 
 #: Distance between the rows of the neighbour-value workspace.
 STRIDE = 4096
@@ -416,6 +425,199 @@ def backup_8x8_policy(
 
 
 @njit(**EXACT_JIT)
+def forward_8x8(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals):
+    """rho_t, its sum into total_sa and its flow by neighbour (8 actions, 8 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w0_4 = dense_p[0, 4]
+    w0_5 = dense_p[0, 5]
+    w0_6 = dense_p[0, 6]
+    w0_7 = dense_p[0, 7]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w1_4 = dense_p[1, 4]
+    w1_5 = dense_p[1, 5]
+    w1_6 = dense_p[1, 6]
+    w1_7 = dense_p[1, 7]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w2_4 = dense_p[2, 4]
+    w2_5 = dense_p[2, 5]
+    w2_6 = dense_p[2, 6]
+    w2_7 = dense_p[2, 7]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w3_4 = dense_p[3, 4]
+    w3_5 = dense_p[3, 5]
+    w3_6 = dense_p[3, 6]
+    w3_7 = dense_p[3, 7]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    w4_4 = dense_p[4, 4]
+    w4_5 = dense_p[4, 5]
+    w4_6 = dense_p[4, 6]
+    w4_7 = dense_p[4, 7]
+    w5_0 = dense_p[5, 0]
+    w5_1 = dense_p[5, 1]
+    w5_2 = dense_p[5, 2]
+    w5_3 = dense_p[5, 3]
+    w5_4 = dense_p[5, 4]
+    w5_5 = dense_p[5, 5]
+    w5_6 = dense_p[5, 6]
+    w5_7 = dense_p[5, 7]
+    w6_0 = dense_p[6, 0]
+    w6_1 = dense_p[6, 1]
+    w6_2 = dense_p[6, 2]
+    w6_3 = dense_p[6, 3]
+    w6_4 = dense_p[6, 4]
+    w6_5 = dense_p[6, 5]
+    w6_6 = dense_p[6, 6]
+    w6_7 = dense_p[6, 7]
+    w7_0 = dense_p[7, 0]
+    w7_1 = dense_p[7, 1]
+    w7_2 = dense_p[7, 2]
+    w7_3 = dense_p[7, 3]
+    w7_4 = dense_p[7, 4]
+    w7_5 = dense_p[7, 5]
+    w7_6 = dense_p[7, 6]
+    w7_7 = dense_p[7, 7]
+    p0 = policy[0]
+    t0 = total_sa_t[0]
+    p1 = policy[1]
+    t1 = total_sa_t[1]
+    p2 = policy[2]
+    t2 = total_sa_t[2]
+    p3 = policy[3]
+    t3 = total_sa_t[3]
+    p4 = policy[4]
+    t4 = total_sa_t[4]
+    p5 = policy[5]
+    t5 = total_sa_t[5]
+    p6 = policy[6]
+    t6 = total_sa_t[6]
+    p7 = policy[7]
+    t7 = total_sa_t[7]
+    for j in range(width):
+        d = load_input(mass, j_lo + j)
+        s = s_lo + j
+        pi0 = load_input(p0, s)
+        pi1 = load_input(p1, s)
+        pi2 = load_input(p2, s)
+        pi3 = load_input(p3, s)
+        pi4 = load_input(p4, s)
+        pi5 = load_input(p5, s)
+        pi6 = load_input(p6, s)
+        pi7 = load_input(p7, s)
+        row = 0.0 + pi0
+        row = row + pi1
+        row = row + pi2
+        row = row + pi3
+        row = row + pi4
+        row = row + pi5
+        row = row + pi6
+        row = row + pi7
+        store_output(totals, j_lo + j, row)
+        r0 = d * pi0
+        store_accumulator(t0, s, fma(step_weight, r0, load_accumulator(t0, s)))
+        r1 = d * pi1
+        store_accumulator(t1, s, fma(step_weight, r1, load_accumulator(t1, s)))
+        r2 = d * pi2
+        store_accumulator(t2, s, fma(step_weight, r2, load_accumulator(t2, s)))
+        r3 = d * pi3
+        store_accumulator(t3, s, fma(step_weight, r3, load_accumulator(t3, s)))
+        r4 = d * pi4
+        store_accumulator(t4, s, fma(step_weight, r4, load_accumulator(t4, s)))
+        r5 = d * pi5
+        store_accumulator(t5, s, fma(step_weight, r5, load_accumulator(t5, s)))
+        r6 = d * pi6
+        store_accumulator(t6, s, fma(step_weight, r6, load_accumulator(t6, s)))
+        r7 = d * pi7
+        store_accumulator(t7, s, fma(step_weight, r7, load_accumulator(t7, s)))
+        f0 = fma(w0_0, r0, 0.0)
+        f0 = fma(w0_1, r1, f0)
+        f0 = fma(w0_2, r2, f0)
+        f0 = fma(w0_3, r3, f0)
+        f0 = fma(w0_4, r4, f0)
+        f0 = fma(w0_5, r5, f0)
+        f0 = fma(w0_6, r6, f0)
+        f0 = fma(w0_7, r7, f0)
+        store_output(flow, 0 + j_lo + j, f0)
+        f1 = fma(w1_0, r0, 0.0)
+        f1 = fma(w1_1, r1, f1)
+        f1 = fma(w1_2, r2, f1)
+        f1 = fma(w1_3, r3, f1)
+        f1 = fma(w1_4, r4, f1)
+        f1 = fma(w1_5, r5, f1)
+        f1 = fma(w1_6, r6, f1)
+        f1 = fma(w1_7, r7, f1)
+        store_output(flow, 4096 + j_lo + j, f1)
+        f2 = fma(w2_0, r0, 0.0)
+        f2 = fma(w2_1, r1, f2)
+        f2 = fma(w2_2, r2, f2)
+        f2 = fma(w2_3, r3, f2)
+        f2 = fma(w2_4, r4, f2)
+        f2 = fma(w2_5, r5, f2)
+        f2 = fma(w2_6, r6, f2)
+        f2 = fma(w2_7, r7, f2)
+        store_output(flow, 8192 + j_lo + j, f2)
+        f3 = fma(w3_0, r0, 0.0)
+        f3 = fma(w3_1, r1, f3)
+        f3 = fma(w3_2, r2, f3)
+        f3 = fma(w3_3, r3, f3)
+        f3 = fma(w3_4, r4, f3)
+        f3 = fma(w3_5, r5, f3)
+        f3 = fma(w3_6, r6, f3)
+        f3 = fma(w3_7, r7, f3)
+        store_output(flow, 12288 + j_lo + j, f3)
+        f4 = fma(w4_0, r0, 0.0)
+        f4 = fma(w4_1, r1, f4)
+        f4 = fma(w4_2, r2, f4)
+        f4 = fma(w4_3, r3, f4)
+        f4 = fma(w4_4, r4, f4)
+        f4 = fma(w4_5, r5, f4)
+        f4 = fma(w4_6, r6, f4)
+        f4 = fma(w4_7, r7, f4)
+        store_output(flow, 16384 + j_lo + j, f4)
+        f5 = fma(w5_0, r0, 0.0)
+        f5 = fma(w5_1, r1, f5)
+        f5 = fma(w5_2, r2, f5)
+        f5 = fma(w5_3, r3, f5)
+        f5 = fma(w5_4, r4, f5)
+        f5 = fma(w5_5, r5, f5)
+        f5 = fma(w5_6, r6, f5)
+        f5 = fma(w5_7, r7, f5)
+        store_output(flow, 20480 + j_lo + j, f5)
+        f6 = fma(w6_0, r0, 0.0)
+        f6 = fma(w6_1, r1, f6)
+        f6 = fma(w6_2, r2, f6)
+        f6 = fma(w6_3, r3, f6)
+        f6 = fma(w6_4, r4, f6)
+        f6 = fma(w6_5, r5, f6)
+        f6 = fma(w6_6, r6, f6)
+        f6 = fma(w6_7, r7, f6)
+        store_output(flow, 24576 + j_lo + j, f6)
+        f7 = fma(w7_0, r0, 0.0)
+        f7 = fma(w7_1, r1, f7)
+        f7 = fma(w7_2, r2, f7)
+        f7 = fma(w7_3, r3, f7)
+        f7 = fma(w7_4, r4, f7)
+        f7 = fma(w7_5, r5, f7)
+        f7 = fma(w7_6, r6, f7)
+        f7 = fma(w7_7, r7, f7)
+        store_output(flow, 28672 + j_lo + j, f7)
+
+
+@njit(**EXACT_JIT)
 def backup_4x5(dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo):
     """V_t of the ``width`` states of one run (4 actions, 5 neighbours)."""
     w0_0 = dense_p[0, 0]
@@ -585,6 +787,84 @@ def backup_4x5_policy(
 
 
 @njit(**EXACT_JIT)
+def forward_4x5(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals):
+    """rho_t, its sum into total_sa and its flow by neighbour (4 actions, 5 neighbours)."""
+    w0_0 = dense_p[0, 0]
+    w0_1 = dense_p[0, 1]
+    w0_2 = dense_p[0, 2]
+    w0_3 = dense_p[0, 3]
+    w1_0 = dense_p[1, 0]
+    w1_1 = dense_p[1, 1]
+    w1_2 = dense_p[1, 2]
+    w1_3 = dense_p[1, 3]
+    w2_0 = dense_p[2, 0]
+    w2_1 = dense_p[2, 1]
+    w2_2 = dense_p[2, 2]
+    w2_3 = dense_p[2, 3]
+    w3_0 = dense_p[3, 0]
+    w3_1 = dense_p[3, 1]
+    w3_2 = dense_p[3, 2]
+    w3_3 = dense_p[3, 3]
+    w4_0 = dense_p[4, 0]
+    w4_1 = dense_p[4, 1]
+    w4_2 = dense_p[4, 2]
+    w4_3 = dense_p[4, 3]
+    p0 = policy[0]
+    t0 = total_sa_t[0]
+    p1 = policy[1]
+    t1 = total_sa_t[1]
+    p2 = policy[2]
+    t2 = total_sa_t[2]
+    p3 = policy[3]
+    t3 = total_sa_t[3]
+    for j in range(width):
+        d = load_input(mass, j_lo + j)
+        s = s_lo + j
+        pi0 = load_input(p0, s)
+        pi1 = load_input(p1, s)
+        pi2 = load_input(p2, s)
+        pi3 = load_input(p3, s)
+        row = 0.0 + pi0
+        row = row + pi1
+        row = row + pi2
+        row = row + pi3
+        store_output(totals, j_lo + j, row)
+        r0 = d * pi0
+        store_accumulator(t0, s, fma(step_weight, r0, load_accumulator(t0, s)))
+        r1 = d * pi1
+        store_accumulator(t1, s, fma(step_weight, r1, load_accumulator(t1, s)))
+        r2 = d * pi2
+        store_accumulator(t2, s, fma(step_weight, r2, load_accumulator(t2, s)))
+        r3 = d * pi3
+        store_accumulator(t3, s, fma(step_weight, r3, load_accumulator(t3, s)))
+        f0 = fma(w0_0, r0, 0.0)
+        f0 = fma(w0_1, r1, f0)
+        f0 = fma(w0_2, r2, f0)
+        f0 = fma(w0_3, r3, f0)
+        store_output(flow, 0 + j_lo + j, f0)
+        f1 = fma(w1_0, r0, 0.0)
+        f1 = fma(w1_1, r1, f1)
+        f1 = fma(w1_2, r2, f1)
+        f1 = fma(w1_3, r3, f1)
+        store_output(flow, 4096 + j_lo + j, f1)
+        f2 = fma(w2_0, r0, 0.0)
+        f2 = fma(w2_1, r1, f2)
+        f2 = fma(w2_2, r2, f2)
+        f2 = fma(w2_3, r3, f2)
+        store_output(flow, 8192 + j_lo + j, f2)
+        f3 = fma(w3_0, r0, 0.0)
+        f3 = fma(w3_1, r1, f3)
+        f3 = fma(w3_2, r2, f3)
+        f3 = fma(w3_3, r3, f3)
+        store_output(flow, 12288 + j_lo + j, f3)
+        f4 = fma(w4_0, r0, 0.0)
+        f4 = fma(w4_1, r1, f4)
+        f4 = fma(w4_2, r2, f4)
+        f4 = fma(w4_3, r3, f4)
+        store_output(flow, 16384 + j_lo + j, f4)
+
+
+@njit(**EXACT_JIT)
 def run(
     kind, want_policy, dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale,
     temperature, v_out, out_lo, policy, pol_lo,
@@ -602,3 +882,18 @@ def run(
         backup_4x5_policy(*args, policy, pol_lo)
     elif kind == 2:
         backup_4x5(*args)
+
+
+@njit(**EXACT_JIT)
+def run_forward(
+    kind, dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,
+    totals,
+):  # fmt: skip
+    """The forward kernel of shape ``SHAPES[kind - 1]``."""
+    args = (
+        dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals,
+    )  # fmt: skip
+    if kind == 1:
+        forward_8x8(*args)
+    elif kind == 2:
+        forward_4x5(*args)

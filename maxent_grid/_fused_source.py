@@ -28,6 +28,15 @@ neighbours are sorted by state); the zero weights of the dense table add exact z
 so the caller uses these functions only on blocks whose neighbour values are all finite.
 The neighbour values come from a workspace with rows ``STRIDE`` apart (one row per
 neighbour); a shape with fewer neighbours pads the table with zero weights.
+
+The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
+state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the
+row sum of ``pi`` (which finds rows with no allowed action) and the flow to each neighbour
+``f[m] = fma(W[m, a], rho[a], f[m])`` over the actions in increasing order, written to
+the workspace for the caller's scatter; again the general path's arithmetic exactly.
+
+Every load and store in these loops is tagged input, output or accumulator memory
+(:mod:`maxent_grid._kernel_math`), which is what lets LLVM vectorise them.
 """
 
 from __future__ import annotations
@@ -52,7 +61,16 @@ what the generator writes.
 import numpy as np
 from numba import njit
 
-from ._kernel_math import EXACT_JIT, exp_nonpositive, load_input, softmin_value, store_output
+from ._kernel_math import (
+    EXACT_JIT,
+    exp_nonpositive,
+    fma,
+    load_accumulator,
+    load_input,
+    softmin_value,
+    store_accumulator,
+    store_output,
+)
 
 #: Distance between the rows of the neighbour-value workspace.
 STRIDE = {stride}
@@ -113,6 +131,47 @@ def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
     return lines
 
 
+def _forward_function(n_actions: int, n_neighbours: int) -> list[str]:
+    """``rho = mass * pi`` from a stored policy, ``total_sa += step_weight * rho``, the row
+    sums of ``pi`` and the flow ``P^T rho`` by neighbour, in one loop."""
+    name = f"forward_{n_actions}x{n_neighbours}"
+    args = "dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals"
+    lines = [
+        "",
+        "",
+        "@njit(**EXACT_JIT)",
+        f"def {name}({args}):",
+        f'    """rho_t, its sum into total_sa and its flow by neighbour ({n_actions} actions, '
+        f'{n_neighbours} neighbours)."""',
+    ]
+    for m in range(n_neighbours):
+        for a in range(n_actions):
+            lines.append(f"    w{m}_{a} = dense_p[{m}, {a}]")
+    for a in range(n_actions):
+        lines.append(f"    p{a} = policy[{a}]")
+        lines.append(f"    t{a} = total_sa_t[{a}]")
+    lines.append("    for j in range(width):")
+    lines.append("        d = load_input(mass, j_lo + j)")
+    lines.append("        s = s_lo + j")
+    for a in range(n_actions):
+        lines.append(f"        pi{a} = load_input(p{a}, s)")
+    lines.append("        row = 0.0 + pi0")
+    for a in range(1, n_actions):
+        lines.append(f"        row = row + pi{a}")
+    lines.append("        store_output(totals, j_lo + j, row)")
+    for a in range(n_actions):
+        lines.append(f"        r{a} = d * pi{a}")
+        lines.append(
+            f"        store_accumulator(t{a}, s, fma(step_weight, r{a}, load_accumulator(t{a}, s)))"
+        )
+    for m in range(n_neighbours):
+        lines.append(f"        f{m} = fma(w{m}_0, r0, 0.0)")
+        for a in range(1, n_actions):
+            lines.append(f"        f{m} = fma(w{m}_{a}, r{a}, f{m})")
+        lines.append(f"        store_output(flow, {m * STRIDE} + j_lo + j, f{m})")
+    return lines
+
+
 def _dispatcher() -> list[str]:
     lines = [
         "",
@@ -136,6 +195,24 @@ def _dispatcher() -> list[str]:
             f"    elif kind == {kind}:",
             f"        {name}(*args)",
         ]
+    lines += [
+        "",
+        "",
+        "@njit(**EXACT_JIT)",
+        "def run_forward(",
+        "    kind, dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,",
+        "    totals,",
+        "):  # fmt: skip",
+        '    """The forward kernel of shape ``SHAPES[kind - 1]``."""',
+        "    args = (",
+        "        dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals,",
+        "    )  # fmt: skip",
+    ]
+    for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):
+        lines += [
+            f"    {'if' if kind == 1 else 'elif'} kind == {kind}:",
+            f"        forward_{n_actions}x{n_neighbours}(*args)",
+        ]
     return lines
 
 
@@ -145,6 +222,7 @@ def render() -> str:
     for n_actions, n_neighbours in SHAPES:
         for policy in (False, True):
             lines.extend(_function(n_actions, n_neighbours, policy))
+        lines.extend(_forward_function(n_actions, n_neighbours))
     lines.extend(_dispatcher())
     return "\n".join(lines) + "\n"
 

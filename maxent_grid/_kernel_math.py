@@ -74,39 +74,53 @@ def _tbaa_tag(module: ir.Module, name: str):
     return module.add_metadata([node, node, ir.Constant(ir.IntType(64), 0)])
 
 
-@intrinsic
-def load_input(typingctx, array, index):
-    """``array[index]`` (no wraparound, no bounds check), tagged as kernel *input* memory.
+def _tagged_load(tag: str):
+    """An intrinsic ``load(array, index)``: ``array[index]`` (no wraparound, no bounds
+    check) whose load carries the TBAA type ``tag``."""
 
-    Loads tagged input and stores tagged output (:func:`store_output`) are promised not to
-    alias (type-based alias analysis), so LLVM vectorises a loop that mixes them without
-    run-time overlap checks (it gives up when a loop writes more than about five arrays).
-    The promise holds by construction: a kernel's outputs are never its inputs.
-    """
-    sig = array.dtype(array, types.intp)
+    @intrinsic
+    def load(typingctx, array, index):
+        sig = array.dtype(array, types.intp)
 
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        value = builder.load(builder.gep(ary.data, [args[1]], inbounds=True))
-        value.set_metadata("tbaa", _tbaa_tag(builder.module, "kernel input"))
-        return value
+        def codegen(context, builder, signature, args):
+            ary = context.make_array(signature.args[0])(context, builder, args[0])
+            value = builder.load(builder.gep(ary.data, [args[1]], inbounds=True))
+            value.set_metadata("tbaa", _tbaa_tag(builder.module, tag))
+            return value
 
-    return sig, codegen
+        return sig, codegen
+
+    return load
 
 
-@intrinsic
-def store_output(typingctx, array, index, value):
-    """``array[index] = value`` (no wraparound, no bounds check), tagged as kernel *output*
-    memory; see :func:`load_input`."""
-    sig = types.none(array, types.intp, array.dtype)
+def _tagged_store(tag: str):
+    """An intrinsic ``store(array, index, value)``: ``array[index] = value`` (no
+    wraparound, no bounds check) whose store carries the TBAA type ``tag``."""
 
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        store = builder.store(args[2], builder.gep(ary.data, [args[1]], inbounds=True))
-        store.set_metadata("tbaa", _tbaa_tag(builder.module, "kernel output"))
-        return context.get_dummy_value()
+    @intrinsic
+    def store(typingctx, array, index, value):
+        sig = types.none(array, types.intp, array.dtype)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            ary = context.make_array(signature.args[0])(context, builder, args[0])
+            ptr = builder.gep(ary.data, [args[1]], inbounds=True)
+            builder.store(args[2], ptr).set_metadata("tbaa", _tbaa_tag(builder.module, tag))
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return store
+
+
+# Three kinds of kernel memory that never alias one another, by construction: what a loop
+# only reads (input), what it only writes (output) and what it updates in place
+# (accumulator).  With every access of a loop tagged, LLVM vectorises it without run-time
+# overlap checks (with plain indexing it gives up when a loop writes more than about five
+# arrays).
+load_input = _tagged_load("kernel input")
+store_output = _tagged_store("kernel output")
+load_accumulator = _tagged_load("kernel accumulator")
+store_accumulator = _tagged_store("kernel accumulator")
 
 
 @njit(inline="always", **EXACT_JIT)

@@ -50,7 +50,9 @@ generated kernel of :mod:`maxent_grid._fused` instead: the whole backup of a sta
 loop, with ``Q`` in registers, which gives the same bits as the general path in about
 three quarters of its time (N = 640 and 1000, 8-connected, two threads: 18-27% less per
 backup).  Blocks with an infinite neighbour value (where a zero weight times ``+inf``
-would be NaN) and ``tau = 0`` stay on the general path.
+would be NaN) and ``tau = 0`` stay on the general path.  The forward step from a stored
+float64 policy likewise computes ``rho``, ``total_sa`` and the flow of a state in one
+generated loop (17-21% less per step), before the same scatter.
 
 Checkpointing
 -------------
@@ -94,6 +96,7 @@ from ._kernel_math import (
     EXACT_JIT,
     exp_nonpositive,
     float_as_int,
+    fma,
     int_as_float,
     log_normal,
     softmin_value,
@@ -419,7 +422,7 @@ def _rho_block(mass, s0, n, q, total_sa_t, step_weight):
             ta[j] += step_weight * qa[j]
 
 
-@njit(**_JIT)
+@njit(**EXACT_JIT)
 def _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight):
     """``q = rho = mass * pi`` from a stored float64 policy, in one pass (its rows were
     normalised when stored); ``total`` gets the row sums and ``total_sa += step_weight *
@@ -435,10 +438,10 @@ def _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight):
             total[j] += p
             r = mass[j] * p
             qa[j] = r
-            ta[j] += step_weight * r
+            ta[j] = fma(step_weight, r, ta[j])
 
 
-@njit(**_JIT)
+@njit(**EXACT_JIT)
 def _push_block(
     neighbours_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr, nz_neighbour,
     nz_action, nz_weight, b, s0, n, q, flow, out,
@@ -458,7 +461,8 @@ def _push_block(
                 for m in range(n_nb):
                     flow[m, j] = 0.0
                 for z in range(nz_ptr[p], nz_ptr[p + 1]):
-                    flow[nz_neighbour[z], j] += nz_weight[z] * q[nz_action[z], j]
+                    m = nz_neighbour[z]
+                    flow[m, j] = fma(nz_weight[z], q[nz_action[z], j], flow[m, j])
             continue
         for m in range(n_nb):
             fm = flow[m, j0 : j0 + width]
@@ -469,8 +473,14 @@ def _push_block(
             fm = flow[nz_neighbour[z], j0 : j0 + width]
             qa = q[nz_action[z], j0 : j0 + width]
             for j in range(width):
-                fm[j] += w * qa[j]
-    for m in range(n_nb):
+                fm[j] = fma(w, qa[j], fm[j])
+    _scatter(neighbours_t, s0, n, flow, out)
+
+
+@njit(inline="always", **_JIT)
+def _scatter(neighbours_t, s0, n, flow, out):
+    """``out[m-th neighbour of s0 + j] += flow[m, j]``: the arrivals of a block."""
+    for m in range(neighbours_t.shape[0]):
         idx = neighbours_t[m, s0 : s0 + n]
         fm = flow[m, :n]
         for j in range(n):
@@ -532,6 +542,13 @@ def forward_step(
                 if stored and renormalise:
                     _load_policy(policy, s0, n, q, total)
                     _rho_block(mass, s0, n, q, total_sa_t, step_weight)
+                elif stored and fused_kind != 0:  # rho, total_sa and the flow in one loop
+                    for g in range(group_ptr[b], group_ptr[b + 1]):
+                        j0 = group_start[g]
+                        _fused.run_forward(
+                            fused_kind, dense[group_pattern[g]], policy, mass, total_sa_t,
+                            step_weight, s0 + j0, j0, group_stop[g] - j0, workspace, total,
+                        )  # fmt: skip
                 elif stored:
                     _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight)
                 if stored:
@@ -554,9 +571,12 @@ def forward_step(
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
                     _rho_block(mass, s0, n, q, total_sa_t, step_weight)
-                _push_block(neighbours_t, group_ptr, group_pattern, group_start, group_stop,
-                            nz_ptr, nz_neighbour, nz_action, nz_weight, b, s0, n, q, vl,
-                            out)  # fmt: skip
+                if stored and not renormalise and fused_kind != 0:
+                    _scatter(neighbours_t, s0, n, vl, out)  # the flow is in the workspace
+                else:
+                    _push_block(neighbours_t, group_ptr, group_pattern, group_start,
+                                group_stop, nz_ptr, nz_neighbour, nz_action, nz_weight, b, s0,
+                                n, q, vl, out)  # fmt: skip
             lost[c] = lost_c
     return lost.sum(), done.sum()
 

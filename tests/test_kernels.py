@@ -423,6 +423,40 @@ def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_
 
 
 @pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
+def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip):
+    """A forward step from a stored policy, with mass on every state: arrivals,
+    ``total_sa``, visits and lost mass identical with and without the generated kernel."""
+    grid = mg.make_random_map((30, 40), rng=6, connectivity=connectivity, slip=slip)
+    mdp = grid.mdp
+    local = _kernels.local_transitions(mdp)
+    lay = _kernels.make_layout(local, block_size=256)
+    n_states, n_actions = mdp.n_states, mdp.n_actions
+    rng = np.random.default_rng(3)
+    policy = rng.random((n_actions, n_states)) * (rng.random((n_actions, n_states)) < 0.8)
+    policy[:, rng.random(n_states) < 0.02] = 0.0  # rows with no allowed action lose mass
+    policy = np.ascontiguousarray(policy / np.maximum(policy.sum(axis=0), 1e-300))
+    arrive = rng.random(n_states)
+    nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
+    groups = (lay.group_ptr, lay.group_pattern, lay.group_start, lay.group_stop)
+    steps = (lay.chunk_lo, lay.chunk_hi, lay.chunk_buffer, lay.phase_ptr, lay.phase_chunks)
+    results = []
+    for kind in (0, _kernels.fused_kind(n_actions, lay.neighbours_t.shape[0], 1.0, 256, 8)):
+        out = np.zeros((lay.n_buffers, n_states))
+        total_sa, visits = np.full((n_actions, n_states), 0.5), np.zeros(n_states)
+        lost, done = _kernels.forward_step(
+            np.zeros((n_actions, n_states)), lay.neighbours_t, lay.pattern, *groups, *nz,
+            local.nz_weight, 1.0, 1.0, np.zeros(1), policy, True, False, arrive, out,
+            np.zeros(n_states), total_sa, visits, 0.9, *steps, lay.block_size, kind,
+            _kernels.fused_weights(local, kind),
+        )  # fmt: skip
+        results.append((out, total_sa, visits, lost, done, kind))
+    (out0, sa0, v0, lost0, done0, _), (out1, sa1, v1, lost1, done1, kind) = results
+    assert kind != 0 and lost0 > 0 and done0 == done1 == n_states
+    assert np.array_equal(out0, out1) and np.array_equal(sa0, sa1) and np.array_equal(v0, v1)
+    assert lost0 == lost1
+
+
+@pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
 @pytest.mark.parametrize("store", ["values", "policy"])
 def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     """The whole pass with and without the generated kernels: identical arrays, with
