@@ -425,7 +425,19 @@ def backup_8x8_policy(
 
 
 @njit(**EXACT_JIT)
-def forward_8x8(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals):
+def forward_8x8(
+    dense_p,
+    policy,
+    p_lo,
+    mass,
+    total_sa_t,
+    step_weight,
+    s_lo,
+    j_lo,
+    width,
+    flow,
+    totals,
+):
     """rho_t, its sum into total_sa and its flow by neighbour (8 actions, 8 neighbours)."""
     w0_0 = dense_p[0, 0]
     w0_1 = dense_p[0, 1]
@@ -510,14 +522,14 @@ def forward_8x8(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, widt
     for j in range(width):
         d = load_input(mass, j_lo + j)
         s = s_lo + j
-        pi0 = load_input(p0, s)
-        pi1 = load_input(p1, s)
-        pi2 = load_input(p2, s)
-        pi3 = load_input(p3, s)
-        pi4 = load_input(p4, s)
-        pi5 = load_input(p5, s)
-        pi6 = load_input(p6, s)
-        pi7 = load_input(p7, s)
+        pi0 = load_input(p0, p_lo + j)
+        pi1 = load_input(p1, p_lo + j)
+        pi2 = load_input(p2, p_lo + j)
+        pi3 = load_input(p3, p_lo + j)
+        pi4 = load_input(p4, p_lo + j)
+        pi5 = load_input(p5, p_lo + j)
+        pi6 = load_input(p6, p_lo + j)
+        pi7 = load_input(p7, p_lo + j)
         row = 0.0 + pi0
         row = row + pi1
         row = row + pi2
@@ -787,7 +799,19 @@ def backup_4x5_policy(
 
 
 @njit(**EXACT_JIT)
-def forward_4x5(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals):
+def forward_4x5(
+    dense_p,
+    policy,
+    p_lo,
+    mass,
+    total_sa_t,
+    step_weight,
+    s_lo,
+    j_lo,
+    width,
+    flow,
+    totals,
+):
     """rho_t, its sum into total_sa and its flow by neighbour (4 actions, 5 neighbours)."""
     w0_0 = dense_p[0, 0]
     w0_1 = dense_p[0, 1]
@@ -820,10 +844,10 @@ def forward_4x5(dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, widt
     for j in range(width):
         d = load_input(mass, j_lo + j)
         s = s_lo + j
-        pi0 = load_input(p0, s)
-        pi1 = load_input(p1, s)
-        pi2 = load_input(p2, s)
-        pi3 = load_input(p3, s)
+        pi0 = load_input(p0, p_lo + j)
+        pi1 = load_input(p1, p_lo + j)
+        pi2 = load_input(p2, p_lo + j)
+        pi3 = load_input(p3, p_lo + j)
         row = 0.0 + pi0
         row = row + pi1
         row = row + pi2
@@ -886,12 +910,13 @@ def run(
 
 @njit(**EXACT_JIT)
 def run_forward(
-    kind, dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,
-    totals,
+    kind, dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width,
+    flow, totals,
 ):  # fmt: skip
     """The forward kernel of shape ``SHAPES[kind - 1]``."""
     args = (
-        dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals,
+        dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,
+        totals,
     )  # fmt: skip
     if kind == 1:
         forward_8x8(*args)

@@ -79,20 +79,25 @@ SHAPES = {shapes}
 '''
 
 
+def _signature(name: str, args: str) -> str:
+    """``def name(args):`` on one line, or one argument per line as ruff formats it."""
+    signature = f"def {name}({args}):"
+    if len(signature) <= 100:
+        return signature
+    return "\n".join([f"def {name}("] + [f"    {a}," for a in args.split(", ")] + ["):"])
+
+
 def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
     name = f"backup_{n_actions}x{n_neighbours}" + ("_policy" if policy else "")
     args = "dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
     if policy:
         args += ", policy, pol_lo"
     out = "V_t and pi_t" if policy else "V_t"
-    signature = f"def {name}({args}):"
-    if len(signature) > 100:  # one argument per line, as ruff formats it
-        signature = "\n".join([f"def {name}("] + [f"    {a}," for a in args.split(", ")] + ["):"])
     lines = [
         "",
         "",
         "@njit(**EXACT_JIT)",
-        signature,
+        _signature(name, args),
         f'    """{out} of the ``width`` states of one run ({n_actions} actions, '
         f'{n_neighbours} neighbours)."""',
     ]
@@ -135,12 +140,12 @@ def _forward_function(n_actions: int, n_neighbours: int) -> list[str]:
     """``rho = mass * pi`` from a stored policy, ``total_sa += step_weight * rho``, the row
     sums of ``pi`` and the flow ``P^T rho`` by neighbour, in one loop."""
     name = f"forward_{n_actions}x{n_neighbours}"
-    args = "dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals"
+    args = "dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals"
     lines = [
         "",
         "",
         "@njit(**EXACT_JIT)",
-        f"def {name}({args}):",
+        _signature(name, args),
         f'    """rho_t, its sum into total_sa and its flow by neighbour ({n_actions} actions, '
         f'{n_neighbours} neighbours)."""',
     ]
@@ -154,7 +159,7 @@ def _forward_function(n_actions: int, n_neighbours: int) -> list[str]:
     lines.append("        d = load_input(mass, j_lo + j)")
     lines.append("        s = s_lo + j")
     for a in range(n_actions):
-        lines.append(f"        pi{a} = load_input(p{a}, s)")
+        lines.append(f"        pi{a} = load_input(p{a}, p_lo + j)")
     lines.append("        row = 0.0 + pi0")
     for a in range(1, n_actions):
         lines.append(f"        row = row + pi{a}")
@@ -200,12 +205,13 @@ def _dispatcher() -> list[str]:
         "",
         "@njit(**EXACT_JIT)",
         "def run_forward(",
-        "    kind, dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,",
-        "    totals,",
+        "    kind, dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width,",
+        "    flow, totals,",
         "):  # fmt: skip",
         '    """The forward kernel of shape ``SHAPES[kind - 1]``."""',
         "    args = (",
-        "        dense_p, policy, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals,",
+        "        dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow,",
+        "        totals,",
         "    )  # fmt: skip",
     ]
     for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):

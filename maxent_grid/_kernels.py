@@ -411,7 +411,7 @@ def _take_mass(arrive_prev, pattern, total_s, zero_next, step_weight, s0, n, mas
     return live
 
 
-@njit(**_JIT)
+@njit(**EXACT_JIT)
 def _rho_block(mass, s0, n, q, total_sa_t, step_weight):
     """``q = rho = mass * pi`` (``pi`` in ``q``) and ``total_sa += step_weight * rho``."""
     for a in range(q.shape[0]):
@@ -419,7 +419,7 @@ def _rho_block(mass, s0, n, q, total_sa_t, step_weight):
         ta = total_sa_t[a, s0 : s0 + n]
         for j in range(n):
             qa[j] = mass[j] * qa[j]
-            ta[j] += step_weight * qa[j]
+            ta[j] = fma(step_weight, qa[j], ta[j])
 
 
 @njit(**EXACT_JIT)
@@ -546,8 +546,9 @@ def forward_step(
                     for g in range(group_ptr[b], group_ptr[b + 1]):
                         j0 = group_start[g]
                         _fused.run_forward(
-                            fused_kind, dense[group_pattern[g]], policy, mass, total_sa_t,
-                            step_weight, s0 + j0, j0, group_stop[g] - j0, workspace, total,
+                            fused_kind, dense[group_pattern[g]], policy, s0 + j0, mass,
+                            total_sa_t, step_weight, s0 + j0, j0, group_stop[g] - j0,
+                            workspace, total,
                         )  # fmt: skip
                 elif stored:
                     _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight)
@@ -570,8 +571,16 @@ def forward_step(
                     for j in range(n):
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
-                    _rho_block(mass, s0, n, q, total_sa_t, step_weight)
-                if stored and not renormalise and fused_kind != 0:
+                    if fused_kind != 0:  # the policy is in q; the flow goes to the workspace
+                        for g in range(group_ptr[b], group_ptr[b + 1]):
+                            j0 = group_start[g]
+                            _fused.run_forward(
+                                fused_kind, dense[group_pattern[g]], q, j0, mass, total_sa_t,
+                                step_weight, s0 + j0, j0, group_stop[g] - j0, workspace, total,
+                            )  # fmt: skip
+                    else:
+                        _rho_block(mass, s0, n, q, total_sa_t, step_weight)
+                if fused_kind != 0 and not renormalise:
                     _scatter(neighbours_t, s0, n, vl, out)  # the flow is in the workspace
                 else:
                     _push_block(neighbours_t, group_ptr, group_pattern, group_start,
