@@ -92,15 +92,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import _fused
-from ._kernel_math import (
-    EXACT_JIT,
-    exp_nonpositive,
-    float_as_int,
-    fma,
-    int_as_float,
-    log_normal,
-    softmin_value,
-)
+from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, softmin_value
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -144,14 +136,6 @@ LAST_RUN: dict = {}
 
 _FASTMATH = {"contract"}
 _JIT = dict(cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")
-
-
-# ------------------------------------------------------------------ scalar primitives
-# (in :mod:`maxent_grid._kernel_math`, shared with the generated :mod:`maxent_grid._fused`)
-_int_as_float = int_as_float
-_float_as_int = float_as_int
-_exp_nonpositive = exp_nonpositive
-_log_normal = log_normal
 
 
 # ------------------------------------------------------------------ block primitives
@@ -257,7 +241,7 @@ def _softmin_block(q, n, temperature, row_min, shift, total, values, normalise):
         for a in range(n_actions):
             qa = q[a, :n]
             for j in range(n):
-                w = _exp_nonpositive((qa[j] - shift[j]) * scale)
+                w = exp_nonpositive((qa[j] - shift[j]) * scale)
                 total[j] += w
                 qa[j] = w
         for j in range(n):

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import maxent_grid as mg
-from maxent_grid import _kernels  # noqa: E402
+from maxent_grid import _kernel_math, _kernels  # noqa: E402
 
 RTOL = 1e-10
 
@@ -517,14 +517,14 @@ def test_exp_and_log_primitives_are_accurate():
     def exps(x):
         out = np.empty_like(x)
         for i in range(x.size):
-            out[i] = _kernels._exp_nonpositive(x[i])
+            out[i] = _kernel_math.exp_nonpositive(x[i])
         return out
 
     @numba.njit(error_model="numpy")
     def logs(x):
         out = np.empty_like(x)
         for i in range(x.size):
-            out[i] = _kernels._log_normal(x[i])
+            out[i] = _kernel_math.log_normal(x[i])
         return out
 
     x = np.concatenate([-np.geomspace(1e-300, 745.0, 20001), [0.0, -0.0, -np.inf, -800.0]])
