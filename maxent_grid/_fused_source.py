@@ -87,23 +87,28 @@ def _signature(name: str, args: str) -> str:
     return "\n".join([f"def {name}("] + [f"    {a}," for a in args.split(", ")] + ["):"])
 
 
-def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
-    name = f"backup_{n_actions}x{n_neighbours}" + ("_policy" if policy else "")
-    args = "dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
-    if policy:
-        args += ", policy, pol_lo"
-    out = "V_t and pi_t" if policy else "V_t"
+def _prologue(name: str, args: str, doc: str, n_actions: int, n_neighbours: int) -> list[str]:
+    """Decorator, signature, docstring and the weight table as scalars ``w{m}_{a}``."""
     lines = [
         "",
         "",
         "@njit(**EXACT_JIT)",
         _signature(name, args),
-        f'    """{out} of the ``width`` states of one run ({n_actions} actions, '
-        f'{n_neighbours} neighbours)."""',
+        f'    """{doc} ({n_actions} actions, {n_neighbours} neighbours)."""',
     ]
     for m in range(n_neighbours):
         for a in range(n_actions):
             lines.append(f"    w{m}_{a} = dense_p[{m}, {a}]")
+    return lines
+
+
+def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
+    name = f"backup_{n_actions}x{n_neighbours}" + ("_policy" if policy else "")
+    args = "dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
+    if policy:
+        args += ", policy, pol_lo"
+    doc = ("V_t and pi_t" if policy else "V_t") + " of the ``width`` states of one run"
+    lines = _prologue(name, args, doc, n_actions, n_neighbours)
     for a in range(n_actions):
         lines.append(f"    c{a} = cost_t[{a}]")
     if policy:
@@ -141,17 +146,8 @@ def _forward_function(n_actions: int, n_neighbours: int) -> list[str]:
     sums of ``pi`` and the flow ``P^T rho`` by neighbour, in one loop."""
     name = f"forward_{n_actions}x{n_neighbours}"
     args = "dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width, flow, totals"
-    lines = [
-        "",
-        "",
-        "@njit(**EXACT_JIT)",
-        _signature(name, args),
-        f'    """rho_t, its sum into total_sa and its flow by neighbour ({n_actions} actions, '
-        f'{n_neighbours} neighbours)."""',
-    ]
-    for m in range(n_neighbours):
-        for a in range(n_actions):
-            lines.append(f"    w{m}_{a} = dense_p[{m}, {a}]")
+    doc = "rho_t, its sum into total_sa and its flow by neighbour"
+    lines = _prologue(name, args, doc, n_actions, n_neighbours)
     for a in range(n_actions):
         lines.append(f"    p{a} = policy[{a}]")
         lines.append(f"    t{a} = total_sa_t[{a}]")

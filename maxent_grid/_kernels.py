@@ -301,6 +301,24 @@ def _fused_block(
         )  # fmt: skip
 
 
+@njit(**EXACT_JIT)
+def _fused_flow(
+    kind, dense, group_ptr, group_pattern, group_start, group_stop, b, s0, policy, p_base,
+    mass, total_sa_t, step_weight, workspace, total,
+):  # fmt: skip
+    """``rho = mass * pi``, ``total_sa += step_weight * rho``, the row sums of ``pi`` (into
+    ``total``) and the flow to each neighbour (into the workspace rows) of block ``b``,
+    run by run, by the generated forward kernel ``kind``.  ``pi`` of entry ``j`` of the
+    block is ``policy[:, p_base + j]`` (``p_base = s0`` for a stored policy, 0 for the
+    block's own buffer)."""
+    for g in range(group_ptr[b], group_ptr[b + 1]):
+        j0 = group_start[g]
+        _fused.run_forward(
+            kind, dense[group_pattern[g]], policy, p_base + j0, mass, total_sa_t, step_weight,
+            s0 + j0, j0, group_stop[g] - j0, workspace, total,
+        )  # fmt: skip
+
+
 # ------------------------------------------------------------------------- kernels
 @njit(parallel=True, **_JIT)
 def soft_backup(
@@ -527,13 +545,9 @@ def forward_step(
                     _load_policy(policy, s0, n, q, total)
                     _rho_block(mass, s0, n, q, total_sa_t, step_weight)
                 elif stored and fused_kind != 0:  # rho, total_sa and the flow in one loop
-                    for g in range(group_ptr[b], group_ptr[b + 1]):
-                        j0 = group_start[g]
-                        _fused.run_forward(
-                            fused_kind, dense[group_pattern[g]], policy, s0 + j0, mass,
-                            total_sa_t, step_weight, s0 + j0, j0, group_stop[g] - j0,
-                            workspace, total,
-                        )  # fmt: skip
+                    _fused_flow(fused_kind, dense, group_ptr, group_pattern, group_start,
+                                group_stop, b, s0, policy, s0, mass, total_sa_t, step_weight,
+                                workspace, total)  # fmt: skip
                 elif stored:
                     _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight)
                 if stored:
@@ -556,12 +570,9 @@ def forward_step(
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
                     if fused_kind != 0:  # the policy is in q; the flow goes to the workspace
-                        for g in range(group_ptr[b], group_ptr[b + 1]):
-                            j0 = group_start[g]
-                            _fused.run_forward(
-                                fused_kind, dense[group_pattern[g]], q, j0, mass, total_sa_t,
-                                step_weight, s0 + j0, j0, group_stop[g] - j0, workspace, total,
-                            )  # fmt: skip
+                        _fused_flow(fused_kind, dense, group_ptr, group_pattern, group_start,
+                                    group_stop, b, s0, q, 0, mass, total_sa_t, step_weight,
+                                    workspace, total)  # fmt: skip
                     else:
                         _rho_block(mass, s0, n, q, total_sa_t, step_weight)
                 if fused_kind != 0 and not renormalise:
