@@ -123,13 +123,23 @@ load_accumulator = _tagged_load("kernel accumulator")
 store_accumulator = _tagged_store("kernel accumulator")
 
 
+#: Smallest exponent ``n`` of ``exp(x) = p 2**n`` (``p`` in ``[0.707, 1.415]``) for which
+#: the result is computed: ``p 2**-1021`` is a normal number.  Smaller ones give 0.
+_MIN_NORMAL_EXPONENT = -1021.0
+
+
 @njit(inline="always", **EXACT_JIT)
 def exp_nonpositive(x):
-    """``exp(x)`` for ``x <= 0`` (``-inf`` gives 0), within about 1 ulp, subnormals included.
+    """``exp(x)`` for ``x <= 0`` within about 1 ulp; 0 where ``exp(x) < 2**-1021.5``
+    (about 3.2e-308, ``x < -708.05``) and for ``x = -inf``.
 
     Cody-Waite reduction ``x = n ln 2 + r``, ``|r| <= ln(2)/2``, a degree-12 Taylor
-    polynomial (truncation < 2e-17) in Horner form, and ``2**n`` applied as two exact
-    powers of two so that results down to the smallest subnormal are right.
+    polynomial (truncation < 2e-17) in Horner form, times ``2**n``.  Results that would be
+    subnormal are flushed to zero instead of computed: a floating-point operation with a
+    subnormal result takes a slow microcode path on x86 cores, and at small temperatures
+    most actions' exponentials underflow (a backup at temperature 1e-6 took 1.45 times as
+    long with subnormal exponentials).  In a softmin these terms sit beside the minimum's
+    ``exp(0) = 1``, so the values do not change; policy entries below 3.2e-308 become 0.
     """
     x = max(x, -745.5)
     n = math.floor(fma(x, _LOG2E, 0.5))
@@ -148,10 +158,10 @@ def exp_nonpositive(x):
     p = fma(p, r, 0.5)
     p = fma(p, r, 1.0)
     p = fma(p, r, 1.0)
-    k = np.int64(n)
-    k1 = k >> 1
-    k2 = k - k1
-    return p * int_as_float((k1 + 1023) << 52) * int_as_float((k2 + 1023) << 52)
+    normal = n >= _MIN_NORMAL_EXPONENT
+    k = np.int64(n if normal else _MIN_NORMAL_EXPONENT)  # keeps the product normal
+    result = p * int_as_float((k + 1023) << 52)
+    return result if normal else 0.0
 
 
 @njit(inline="always", **EXACT_JIT)

@@ -527,12 +527,20 @@ def test_exp_and_log_primitives_are_accurate():
             out[i] = _kernel_math.log_normal(x[i])
         return out
 
-    x = np.concatenate([-np.geomspace(1e-300, 745.0, 20001), [0.0, -0.0, -np.inf, -800.0]])
+    x = np.concatenate(
+        [-np.geomspace(1e-300, 745.0, 20001), np.linspace(-745.0, -700.0, 4501)]
+        + [[0.0, -0.0, -np.inf, -800.0]]
+    )
     ref = np.exp(x)
     got = exps(x)
-    normal = ref > 1e-300
-    assert np.all(np.abs(got[normal] - ref[normal]) <= 4 * np.spacing(ref[normal]))
-    assert np.all(np.abs(got[~normal] - ref[~normal]) <= 1e-14 * 1e-300)
+    computed = x >= -708.04  # exp(x) > 2**-1021.5 (x > -708.0497): to a few ulp
+    flushed = x < -708.06  # below: 0, never a (slow) subnormal number
+    assert computed.sum() > 20000 and flushed.sum() > 3000
+    assert np.all(np.abs(got[computed] - ref[computed]) <= 4 * np.spacing(ref[computed]))
+    assert np.all(got[flushed] == 0.0)
+    edge = ~computed & ~flushed
+    assert np.all((got[edge] == 0.0) | (np.abs(got[edge] - ref[edge]) <= 4 * np.spacing(ref[edge])))
+    assert np.all((got == 0.0) | (got >= np.finfo(np.float64).tiny))
     assert got[-2] == 0.0 and got[-1] == 0.0 and got[-4] == 1.0
     y = np.concatenate([np.geomspace(1e-300, 1e300, 20001), np.linspace(1, 8, 10001)])
     np.testing.assert_allclose(logs(y), np.log(y), rtol=5e-16, atol=5e-16)
