@@ -40,7 +40,8 @@ odd chunks run in two parallel phases; otherwise each chunk scatters into a priv
 buffer, summed afterwards.  Blocks that hold no probability mass are skipped.
 Exponentials and logarithms are vectorisable polynomial evaluations accurate to about one
 ulp (libm's calls do not vectorise; :mod:`maxent_grid._kernel_math`), with explicit fused
-multiply-adds; the only fast-math flag is ``contract``, never ``nnan``/``ninf`` (``inf``
+multiply-adds, and exponentials below 3.2e-308 flushed to zero (subnormal arithmetic is
+slow, and such terms do not change a softmin); the only fast-math flag is ``contract``, never ``nnan``/``ninf`` (``inf``
 costs are meaningful) nor ``reassoc``, and ``Q`` itself is computed operation for
 operation as the numpy path does (the policy magnifies its rounding by ``1 / tau``).
 
