@@ -41,9 +41,10 @@ buffer, summed afterwards.  Blocks that hold no probability mass are skipped.
 Exponentials and logarithms are vectorisable polynomial evaluations accurate to about one
 ulp (libm's calls do not vectorise; :mod:`maxent_grid._kernel_math`), with explicit fused
 multiply-adds, and exponentials below 3.2e-308 flushed to zero (subnormal arithmetic is
-slow, and such terms do not change a softmin); the only fast-math flag is ``contract``, never ``nnan``/``ninf`` (``inf``
-costs are meaningful) nor ``reassoc``, and ``Q`` itself is computed operation for
-operation as the numpy path does (the policy magnifies its rounding by ``1 / tau``).
+slow, and such terms do not change a softmin); the only fast-math flag is ``contract``,
+never ``nnan``/``ninf`` (``inf`` costs are meaningful) nor ``reassoc``, and ``Q`` itself
+is computed operation for operation as the numpy path does (the policy magnifies its
+rounding by ``1 / tau``).
 
 For the common shapes (8 actions and up to 8 neighbours, 4 actions and up to 5:
 :func:`fused_kind`), a block whose neighbour values are all finite is computed by a
