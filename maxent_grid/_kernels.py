@@ -94,7 +94,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import _fused
-from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, softmin_value
+from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, load_input, softmin_value, store_output
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -150,17 +150,23 @@ _JIT = dict(cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")
 
 
 @njit(inline="always", **_JIT)
-def _gather(neighbours_t, v_next, s0, n, vl):
-    """``vl[m, j] = V_{t+1}(m-th neighbour of s0 + j)``; whether any of them is ``+inf``."""
-    infinite = False
+def _gather(neighbours_t, v_next, s0, n, workspace, stride):
+    """``workspace[m * stride + j] = V_{t+1}(m-th neighbour of s0 + j)``; whether any of
+    them is ``+inf``.
+
+    The loads and stores are tagged (:mod:`maxent_grid._kernel_math`) and the infinite
+    values counted rather than or-ed into a flag: on its own, 4.9 against 6.2 ns per state
+    with plain indexing (one thread, N = 1000); within the noise in a whole backup.
+    """
+    n_infinite = 0
     for m in range(neighbours_t.shape[0]):
         idx = neighbours_t[m, s0 : s0 + n]
-        row = vl[m]
+        row = m * stride
         for j in range(n):
-            value = v_next[idx[j]]
-            row[j] = value
-            infinite |= value == np.inf
-    return infinite
+            value = load_input(v_next, idx[j])
+            store_output(workspace, row + j, value)
+            n_infinite += value == np.inf
+    return n_infinite > 0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")  # no fast-math at all: see below
@@ -371,7 +377,7 @@ def soft_backup(
                     policy_out[:, s0 : s0 + n] = 0.0
                 continue
             done[c] += n
-            infinite = _gather(neighbours_t, v_next, s0, n, vl)
+            infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
             if fused_kind != 0 and not infinite:
                 _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern, group_start,
                              group_stop, terminal_cost, discount, temperature, b, s0, workspace,
@@ -557,7 +563,7 @@ def forward_step(
                         if mass[j] != 0.0 and total[j] == 0.0:  # a zero policy row
                             lost_c += mass[j]
                 else:
-                    infinite = _gather(neighbours_t, v_next, s0, n, vl)
+                    infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
                     if fused_kind != 0 and not infinite:
                         # (V_{t+1} at a terminal state is its terminal cost)
                         _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern,

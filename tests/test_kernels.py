@@ -300,6 +300,27 @@ def test_local_transitions_reproduce_the_dynamics():
     assert (local.pattern[mdp.terminal] == 0).all() and (local.pattern[live] > 0).all()
 
 
+def test_gather_copies_neighbour_values_and_reports_infinite_ones():
+    grid = mg.make_random_map((12, 15), rng=3, connectivity=8, slip=0.1)
+    layout = _kernels.make_layout(_kernels.local_transitions(grid.mdp), block_size=64)
+    nb_t = layout.neighbours_t
+    n_nb, n_states = nb_t.shape
+    rng = np.random.default_rng(5)
+    values = rng.standard_normal(n_states)
+    stride = 80
+    s0, n = 64, 50
+    workspace = np.full(n_nb * stride, -1.0)
+    assert not _kernels._gather(nb_t, values, s0, n, workspace, stride)
+    rows = workspace.reshape(n_nb, stride)
+    np.testing.assert_array_equal(rows[:, :n], values[nb_t[:, s0 : s0 + n]])
+    assert np.all(rows[:, n:] == -1.0)  # nothing written past the block
+    target = nb_t[n_nb - 1, s0 + n - 1]  # the last value gathered
+    values[target] = np.inf
+    assert _kernels._gather(nb_t, values, s0, n, workspace, stride)
+    values[target] = -np.inf  # only +inf (a forbidden successor) counts
+    assert not _kernels._gather(nb_t, values, s0, n, workspace, stride)
+
+
 @pytest.mark.parametrize("discount", [1.0, 0.95])
 def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
     """The policy magnifies rounding in ``Q`` by ``1 / tau``, so the kernels compute ``Q``
@@ -322,13 +343,14 @@ def test_compiled_q_is_the_numpy_q_bit_for_bit(discount):
     cost_t = np.ascontiguousarray(cost[layout.perm].T)
     v_int = values[layout.perm]
     q = np.empty((mdp.n_actions, layout.block_size))
-    vl = np.empty((layout.neighbours_t.shape[0], layout.block_size))
+    workspace = np.empty(layout.neighbours_t.shape[0] * layout.block_size)
+    vl = workspace.reshape((layout.neighbours_t.shape[0], layout.block_size))
     got = np.empty((mdp.n_actions, mdp.n_states))
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
         n = min(layout.block_size, mdp.n_states - s0)
-        _kernels._gather(layout.neighbours_t, v_int, s0, n, vl)
+        _kernels._gather(layout.neighbours_t, v_int, s0, n, workspace, layout.block_size)
         _kernels._q_block(
             cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
             layout.group_stop, *nz, local.nz_weight, discount, b, s0, n, vl, q,
@@ -395,7 +417,7 @@ def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_
         n = min(layout.block_size, mdp.n_states - s0)
         workspace = np.zeros(dense.shape[1] * stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
-        assert not _kernels._gather(layout.neighbours_t, v_next, s0, n, vl)
+        assert not _kernels._gather(layout.neighbours_t, v_next, s0, n, workspace, stride)
         q = np.empty((mdp.n_actions, layout.block_size))
         _kernels._q_block(
             cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
