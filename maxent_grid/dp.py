@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -273,6 +274,9 @@ def soft_value_iteration(
     horizon : int or None
         Number of actions ``H >= 1`` of the finite-horizon problem, or ``None`` for the
         stationary fixed point (needs ``discount < 1`` or terminal states: first exit).
+        In the first-exit form, states from which no policy of allowed actions reaches a
+        terminal state of finite cost with probability 1 have ``V = +inf`` (no path from
+        them exits for sure; :func:`first_exit_support`) and a zero policy row.
     temperature : float, default 1.0
         ``tau >= 0`` in ``p(xi) ∝ exp(-cost(xi)/tau)``; ``0`` is exact hard-min value
         iteration (ties split evenly among minimising actions).
@@ -363,6 +367,62 @@ def _relative_change(new: np.ndarray, old: np.ndarray) -> float:
     return float(np.nanmax(change, initial=0.0)) if not np.isnan(change).all() else np.inf
 
 
+def first_exit_support(
+    matrix: sp.csr_array, cost: np.ndarray, c_term: np.ndarray, terminal: np.ndarray
+) -> np.ndarray:
+    """The states whose first-exit value can be finite: those from which a terminal state
+    of finite terminal cost can be reached for sure, through allowed actions.
+
+    An action is allowed when its cost is finite and all its successors are in the set;
+    the set is the states that reach a finite terminal state through allowed actions
+    (with positive probability, hence, under a policy that tries every allowed action,
+    with probability 1).  The two conditions are iterated to their fixed point.  Every
+    other state has ``V = +inf`` in the first-exit form: every path from it either takes
+    a forbidden action or, with positive probability, never exits, so the sum over
+    exiting paths (the partition function) is 0.
+
+    Parameters
+    ----------
+    matrix : csr_array, shape (S * A, S)
+        The transitions, row ``s * A + a`` (:meth:`TabularMDP.transition_matrix`).
+    cost : ndarray, shape (S, A)
+    c_term : ndarray, shape (S,)
+    terminal : ndarray of bool, shape (S,)
+
+    Returns
+    -------
+    ndarray of bool, shape (S,)
+        Terminal states with a finite terminal cost, and the non-terminal states above.
+    """
+    n_states, n_actions = cost.shape
+    goal = terminal & np.isfinite(c_term)
+    finite_cost = np.isfinite(cost).ravel() & ~np.repeat(terminal, n_actions)
+    row_of_entry = np.repeat(np.arange(n_states * n_actions), np.diff(matrix.indptr))
+    state_of_entry = row_of_entry // n_actions
+    goals = np.flatnonzero(goal)
+    support = goal | ~terminal
+    while True:
+        outside = np.zeros(n_states * n_actions, dtype=bool)
+        np.logical_or.at(outside, row_of_entry, ~support[matrix.indices])
+        keep = (finite_cost & ~outside)[row_of_entry]  # entries of allowed actions
+        # Edges from each successor back to its state, and from an extra node
+        # (``n_states``) to every goal; a breadth-first search from that node finds the
+        # states that reach a goal through allowed actions.
+        sources = np.concatenate([matrix.indices[keep], np.full(goals.size, n_states)])
+        targets = np.concatenate([state_of_entry[keep], goals])
+        edges = sp.csr_array(
+            (np.ones(sources.size, dtype=np.int8), (sources, targets)),
+            shape=(n_states + 1, n_states + 1),
+        )
+        order = breadth_first_order(edges, n_states, directed=True, return_predecessors=False)
+        reached = np.zeros(n_states + 1, dtype=bool)
+        reached[order] = True
+        reached = reached[:n_states]
+        if np.array_equal(reached, support):
+            return reached
+        support = reached
+
+
 def _stationary_soft_value_iteration(
     matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter
 ) -> SoftSolution:
@@ -375,6 +435,8 @@ def _stationary_soft_value_iteration(
         )
     values = np.zeros(mdp.n_states)
     values[terminal_index] = c_term[terminal_index]
+    if gamma == 1.0:  # first exit: +inf where no terminal state can be reached for sure
+        values[~first_exit_support(matrix, cost, c_term, mdp.terminal)] = np.inf
     residual = np.inf
     converged = False
     diverging = False
@@ -603,6 +665,15 @@ def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_it
             "discount < 1 or a finite horizon if paths may never reach a terminal state.",
             ConvergenceWarning,
             stacklevel=2,
+        )
+    dead_end = (live_policy.sum(axis=1) == 0) & (occupancy > 0)
+    dead_end[terminal_index] = False
+    if occupancy[dead_end].sum() > 1e-8:
+        raise ValueError(
+            f"probability mass {occupancy[dead_end].sum():.3g} reaches non-terminal state(s) "
+            f"{np.flatnonzero(dead_end)[:5].tolist()}, where the policy row is all zeros "
+            "(no allowed action): the initial distribution puts mass on states with no "
+            "feasible trajectory (infinite value)."
         )
     state_actions = occupancy[:, None] * live_policy
     return Visitation(readonly(occupancy), readonly(state_actions), horizon=None, discount=gamma)

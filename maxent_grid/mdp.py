@@ -27,6 +27,7 @@ from ._validation import (
     as_float_array,
     check_distribution,
     check_no_nan,
+    check_scalar,
     readonly,
 )
 
@@ -119,27 +120,8 @@ class TabularMDP:
         if np.isinf(prob).any():
             raise ValueError("probabilities contains inf; transition probabilities must be finite.")
 
-        if self.terminal is None:
-            term = np.zeros(n_states, dtype=bool)
-        else:
-            term = np.asarray(self.terminal)
-            if term.shape != (n_states,):
-                raise ValueError(
-                    f"terminal has shape {term.shape}, expected ({n_states},) (n_states,)."
-                )
-            if term.dtype != bool:
-                if not np.isin(term, (0, 1)).all():
-                    raise ValueError("terminal must be a boolean mask (or 0/1 values).")
-                term = term.astype(bool)
-
-        sums = prob.sum(axis=2)
-        bad = (np.abs(sums - 1.0) > SUM_TOLERANCE) & ~term[:, None]
-        if bad.any():
-            s, a = (int(i) for i in np.argwhere(bad)[0])
-            raise ValueError(
-                f"transition row (state {s}, action {a}) sums to {float(sums[s, a])!r}; "
-                "the probabilities of each (state, action) must sum to 1."
-            )
+        term = _terminal_mask(self.terminal, n_states)
+        _check_row_sums(prob.sum(axis=2), term, "probabilities")
         init = check_distribution(self.initial, n_states, "initial")
 
         object.__setattr__(self, "successors", readonly(succ))
@@ -198,6 +180,10 @@ class TabularMDP:
                 f"P[{s}, {a}, {t}] == {float(dense[s, a, t])!r}: "
                 "transition probabilities must be >= 0."
             )
+        if np.isinf(dense).any():
+            s, a, t = (int(i) for i in np.argwhere(np.isinf(dense))[0])
+            raise ValueError(f"P[{s}, {a}, {t}] is inf; transition probabilities must be finite.")
+        _check_row_sums(dense.sum(axis=2), _terminal_mask(terminal, n_states), "P")
         nonzero = dense != 0
         width = max(1, int(nonzero.sum(axis=2).max(initial=0)))
         # Stable sort puts the non-zero successors first, in increasing state order.
@@ -252,9 +238,9 @@ class TabularMDP:
                 )
             if n_actions is None:
                 raise TypeError("n_actions is required when transitions is a stacked matrix.")
+            n_act = int(check_scalar(n_actions, "n_actions", kind=int, min_value=1))
             stacked = sp.csr_array(transitions)
             n_states = stacked.shape[1]
-            n_act = int(n_actions)
             if stacked.shape[0] != n_states * n_act:
                 raise ValueError(
                     f"transitions has shape {stacked.shape}, expected "
@@ -262,15 +248,17 @@ class TabularMDP:
                 )
         stacked = sp.csr_array(stacked)
         stacked.sum_duplicates()
-        bad = np.isnan(stacked.data) | (stacked.data < 0)
+        bad = ~np.isfinite(stacked.data) | (stacked.data < 0)
         if bad.any():
             k = int(np.argmax(bad))
             row = int(np.searchsorted(stacked.indptr, k, side="right") - 1)
             s, a = divmod(row, n_act)
             raise ValueError(
                 f"transitions gives P(s'={int(stacked.indices[k])} | s={s}, a={a}) == "
-                f"{float(stacked.data[k])!r}; transition probabilities must be >= 0 (and not NaN)."
+                f"{float(stacked.data[k])!r}; transition probabilities must be finite and >= 0."
             )
+        sums = np.asarray(stacked.sum(axis=1)).reshape(n_states, n_act)
+        _check_row_sums(sums, _terminal_mask(terminal, n_states), "transitions")
         stacked.eliminate_zeros()
         counts = np.diff(stacked.indptr)
         width = max(1, int(counts.max(initial=0)))
@@ -324,4 +312,29 @@ class TabularMDP:
         return (
             f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"n_successors={self.n_successors}, n_terminal={int(self.terminal.sum())})"
+        )
+
+
+def _terminal_mask(terminal: Any, n_states: int) -> np.ndarray:
+    """The validated terminal-state mask (all ``False`` for ``None``)."""
+    if terminal is None:
+        return np.zeros(n_states, dtype=bool)
+    term = np.asarray(terminal)
+    if term.shape != (n_states,):
+        raise ValueError(f"terminal has shape {term.shape}, expected ({n_states},) (n_states,).")
+    if term.dtype != bool:
+        if not np.isin(term, (0, 1)).all():
+            raise ValueError("terminal must be a boolean mask (or 0/1 values).")
+        term = term.astype(bool)
+    return term
+
+
+def _check_row_sums(sums: np.ndarray, terminal: np.ndarray, name: str) -> None:
+    """Every non-terminal ``(state, action)`` row of ``name`` sums to 1."""
+    bad = (np.abs(sums - 1.0) > SUM_TOLERANCE) & ~terminal[:, None]
+    if bad.any():
+        s, a = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{name}: the transition row (state {s}, action {a}) sums to "
+            f"{float(sums[s, a])!r}; the probabilities of each (state, action) must sum to 1."
         )

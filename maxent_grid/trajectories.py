@@ -240,13 +240,15 @@ def feature_counts(
     gamma = check_discount(discount)
     out = np.zeros((len(items), phi.shape[-1]))
     for i, xi in enumerate(items):
-        if len(xi) == 0:
-            continue
-        s = xi.states[:-1]
-        if s.max() >= phi.shape[0] or (phi.ndim == 3 and xi.actions.max() >= phi.shape[1]):
+        if xi.states.max() >= phi.shape[0] or (
+            phi.ndim == 3 and len(xi) and xi.actions.max() >= phi.shape[1]
+        ):
             raise ValueError(
                 f"trajectory {i} indexes a state or action beyond features of shape {phi.shape}."
             )
+        if len(xi) == 0:
+            continue
+        s = xi.states[:-1]
         rows = phi[s] if phi.ndim == 2 else phi[s, xi.actions]
         out[i] = (gamma ** np.arange(len(xi))) @ rows
     return out[0] if single else out
@@ -279,6 +281,12 @@ def expected_feature_counts(features: Any, visitation: Any) -> np.ndarray:
         raise ValueError(
             f"visitation has shape {rho.shape}, which does not match features of shape "
             f"{phi.shape} (expected (n_states, n_actions) with matching n_states)."
+        )
+    if not np.isfinite(rho).all() or (rho < 0).any():
+        bad = "a NaN" if np.isnan(rho).any() else "an inf" if np.isinf(rho).any() else "a negative"
+        raise ValueError(
+            f"visitation contains {bad} entry; expected visit counts are finite and "
+            "non-negative (a state_actions array or a Visitation result)."
         )
     if phi.ndim == 2:
         return rho.sum(axis=1) @ phi

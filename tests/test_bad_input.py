@@ -66,38 +66,58 @@ def raises(error, match):
 
 # ------------------------------------------------------- transitions and probabilities
 
-ROW_SUM = r"transition row \(state 0, action 1\) sums to .*must sum to 1"
+ROW_SUM = r"{name}: the transition row \(state 0, action 1\) sums to .*must sum to 1"
 
 
 @pytest.mark.parametrize(
-    "call",
+    ("call", "name"),
     [
-        pytest.param(lambda: mg.TabularMDP.from_dense(dense_chain(0.5), [1, 0]), id="from_dense"),
+        pytest.param(
+            lambda: mg.TabularMDP.from_dense(dense_chain(0.5), [1, 0]), "P", id="from_dense"
+        ),
         pytest.param(
             lambda: mg.TabularMDP(
                 np.array([[[1], [0]], [[1], [1]]]),
                 np.array([[[1.0], [0.9]], [[1.0], [1.0]]]),
                 [1, 0],
             ),
+            "probabilities",
             id="constructor",
         ),
         pytest.param(
             lambda: mg.TabularMDP.from_sparse(
                 [sp.csr_array(dense_chain(1.2)[:, a]) for a in range(2)], [1, 0]
             ),
+            "transitions",
             id="from_sparse-list",
         ),
         pytest.param(
             lambda: mg.TabularMDP.from_sparse(
                 sp.csr_array(dense_chain(0.5).reshape(4, 2)), [1, 0], n_actions=2
             ),
+            "transitions",
             id="from_sparse-stacked",
         ),
     ],
 )
-def test_transition_rows_that_do_not_sum_to_one_are_rejected(call):
-    with raises(ValueError, ROW_SUM):
+def test_transition_rows_that_do_not_sum_to_one_are_rejected(call, name):
+    """The message names the argument the caller passed."""
+    with raises(ValueError, ROW_SUM.format(name=name)):
         call()
+
+
+def test_non_finite_transitions_and_bad_n_actions_are_rejected():
+    P = dense_chain()
+    P[0, 1, 1] = np.inf
+    with raises(ValueError, r"P\[0, 1, 1\] is inf; transition probabilities must be finite"):
+        mg.TabularMDP.from_dense(P, [1, 0])
+    with raises(ValueError, r"transitions gives P\(s'=1 \| s=0, a=1\) == inf.*must be finite"):
+        mg.TabularMDP.from_sparse(sp.csr_array(P.reshape(4, 2)), [1, 0], n_actions=2)
+    stacked = sp.csr_array(dense_chain().reshape(4, 2))
+    with raises(TypeError, r"n_actions must be an integer, got float \(2\.5\)"):
+        mg.TabularMDP.from_sparse(stacked, [1, 0], n_actions=2.5)
+    with raises(ValueError, "n_actions == 0, must be >= 1"):
+        mg.TabularMDP.from_sparse(stacked, [1, 0], n_actions=0)
 
 
 def test_transition_rows_within_tolerance_are_accepted():
@@ -133,7 +153,7 @@ def negative_dense() -> np.ndarray:
                 sp.csr_array(negative_dense().reshape(4, 2)), [1, 0], n_actions=2
             ),
             # The user passed `transitions`; an ELL slot index means nothing to them.
-            r"transitions.*-0\.1.*must be >= 0",
+            r"transitions.*-0\.1.*must be finite and >= 0",
             id="from_sparse",
         ),
         pytest.param(
@@ -401,6 +421,24 @@ def test_feature_and_visitation_shapes_are_validated():
         mg.feature_counts(np.full((S, 2), np.nan), GOOD)
     with raises(ValueError, r"visitation has shape \(6, 4\)"):
         mg.expected_feature_counts(GRID.features, np.ones((S - 1, A)))
+
+
+@pytest.mark.parametrize(
+    ("entry", "match"), [(np.nan, "a NaN"), (np.inf, "an inf"), (-1.0, "a negative")]
+)
+def test_visitation_values_are_validated(entry, match):
+    rho = np.ones((S, A))
+    rho[2, 1] = entry
+    with raises(ValueError, f"visitation contains {match} entry.*finite and non-negative"):
+        mg.expected_feature_counts(GRID.features, rho)
+
+
+def test_feature_counts_check_every_state_of_a_trajectory():
+    """The last state takes no action and adds no features, but it must exist."""
+    with raises(ValueError, r"trajectory 0 indexes a state or action beyond features"):
+        mg.feature_counts(GRID.features, mg.Trajectory([0, 1, S], [0, 0]))
+    with raises(ValueError, r"trajectory 1 indexes a state or action beyond features"):
+        mg.feature_counts(GRID.features, [GOOD, mg.Trajectory([S + 3], [])])
 
 
 # -------------------------------------------------------------------- demonstrations

@@ -34,7 +34,9 @@ effectively taken at a lower temperature.
 
 from __future__ import annotations
 
+import itertools
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -495,6 +497,93 @@ def test_stationary_occupancy_equals_long_unrolled_sum(kind, seed, stochastic):
     )
     assert_close(ev.state_actions, occ.state_actions, atol=1e-12, rtol=1e-12)
     assert_close(ev.values, sol.values, atol=0.0)
+
+
+def _sure_exit_states(problem: Problem) -> np.ndarray:
+    """Reference for the first-exit support: the states from which some stationary
+    deterministic policy of finite-cost actions reaches a finite-cost terminal state with
+    probability 1.  Every such policy (at most 3**5 here) is enumerated, and its
+    reach probabilities solved exactly on the states from which its chain can reach a
+    goal (the others have probability 0)."""
+    S, A = problem.n_states, problem.n_actions
+    goal = problem.terminal & np.isfinite(problem.terminal_cost)
+    live = np.flatnonzero(~problem.terminal)
+    choices = [[a for a in range(A) if np.isfinite(problem.cost[s, a])] or [None] for s in live]
+    best = goal.astype(float)
+    for actions in itertools.product(*choices):
+        chain = np.zeros((S, S))
+        for s, a in zip(live, actions, strict=True):
+            if a is not None:
+                chain[s] = problem.P[s, a]
+        can = goal.copy()  # graph search: states whose chain can reach a goal
+        for _ in range(S):
+            can = can | (~problem.terminal & ((chain > 0) & can[None, :]).any(axis=1))
+        unknown = np.flatnonzero(can & ~problem.terminal)
+        reach = goal.astype(float)
+        if unknown.size:
+            system = np.eye(unknown.size) - chain[np.ix_(unknown, unknown)]
+            reach[unknown] = np.linalg.solve(system, chain[unknown][:, goal].sum(axis=1))
+        best = np.maximum(best, reach)
+    return best > 1.0 - 1e-9
+
+
+@pytest.mark.parametrize("temperature", [0.0, 0.5])
+@pytest.mark.parametrize("seed", range(40))
+def test_first_exit_values_are_infinite_exactly_where_no_exit_is_sure(seed, temperature):
+    """Random first-exit problems with traps (states or cycles that cannot exit, forbidden
+    actions, a terminal state of infinite cost): ``V = +inf`` exactly on the states from
+    which no policy exits for sure (an independent enumeration of policies), the soft
+    Bellman equation holds everywhere, and the solver converges without a warning."""
+    rng = np.random.default_rng(1000 + seed)
+    S, A = 5, int(rng.integers(2, 4))
+    P = np.zeros((S, A, S))
+    for s in range(S):
+        for a in range(A):
+            targets = rng.choice(S, size=int(rng.integers(1, 3)), replace=False)
+            P[s, a, targets] = rng.dirichlet(np.ones(targets.size)) * 0.8 + 0.2 / targets.size
+    terminal = np.zeros(S, dtype=bool)
+    terminal[0] = True
+    terminal_cost = np.zeros(S)
+    if rng.random() < 0.5:
+        terminal[1] = True
+        terminal_cost[1] = np.inf  # an exit that is forbidden
+    P[terminal] = 0.0
+    cost = rng.uniform(1.0, 2.0, size=(S, A))
+    cost[rng.random((S, A)) < 0.15] = np.inf
+    problem = Problem(P, cost, terminal_cost, terminal, np.full(S, 1 / S), None, temperature)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = solve(problem, tol=1e-13)
+    assert sol.converged
+    expected_finite = _sure_exit_states(problem)
+    np.testing.assert_array_equal(np.isfinite(sol.values), expected_finite)
+    backed_up, _, _ = soft_bellman_backup(problem, list(sol.values))
+    assert_close(backed_up, sol.values, atol=1e-9, rtol=1e-9)
+    live = ~terminal
+    rows = sol.policy.sum(axis=1)
+    np.testing.assert_allclose(rows[live & expected_finite], 1.0, atol=1e-12)
+    assert np.all(rows[~(live & expected_finite)] == 0.0)
+
+
+def test_first_exit_value_of_a_state_that_cannot_exit_is_infinite():
+    """A state whose only move loops on itself never exits: ``V = +inf`` (no exiting
+    path), at once and without a warning; starting there is an error in the forward pass."""
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 0] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1.0, 0.0], terminal=[False, True])
+    for temperature in (0.0, 1.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            sol = mg.soft_value_iteration(
+                mdp, np.ones((2, 1)), horizon=None, temperature=temperature
+            )
+        assert sol.converged and sol.n_iterations <= 2
+        np.testing.assert_array_equal(sol.values, [np.inf, 0.0])
+        np.testing.assert_array_equal(sol.policy, [[0.0], [0.0]])
+    with pytest.raises(ValueError, match="no allowed action"):
+        mg.expected_visitation(mdp, np.ones((2, 1)), horizon=None)
+    with pytest.raises(ValueError, match="no allowed action"):
+        mg.forward_visitation(mdp, sol.policy, horizon=None)
 
 
 def test_first_exit_zero_cost_cycle_warns_convergence(zero_cost_cycle_problem):
