@@ -307,7 +307,9 @@ class AnomalyScores:
     costs : ndarray
         ``sum_t c(s_t, a_t)``, plus the terminal cost ``c_T(s_L)`` for complete paths.
     min_costs : ndarray
-        ``min_xi' cost(xi')`` over paths from the same start: the hard-min value ``V*_0(s_0)``.
+        The hard-min value ``V*_0(s_0)`` of the start: ``min_xi' cost(xi')`` over paths from
+        the same start for deterministic dynamics; for stochastic ones the optimal
+        *expected* cost, which a path with lucky transitions can undercut.
     log_partition : ndarray
         ``log Z(s_0) = -V_0(s_0) / tau``.
     temperature : float
@@ -468,7 +470,9 @@ def anomaly_scores(
         ``-cost(xi)/tau - log Z(s_0)`` for deterministic dynamics, the causal likelihood
         ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)`` for stochastic ones.
         ``"min-cost"``: the chapter's approximation ``-(cost(xi) - min cost)/tau``, which
-        needs only the optimal planner (``temperature=0`` value iteration).
+        needs only the optimal planner (``temperature=0`` value iteration).  The "min cost"
+        is the hard-min value ``V*_0(s_0)``: the cheapest path for deterministic dynamics,
+        the optimal expected cost for stochastic ones.
     per_step : bool, default False
         Divide each score by the number of steps ``max(L, 1)`` (compares paths of different
         lengths).

@@ -111,6 +111,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid integer {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0 (a numpy seed)")
+    return value
+
+
 def _real(text: str) -> float:
     try:
         value = float(text)
@@ -964,7 +974,9 @@ def _add_sample_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--horizon", type=_positive_int, metavar="H")
     parser.add_argument("--temperature", type=_positive_real, default=1.0, metavar="T")
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument(
+        "--seed", type=_seed, default=0, metavar="S", help="random seed >= 0 (default 0)"
+    )
     parser.add_argument("--connectivity", type=int, choices=(4, 8), default=4)
     parser.add_argument("--slip", type=_real, default=0.0, metavar="P")
     parser.add_argument("-o", "--output", required=True, metavar="OUT", help=".json or .csv")

@@ -1093,7 +1093,11 @@ def _softmin_battery() -> tuple[_Case, ...]:
             "low temperature, large costs",
             _frozen(1e6 + np.array([[0.0, 1e-3], [2e-3, 0.0], [0.0, 0.0]]), 1e-3),
             rtol=0.0,
-            atol=1e-8,
+            # Q near 1e6 is stored to ulp(1e6) = 1.2e-10, which 1 / tau magnifies to 1.2e-7
+            # in (V - Q) / tau: pi = exp((V - Q) / tau), the formula taught, and the
+            # normalised shifted weights differ by up to about 3e-8 (0.2% of what the
+            # wrong answers miss by).
+            atol=1e-6,
             nan_diagnosis="overflow",
         ),
         _Case(

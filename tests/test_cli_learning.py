@@ -135,6 +135,10 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
         ),
         (("sample", "--map", "nowhere", "-o", "x.json"), "unknown map"),
         (("sample", "--map", "classroom", "--cost", "lava=1", "-o", "x.json"), "unknown cost"),
+        (
+            ("sample", "--map", "classroom", "--seed", "-1", "-o", "x.json"),
+            "argument --seed: -1 must be >= 0",
+        ),
     ],
 )
 def test_user_errors_exit_2_with_one_line_and_no_file(workdir, args, problem):

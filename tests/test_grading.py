@@ -427,6 +427,36 @@ def test_a_mass_losing_forward_step_is_told_mass_is_not_conserved():
     }
 
 
+def softmin_by_the_formula(q_values, temperature):
+    """The exercise's formula taken literally: ``V`` from the shifted log-sum-exp, then
+    ``pi = exp((V - Q) / tau)`` (not the normalised weights)."""
+    q = np.asarray(q_values, dtype=float)
+    row_min = q.min(axis=1)
+    finite = np.isfinite(row_min)
+    if temperature == 0:
+        best = (q == row_min[:, None]) & finite[:, None]
+        return row_min, best / np.maximum(best.sum(axis=1, keepdims=True), 1)
+    shift = np.where(finite, row_min, 0.0)
+    with np.errstate(divide="ignore"):
+        values = shift - temperature * np.log(
+            np.exp(-(q - shift[:, None]) / temperature).sum(axis=1)
+        )
+    with np.errstate(invalid="ignore"):
+        policy = np.where(finite[:, None], np.exp((values[:, None] - q) / temperature), 0.0)
+    return values, policy
+
+
+def test_softmin_by_the_taught_formula_gets_full_marks():
+    """At costs 1e6 and temperature 1e-3, ``exp((V - Q) / tau)`` carries the rounding of
+    ``Q`` magnified by ``1 / tau`` (about 3e-8 in the policy): still a correct answer."""
+    values, policy = softmin_by_the_formula(1e6 + np.array([[0.0, 1e-3]]), 1e-3)
+    _, reference = softmin_backup(1e6 + np.array([[0.0, 1e-3]]), 1e-3)
+    assert 1e-8 < np.abs(policy - reference).max() < 1e-7  # the case this test is about
+    result = grading.check_softmin_backup(softmin_by_the_formula)
+    assert result.passed, result.report()
+    assert result.score == result.max_score
+
+
 def test_naive_softmin_names_each_edge_case():
     result = grading.check_softmin_backup(softmin_naive)
     by_name = {case.name: case for case in result.cases}
