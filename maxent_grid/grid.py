@@ -40,6 +40,7 @@ intended move (1, or ``sqrt(2)`` for a diagonal).  A linear cost is ``features @
 
 from __future__ import annotations
 
+import numbers
 import string
 import textwrap
 from collections.abc import Mapping, Sequence
@@ -590,10 +591,24 @@ def _cells_from_rgb(rgb: np.ndarray, palette: Mapping[tuple[int, int, int], str]
     keys = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
     table: dict[int, str] = {}
     for colour, char in palette.items():
-        if len(colour) != 3:
-            raise ValueError(f"palette key {colour!r} must be an (r, g, b) triple.")
-        r, g, b = (int(v) for v in colour)
-        table[(r << 16) | (g << 8) | b] = char
+        if (
+            isinstance(colour, str)
+            or not isinstance(colour, Sequence)
+            or len(colour) != 3
+            or not all(
+                isinstance(v, numbers.Integral) and not isinstance(v, bool) and 0 <= v <= 255
+                for v in colour
+            )
+        ):
+            raise ValueError(
+                f"palette key {colour!r} must be an (r, g, b) triple of integers in 0..255."
+            )
+        if not isinstance(char, str) or len(char) != 1:
+            raise ValueError(
+                f"palette maps {tuple(colour)} to {char!r}; each colour must map to one map "
+                "character (see the legend of GridWorld.from_text)."
+            )
+        table[(int(colour[0]) << 16) | (int(colour[1]) << 8) | int(colour[2])] = char
     unique, inverse = np.unique(keys, return_inverse=True)
     chars = []
     for value in unique.tolist():
@@ -650,12 +665,14 @@ def make_random_map(
     """
     from scipy import ndimage
 
+    if isinstance(shape, np.ndarray) and shape.ndim == 1:
+        shape = tuple(shape.tolist())
     if (
         not isinstance(shape, Sequence)
         or len(shape) != 2
         or not all(isinstance(n, int | np.integer) and n >= 2 for n in shape)
     ):
-        raise ValueError(f"shape == {shape!r}, must be (n_rows, n_cols) with both >= 2.")
+        raise ValueError(f"shape == {shape!r}, must be (n_rows, n_cols): two integers >= 2.")
     generator = check_rng(rng)
     wall_density = float(check_scalar(wall_density, "wall_density", min_value=0.0, max_value=0.9))
     terrain_density = float(

@@ -327,9 +327,17 @@ def physics_transitions(
     if states is None:
         todo = np.flatnonzero(~terminal)
     else:
-        todo = np.unique(np.asarray(states, dtype=np.int64).reshape(-1))
+        given = np.asarray(states)
+        if given.size and not np.issubdtype(given.dtype, np.integer):
+            raise TypeError(f"states must hold integer state indices, got dtype {given.dtype}.")
+        todo = np.unique(given.astype(np.int64).reshape(-1))
         if todo.size and (todo.min() < 0 or todo.max() >= n_states):
             raise ValueError(f"states must be state indices in 0..{n_states - 1}.")
+        if terminal[todo].any():
+            raise ValueError(
+                f"states includes terminal state(s) {todo[terminal[todo]][:5].tolist()}, which "
+                "take no action (their rows stay put): pass non-terminal states only."
+            )
     free = grid.cells != WALL
     state_index = np.asarray(grid.state_index)
     n_rows, n_cols = free.shape

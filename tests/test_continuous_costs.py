@@ -165,3 +165,12 @@ def test_function_cost_matches_quadratic():
 def test_costs_reject_bad_input(build, error, match):
     with pytest.raises(error, match=match):
         build()
+
+
+def test_quadratic_cost_needs_a_positive_definite_control_cost():
+    """``exp(-u'Ru/2)`` must be integrable for the Laplace approximation's Gaussian."""
+    with pytest.raises(ValueError, match=r"R is not positive definite \(smallest eigenvalue -1"):
+        QuadraticCost(np.eye(2), -np.eye(1))
+    with pytest.raises(ValueError, match=r"R is not positive definite .* at step 1"):
+        QuadraticCost(np.eye(2), np.stack([np.eye(1), np.zeros((1, 1))]))
+    QuadraticCost(np.zeros((2, 2)), 1e-9 * np.eye(1))  # any state cost, a tiny control cost

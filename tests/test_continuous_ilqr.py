@@ -24,6 +24,7 @@ from maxent_grid.continuous import (
     QuadraticCost,
     TrackingCost,
     ilqr,
+    sample_laplace,
     soft_lqr,
 )
 from maxent_grid.continuous.lane import KinematicCar
@@ -236,3 +237,23 @@ def test_non_finite_initial_rollout_is_rejected():
     cost = QuadraticCost([[1.0]], [[1.0]])
     with pytest.raises(ValueError, match="non-finite cost or state"):
         ilqr(dyn, cost, [1.0], np.full((20, 1), 20.0))
+
+
+def test_ilqr_names_mismatched_or_malformed_inputs():
+    dyn = LinearDynamics(np.eye(2), [[0.0], [1.0]])
+    cost = QuadraticCost(np.eye(2), np.eye(1))
+    x0, u0 = [1.0, 0.0], np.zeros((3, 1))
+    with pytest.raises(ValueError, match=r"cost has n_state=3, n_control=1 .*x0 has 2 entries"):
+        ilqr(dyn, QuadraticCost(np.eye(3), np.eye(1)), x0, u0)
+    with pytest.raises(ValueError, match=r"cost has n_state=2, n_control=2"):
+        ilqr(dyn, QuadraticCost(np.eye(2), np.eye(2)), x0, u0)
+    with pytest.raises(ValueError, match=r"dynamics function returned shape \(3,\)"):
+        ilqr(lambda x, u: np.zeros(3), cost, x0, u0)
+    with pytest.raises(TypeError, match=r"regularization must be a real number, got str"):
+        ilqr(dyn, cost, x0, u0, regularization="a")
+    with pytest.raises(ValueError, match=r"regularization == -1\.0, must be >= 0"):
+        ilqr(dyn, cost, x0, u0, regularization=-1.0)
+    sol = soft_lqr(np.eye(2), [[0.0], [1.0]], np.eye(2), np.eye(1), horizon=3)
+    wrong = LinearDynamics(np.eye(3), np.ones((3, 1)))
+    with pytest.raises(ValueError, match=r"the solution's states have 2 entries"):
+        sample_laplace(wrong, sol, rng=0, n_samples=2, x0=[0.0, 0.0])

@@ -307,3 +307,23 @@ def test_sample_laplace_needs_x0_for_lqr_and_an_rng():
         sample_laplace(sol.dynamics, sol, rng=None, x0=[0.0])
     with pytest.raises(TypeError, match="solution must be a SoftLQRResult"):
         sample_laplace(sol.dynamics, object(), rng=0, x0=[0.0])
+
+
+def test_result_methods_validate_states_and_steps():
+    sol = soft_lqr(np.eye(2), [[0.0], [1.0]], np.eye(2), np.eye(1), horizon=3)
+    with pytest.raises(ValueError, match=r"x0 contains NaN"):
+        sol.log_partition([np.nan, 0.0])
+    with pytest.raises(ValueError, match=r"x contains inf"):
+        sol.value([np.inf, 0.0])
+    with pytest.raises(ValueError, match=r"t == 3, must be in 0\.\.2"):
+        sol.mean_control([0.0, 0.0], t=3)  # controls exist for t < horizon
+    with pytest.raises(ValueError, match=r"t == -1, must be >= 0"):
+        sol.mean_control([0.0, 0.0], t=-1)
+    with pytest.raises(TypeError, match=r"t must be an integer, got float"):
+        sol.mean_control([0.0, 0.0], t=1.0)
+    with pytest.raises(ValueError, match=r"x has shape \(3,\), expected \(\.\.\., 2\)"):
+        sol.mean_control([0.0, 0.0, 0.0], t=0)
+    with pytest.raises(ValueError, match=r"t == 4, must be in 0\.\.3"):
+        sol.value([0.0, 0.0], t=4)
+    x = np.array([[1.0, -2.0], [0.5, 0.0]])
+    np.testing.assert_array_equal(sol.mean_control(x, 2), sol.k[2] + x @ sol.K[2].T)

@@ -596,6 +596,37 @@ def test_from_image_with_an_unknown_colour_names_the_pixel(tmp_path):
         mg.GridWorld.from_image(path)
 
 
+@pytest.mark.parametrize(
+    ("entry", "match"),
+    [
+        ({(1, 2, 3): "wall"}, r"maps \(1, 2, 3\) to 'wall'; each colour must map to one map"),
+        ({(0, 258, 3): "#"}, r"palette key \(0, 258, 3\) must be an \(r, g, b\) triple of"),
+        ({(1.7, 2, 3): "#"}, r"palette key \(1\.7, 2, 3\) must be .*integers in 0\.\.255"),
+        ({"red": "#"}, r"palette key 'red' must be an \(r, g, b\) triple"),
+        ({(1, 2): "#"}, r"palette key \(1, 2\) must be an \(r, g, b\) triple"),
+    ],
+)
+def test_from_image_rejects_malformed_palettes(tmp_path, entry, match):
+    """A colour is an integer triple in 0..255 and maps to one map character: "wall" must
+    not silently become "w" (water), nor (0, 258, 3) alias (1, 2, 3)."""
+    rgb = np.zeros((1, 2, 3), dtype=np.uint8)
+    rgb[0, 0], rgb[0, 1] = (10, 10, 10), (1, 2, 3)
+    path = tmp_path / "map.png"
+    Image.fromarray(rgb, mode="RGB").save(path)
+    palette = {(10, 10, 10): "S", (1, 2, 3): "G"}
+    assert mg.GridWorld.from_image(path, palette).cells.tolist() == [["S", "G"]]
+    with pytest.raises(ValueError, match=match):
+        mg.GridWorld.from_image(path, {**palette, **entry})
+
+
+def test_random_map_accepts_an_array_shape():
+    grid = mg.make_random_map(np.array([6, 7]), rng=3)
+    assert grid.shape == (6, 7)
+    assert (grid.cells == mg.make_random_map((6, 7), rng=3).cells).all()
+    with pytest.raises(ValueError, match=r"must be \(n_rows, n_cols\): two integers >= 2"):
+        mg.make_random_map((6, 1), rng=3)
+
+
 def test_from_image_rejects_missing_and_unreadable_files(tmp_path):
     with pytest.raises(ValueError, match="is not a file"):
         mg.GridWorld.from_image(tmp_path / "missing.png")

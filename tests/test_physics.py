@@ -217,3 +217,11 @@ def test_gridworld_from_physics_accepts_a_built_in_map_name():
     assert grid.name == "classroom" and grid.n_states == analytic.n_states
     live = ~analytic.mdp.terminal  # terminal rows are ignored by every algorithm
     np.testing.assert_array_equal(grid.mdp.to_dense()[live], analytic.mdp.to_dense()[live])
+
+
+def test_simulated_states_must_be_integer_and_non_terminal():
+    goal = ROOM.goal_states[0]
+    with pytest.raises(TypeError, match="states must hold integer state indices"):
+        physics_transitions(ROOM, states=[0.7, 1.9])
+    with pytest.raises(ValueError, match=rf"terminal state\(s\) \[{goal}\].*non-terminal"):
+        physics_transitions(ROOM, states=[0, goal])

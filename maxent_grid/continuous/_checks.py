@@ -109,3 +109,20 @@ def check_int(value: Any, name: str, *, min_value: int = 0) -> int:
 def check_positive(value: Any, name: str) -> float:
     """A finite real number ``> 0``."""
     return float(check_scalar(value, name, min_value=0.0, include_min=False))
+
+
+def check_states(value: Any, name: str, n_state: int) -> np.ndarray:
+    """Finite states ``(..., n_state)``."""
+    array = as_float_array(value, name)
+    if array.shape[-1:] != (n_state,):
+        raise ValueError(f"{name} has shape {array.shape}, expected (..., {n_state}).")
+    check_finite(array, name)
+    return array
+
+
+def check_step(value: Any, name: str, n_steps: int) -> int:
+    """A time step ``0 <= t < n_steps`` (an integer; bools rejected)."""
+    t = check_int(value, name)
+    if t >= n_steps:
+        raise ValueError(f"{name} == {t}, must be in 0..{n_steps - 1}.")
+    return t

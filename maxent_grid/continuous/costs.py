@@ -42,7 +42,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._validation import as_float_array
-from ._checks import check_finite, check_sequence, check_symmetric, check_vector
+from ._checks import (
+    check_finite,
+    check_positive_definite,
+    check_sequence,
+    check_symmetric,
+    check_vector,
+)
 
 __all__ = [
     "StageDerivatives",
@@ -328,6 +334,12 @@ class QuadraticCost(Cost):
         self.R = seq(r_arr, "R", (m, m), "m, m")
         check_symmetric(self.Q, "Q")
         check_symmetric(self.R, "R")
+        check_positive_definite(
+            self.R,
+            "R",
+            "the control cost u'Ru/2 must be positive definite (else the controls' Gaussian "
+            "of the Laplace approximation does not exist).",
+        )
         self.q = seq(np.zeros(n) if q is None else q, "q", (n,), "n,")
         self.r = seq(np.zeros(m) if r is None else r, "r", (m,), "m,")
         self.N = seq(np.zeros((m, n)) if N is None else N, "N", (m, n), "m, n")

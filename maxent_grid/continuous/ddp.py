@@ -45,11 +45,18 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_temperature, readonly
+from .._validation import as_float_array, check_scalar, check_temperature, readonly
 from ..dp import MSG_LOG_PARTITION_AT_ZERO
 from ..exceptions import ConvergenceWarning
 from . import _lq
-from ._checks import check_finite, check_int, check_positive, check_vector
+from ._checks import (
+    check_finite,
+    check_int,
+    check_positive,
+    check_states,
+    check_step,
+    check_vector,
+)
 from .costs import Cost, as_cost
 from .dynamics import Dynamics, as_dynamics
 from .lqr import GaussianMarginals, _check_initial, _marginals_from
@@ -171,7 +178,8 @@ class ILQRResult:
 
     def mean_control(self, x: Any, t: int) -> np.ndarray:
         """The Gaussian policy's mean ``u_bar_t + k_t + K_t (x - x_bar_t)``."""
-        x = as_float_array(x, "x")
+        x = check_states(x, "x", self.x.shape[1])
+        t = check_step(t, "t", self.u.shape[0])
         return self.u[t] + self.k[t] + (x - self.x[t]) @ self.K[t].T
 
     def marginals(self, cov0: Any = None) -> GaussianMarginals:
@@ -496,6 +504,12 @@ def _check_problem(dynamics, cost, x0, u_init, start_time, *, batch: bool = Fals
     n, m, horizon = x0.shape[-1], u.shape[-1], u.shape[-2]
     dyn = as_dynamics(dynamics, n, m)
     cost = as_cost(cost)
+    sizes = (getattr(cost, "n_state", None), getattr(cost, "n_control", None))
+    if sizes[0] is not None and sizes[1] is not None and sizes != (n, m):
+        raise ValueError(
+            f"cost has n_state={sizes[0]}, n_control={sizes[1]} (the sizes of its Q and R), "
+            f"but x0 has {n} entries and u_init {m} per step."
+        )
     start_time = check_int(start_time, "start_time", min_value=0)
     cost.check_times(start_time + horizon - 1, what="this solve")
     if dyn.n_steps is not None and start_time + horizon > dyn.n_steps:
@@ -515,9 +529,7 @@ def _check_method(method: Any) -> str:
 def _solver_options(
     temperature, method, max_iter, tol, regularization, max_regularization, line_search
 ) -> dict:
-    regularization = float(regularization)
-    if not np.isfinite(regularization) or regularization < 0:
-        raise ValueError(f"regularization == {regularization!r}, must be >= 0.")
+    regularization = float(check_scalar(regularization, "regularization", min_value=0.0))
     return dict(
         temperature=check_temperature(temperature),
         method=_check_method(method),

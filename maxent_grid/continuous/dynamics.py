@@ -273,13 +273,17 @@ class FunctionDynamics(Dynamics):
             xs = np.broadcast_to(x, lead + x.shape[-1:]).reshape(-1, x.shape[-1])
             us = np.broadcast_to(u, lead + u.shape[-1:]).reshape(-1, u.shape[-1])
             ts = np.broadcast_to(np.asarray(t), lead).reshape(-1)
-            out = np.array(
-                [
-                    self._call(self.function, a, b, int(c))
-                    for a, b, c in zip(xs, us, ts, strict=True)
-                ],
-                dtype=np.float64,
-            ).reshape(lead + (self.n_state,))
+            rows = [
+                np.asarray(self._call(self.function, a, b, int(c)), dtype=np.float64)
+                for a, b, c in zip(xs, us, ts, strict=True)
+            ]
+            for row in rows:
+                if row.shape != (self.n_state,):
+                    raise ValueError(
+                        f"the dynamics function returned shape {row.shape} for one state, "
+                        f"expected ({self.n_state},) (the next state)."
+                    )
+            out = np.array(rows).reshape(lead + (self.n_state,))
         if out.shape[-1:] != (self.n_state,):
             raise ValueError(
                 f"the dynamics function returned shape {out.shape}, expected (..., {self.n_state})."
@@ -307,13 +311,23 @@ class FunctionDynamics(Dynamics):
         return fx, fu
 
 
-def as_dynamics(dynamics: Any, n_state: int, n_control: int) -> Dynamics:
-    """A :class:`Dynamics` from a dynamics object or a plain ``f(x, u)`` callable."""
+def as_dynamics(
+    dynamics: Any,
+    n_state: int,
+    n_control: int,
+    sizes: str = "x0 has {n_state} entries and u_init {n_control} per step",
+) -> Dynamics:
+    """A :class:`Dynamics` from a dynamics object or a plain ``f(x, u)`` callable.
+
+    ``sizes`` says, in the caller's terms, where ``n_state`` and ``n_control`` come from
+    (for the error message when a dynamics object disagrees).
+    """
     if isinstance(dynamics, Dynamics):
         if dynamics.n_state != n_state or dynamics.n_control != n_control:
+            where = sizes.format(n_state=n_state, n_control=n_control)
             raise ValueError(
                 f"dynamics has n_state={dynamics.n_state}, n_control={dynamics.n_control}, but "
-                f"x0 has {n_state} entries and u_init {n_control} per step."
+                f"{where}."
             )
         return dynamics
     if callable(dynamics):

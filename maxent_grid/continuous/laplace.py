@@ -140,7 +140,9 @@ def sample_laplace(
     x_nom, u_nom, K, k, Quu, tau, start_time = _policy_arrays(solution)
     horizon, m = u_nom.shape
     n = x_nom.shape[1]
-    dyn = as_dynamics(dynamics, n, m)
+    dyn = as_dynamics(
+        dynamics, n, m, "the solution's states have {n_state} entries and its controls {n_control}"
+    )
     generator = check_rng(rng)
     n_samples = check_int(n_samples, "n_samples", min_value=1)
     if temperature is not None:

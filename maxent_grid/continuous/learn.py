@@ -182,7 +182,9 @@ def _prepare(dynamics, features, states, controls, start_time) -> _Data:
     check_finite(x, "states")
     check_finite(u, "controls")
     n_demos, horizon, m = u.shape
-    dyn = as_dynamics(dynamics, x.shape[2], m)
+    dyn = as_dynamics(
+        dynamics, x.shape[2], m, "states have {n_state} entries and controls {n_control}"
+    )
     start_time = check_int(start_time, "start_time", min_value=0)
     for term in terms:
         term.check_times(start_time + horizon - 1, what="the demonstrations")

@@ -63,6 +63,8 @@ from . import _lq
 from ._checks import (
     check_positive_definite,
     check_sequence,
+    check_states,
+    check_step,
     check_symmetric,
     check_vector,
 )
@@ -200,11 +202,8 @@ class SoftLQRResult:
 
     def value(self, x: Any, t: int = 0) -> np.ndarray:
         """Soft value ``V_t(x)`` for states ``x (..., n_state)``, shape ``(...)``."""
-        x = as_float_array(x, "x")
-        if x.shape[-1:] != (self.n_state,):
-            raise ValueError(f"x has shape {x.shape}, expected (..., {self.n_state}).")
-        if not 0 <= t <= self.horizon:
-            raise ValueError(f"t == {t}, must be in 0..{self.horizon}.")
+        x = check_states(x, "x", self.n_state)
+        t = check_step(t, "t", self.horizon + 1)
         P, p, v = self.value_hessian[t], self.value_gradient[t], self.value_offset[t]
         return 0.5 * np.sum(x * (x @ P), -1) + x @ p + v
 
@@ -224,11 +223,12 @@ class SoftLQRResult:
         """
         if self.temperature == 0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
-        return -self.value(x0, 0) / self.temperature
+        return -self.value(check_states(x0, "x0", self.n_state), 0) / self.temperature
 
     def mean_control(self, x: Any, t: int) -> np.ndarray:
         """The policy mean ``k_t + K_t x`` for states ``x (..., n_state)``."""
-        x = as_float_array(x, "x")
+        x = check_states(x, "x", self.n_state)
+        t = check_step(t, "t", self.horizon)
         return self.k[t] + x @ self.K[t].T
 
     def marginals(self, x0: Any, cov0: Any = None) -> GaussianMarginals:
