@@ -101,24 +101,22 @@ def _cell(text: str) -> tuple[int, int]:
     return row, col
 
 
-def _positive_int(text: str) -> int:
+def _integer_at_least(text: str, minimum: int, note: str = "") -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid integer {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}{note}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _integer_at_least(text, 1)
 
 
 def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid integer {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0 (a numpy seed)")
-    return value
+    return _integer_at_least(text, 0, " (a numpy seed)")
 
 
 def _real(text: str) -> float:

@@ -430,13 +430,11 @@ def test_a_mass_losing_forward_step_is_told_mass_is_not_conserved():
 def softmin_by_the_formula(q_values, temperature):
     """The exercise's formula taken literally: ``V`` from the shifted log-sum-exp, then
     ``pi = exp((V - Q) / tau)`` (not the normalised weights)."""
-    q = np.asarray(q_values, dtype=float)
-    row_min = q.min(axis=1)
-    finite = np.isfinite(row_min)
     if temperature == 0:
-        best = (q == row_min[:, None]) & finite[:, None]
-        return row_min, best / np.maximum(best.sum(axis=1, keepdims=True), 1)
-    shift = np.where(finite, row_min, 0.0)
+        return softmin_backup(q_values, 0.0)
+    q = np.asarray(q_values, dtype=float)
+    finite = np.isfinite(q.min(axis=1))
+    shift = np.where(finite, q.min(axis=1), 0.0)
     with np.errstate(divide="ignore"):
         values = shift - temperature * np.log(
             np.exp(-(q - shift[:, None]) / temperature).sum(axis=1)
