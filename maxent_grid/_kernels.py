@@ -95,6 +95,7 @@ from numba import njit, prange
 
 from . import _fused
 from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, load_input, softmin_value, store_output
+from .dp import MSG_DEAD_END
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -126,12 +127,6 @@ CHUNKS_PER_THREAD = 8
 UNREACHED = np.iinfo(np.int64).max
 #: Tolerance on lost probability mass, as in :func:`maxent_grid.dp._forward_step`.
 LOST_MASS_TOLERANCE = 1e-9
-#: Same text as the numpy path (dp._forward_step), so both backends raise alike.
-MSG_STUCK_MASS = (
-    "probability mass {mass:.3g} reaches non-terminal state(s) {states} at time {t}, where "
-    "the policy row is all zeros (no allowed action): the initial distribution puts mass on "
-    "states with no feasible trajectory (infinite value)."
-)
 
 #: Counters of the latest :func:`expected_visitation` call (read by the benchmarks).
 LAST_RUN: dict = {}
@@ -1384,4 +1379,7 @@ def _raise_stuck(local, lay, cost, gamma, v_next, policy, dist, lost, t):
             expected = np.where(dense > 0, dense * reach[:, :, None], 0.0).sum(axis=1)
         zero_row = np.isinf(cost[candidates] + gamma * expected).all(axis=1)
     stuck = candidates[zero_row]
-    raise StuckMassError(MSG_STUCK_MASS.format(mass=lost, states=stuck[:5].tolist(), t=t))
+    # The numpy path's text (dp._forward_step), so both backends raise alike.
+    raise StuckMassError(
+        MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
+    )

@@ -57,6 +57,12 @@ __all__ = [
     "expected_visitation",
 ]
 
+#: Probability mass that reaches a non-terminal state with no allowed action.
+MSG_DEAD_END = (
+    "probability mass {mass:.3g} reaches non-terminal state(s) {states} {when}, where "
+    "the policy row is all zeros (no allowed action): the initial distribution puts mass on "
+    "states with no feasible trajectory (infinite value)."
+)
 #: Default relative tolerance of the stationary (infinite-horizon) iterations.
 DEFAULT_TOL = 1e-10
 #: Default iteration cap of the stationary iterations.
@@ -549,10 +555,9 @@ def _forward_step(
         stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0))
         stuck = stuck[~np.isin(stuck, terminal_index)]
         raise ValueError(
-            f"probability mass {expected - live_mass:.3g} reaches non-terminal state(s) "
-            f"{stuck[:5].tolist()} at time {t}, where the policy row is all zeros "
-            "(no allowed action): the initial distribution puts mass on states with no "
-            "feasible trajectory (infinite value)."
+            MSG_DEAD_END.format(
+                mass=expected - live_mass, states=stuck[:5].tolist(), when=f"at time {t}"
+            )
         )
     return state_actions, next_dist
 
@@ -669,11 +674,10 @@ def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_it
     dead_end = (live_policy.sum(axis=1) == 0) & (occupancy > 0)
     dead_end[terminal_index] = False
     if occupancy[dead_end].sum() > 1e-8:
+        states = np.flatnonzero(dead_end)[:5].tolist()
+        when = "in the stationary occupancy"
         raise ValueError(
-            f"probability mass {occupancy[dead_end].sum():.3g} reaches non-terminal state(s) "
-            f"{np.flatnonzero(dead_end)[:5].tolist()}, where the policy row is all zeros "
-            "(no allowed action): the initial distribution puts mass on states with no "
-            "feasible trajectory (infinite value)."
+            MSG_DEAD_END.format(mass=occupancy[dead_end].sum(), states=states, when=when)
         )
     state_actions = occupancy[:, None] * live_policy
     return Visitation(readonly(occupancy), readonly(state_actions), horizon=None, discount=gamma)
