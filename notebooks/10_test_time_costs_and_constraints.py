@@ -60,6 +60,7 @@ for terrain in ("free", "grass", "road", "water"):
 # below (an `l2` penalty would stop it growing). For planning that makes no difference.
 
 
+# %%
 def plan(cost, *, temperature=1.0, terminal_cost=must_reach_goal):
     """The MaxEnt model of a cost: its solution and expected visits per state."""
     sol = mg.soft_value_iteration(

@@ -122,6 +122,20 @@ def test_notebooks_are_clients_that_teach(path):
     assert "matplotlib.pyplot" not in text  # figures come from maxent_grid.plot (Figure-based)
 
 
+@pytest.mark.parametrize(
+    "path", LESSONS + SOLUTIONS + STUDENT, ids=[p.stem for p in LESSONS + SOLUTIONS + STUDENT]
+)
+def test_markdown_cells_hold_no_code(path):
+    """Code after a markdown cell needs its own ``# %%`` line: as a script it runs either
+    way, but in a notebook it would be text, and later cells would fail."""
+    region = None
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if line.startswith("# %%"):
+            region = "markdown" if "[markdown]" in line else "code"
+        elif region == "markdown" and line.strip() and not line.startswith("#"):
+            pytest.fail(f"{path.name}:{number} is code inside a markdown cell: {line!r}")
+
+
 # --------------------------------------------------------- the Jupyter route (optional)
 def test_notebooks_convert_to_valid_ipynb():
     import jupytext
