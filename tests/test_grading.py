@@ -433,8 +433,9 @@ def softmin_by_the_formula(q_values, temperature):
     if temperature == 0:
         return softmin_backup(q_values, 0.0)
     q = np.asarray(q_values, dtype=float)
-    finite = np.isfinite(q.min(axis=1))
-    shift = np.where(finite, q.min(axis=1), 0.0)
+    row_min = q.min(axis=1)
+    finite = np.isfinite(row_min)
+    shift = np.where(finite, row_min, 0.0)
     with np.errstate(divide="ignore"):
         values = shift - temperature * np.log(
             np.exp(-(q - shift[:, None]) / temperature).sum(axis=1)
