@@ -17,6 +17,21 @@ import numpy as np
 SUM_TOLERANCE = 1e-9
 
 
+def sum_tolerance(value: Any) -> float:
+    """Tolerance on "sums to one" for probabilities given as ``value``.
+
+    :data:`SUM_TOLERANCE` for float64 input (and for Python numbers and integer arrays);
+    ``8 eps`` of the dtype for less precise floats (about 1e-6 for float32), whose rounding
+    alone moves a sum of probabilities by up to half an ``eps``.  Callers renormalise such
+    input in float64 after the check, so the stored probabilities sum to 1 to float64
+    rounding.
+    """
+    dtype = getattr(value, "dtype", None)
+    if dtype is not None and np.issubdtype(dtype, np.floating) and dtype.itemsize < 8:
+        return max(SUM_TOLERANCE, 8.0 * float(np.finfo(dtype).eps))
+    return SUM_TOLERANCE
+
+
 def readonly(array: np.ndarray) -> np.ndarray:
     """Return ``array`` with its ``writeable`` flag cleared (a view when needed)."""
     if array.flags.writeable:
@@ -157,8 +172,11 @@ def check_distribution(value: Any, n_states: int, name: str) -> np.ndarray:
             f"{name} has a negative probability {float(array[first])!r} at state {first}."
         )
     total = array.sum()
-    if not abs(total - 1.0) <= SUM_TOLERANCE:
+    tolerance = sum_tolerance(value)
+    if not abs(total - 1.0) <= tolerance:
         raise ValueError(f"{name} sums to {float(total)!r}, must sum to 1.")
+    if tolerance > SUM_TOLERANCE:  # float32 input: renormalised in float64
+        array = array / total
     return array
 
 
@@ -195,6 +213,8 @@ def check_rng(rng: Any) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):
         return rng
     if isinstance(rng, numbers.Integral) and not isinstance(rng, bool):
+        if rng < 0:
+            raise ValueError(f"rng == {int(rng)}, an int seed must be >= 0.")
         return np.random.default_rng(int(rng))
     raise TypeError(
         f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}."

@@ -73,6 +73,8 @@ ACTION_NAMES_8 = ("up", "up-right", "right", "down-right", "down", "down-left", 
 
 WALL, FREE, START, GOAL = "#", ".", "S", "G"
 TERRAIN_LETTERS = frozenset(string.ascii_letters) - {START, GOAL}
+#: Every character a map may hold.
+_LEGEND = TERRAIN_LETTERS | {WALL, FREE, START, GOAL}
 
 #: Colours of image maps, ``(r, g, b) -> map character``.
 DEFAULT_PALETTE: dict[tuple[int, int, int], str] = {
@@ -121,9 +123,8 @@ def _parse_text(text: str) -> np.ndarray:
                 "equally long)."
             )
     cells = np.array([list(line) for line in lines], dtype="<U1")
-    allowed = TERRAIN_LETTERS | {WALL, FREE, START, GOAL}
     for (row, col), char in np.ndenumerate(cells):
-        if char not in allowed:
+        if char not in _LEGEND:
             raise ValueError(
                 MSG_UNKNOWN_CHARACTER.format(char=str(char), row=row, col=col)
                 + "; the legend is '#' wall, '.' free, 'S' start, 'G' goal, letters terrain."
@@ -268,6 +269,11 @@ class GridWorld:
                 rgb = np.asarray(image.convert("RGB"), dtype=np.int64)
         except (OSError, ValueError) as error:
             raise ValueError(f"path {str(path)!r} is not a readable image: {error}") from None
+        if palette is not None and not isinstance(palette, Mapping):
+            raise TypeError(
+                "palette must be a mapping of (r, g, b) colours to map characters, got "
+                f"{type(palette).__name__}."
+            )
         palette = dict(DEFAULT_PALETTE if palette is None else palette)
         cells = _cells_from_rgb(rgb, palette)
         return cls.from_cells(
@@ -290,15 +296,26 @@ class GridWorld:
         terrain_names: Mapping[str, str] | None = None,
         name: str | None = None,
     ) -> GridWorld:
-        """Build a grid world from a 2-D array of map characters (see :meth:`from_text`)."""
-        cells = np.asarray(cells, dtype="<U1")
+        """Build a grid world from a 2-D array of map characters (see :meth:`from_text`).
+
+        Every cell holds exactly one character of the legend; a longer string is an error,
+        not truncated.
+        """
+        cells = np.asarray(cells)
         if cells.ndim != 2 or cells.size == 0:
             raise ValueError(f"cells has shape {cells.shape}, expected a non-empty 2-D array.")
-        if connectivity not in (4, 8):
-            raise ValueError(f"connectivity == {connectivity!r}, must be 4 or 8.")
+        cells = cells.astype(str)
+        if not (
+            isinstance(connectivity, numbers.Integral)
+            and not isinstance(connectivity, bool)
+            and connectivity in (4, 8)
+        ):
+            raise ValueError(f"connectivity == {connectivity!r}, must be 4 or 8 (an integer).")
+        connectivity = int(connectivity)
+        if not isinstance(cut_corners, bool | np.bool_):
+            raise TypeError(f"cut_corners must be True or False, got {cut_corners!r}.")
         slip = float(check_scalar(slip, "slip", min_value=0.0, max_value=1.0, include_max=False))
-        allowed = TERRAIN_LETTERS | {WALL, FREE, START, GOAL}
-        unknown = ~np.isin(cells, list(allowed))
+        unknown = ~np.isin(cells, list(_LEGEND))
         if unknown.any():
             row, col = (int(i) for i in np.argwhere(unknown)[0])
             raise ValueError(
@@ -306,13 +323,22 @@ class GridWorld:
             )
         names = dict(DEFAULT_TERRAIN_NAMES)
         if terrain_names is not None:
+            if not isinstance(terrain_names, Mapping):
+                raise TypeError(
+                    "terrain_names must be a mapping of terrain characters to names, got "
+                    f"{type(terrain_names).__name__}."
+                )
             for char, label in terrain_names.items():
                 if char != FREE and char not in TERRAIN_LETTERS:
                     raise ValueError(
                         f"terrain_names key {char!r} is not a terrain character ('.' or a letter "
                         "other than S and G)."
                     )
-                names[char] = str(label)
+                if not isinstance(label, str) or not label:
+                    raise TypeError(
+                        f"terrain_names[{char!r}] must be a non-empty string, got {label!r}."
+                    )
+                names[char] = label
 
         free = cells != WALL
         if not free.any():
@@ -371,6 +397,14 @@ class GridWorld:
         lookup = {c: i for i, c in enumerate(terrain_chars)}
         terrain = np.array([lookup[c] for c in terrain_char_of_state], dtype=np.int64)
         terrain_label = tuple(names.get(c, c) for c in terrain_chars)
+        for i, label in enumerate(terrain_label):
+            if label in terrain_label[:i]:
+                first = terrain_chars[terrain_label.index(label)]
+                raise ValueError(
+                    f"terrain_names: the terrain characters {first!r} and {terrain_chars[i]!r} "
+                    f"of the map are both named {label!r}; each terrain class needs its own "
+                    "name (its feature is 'terrain:<name>')."
+                )
         n_terrain = len(terrain_chars)
         lengths = np.array([np.hypot(dr, dc) for dr, dc in moves])
         features = np.zeros((n_states, n_actions, n_terrain + 1))
@@ -529,6 +563,11 @@ class GridWorld:
         """
         from PIL import Image
 
+        if palette is not None and not isinstance(palette, Mapping):
+            raise TypeError(
+                "palette must be a mapping of (r, g, b) colours to map characters, got "
+                f"{type(palette).__name__}."
+            )
         palette = dict(DEFAULT_PALETTE if palette is None else palette)
         colour_of = {char: colour for colour, char in palette.items()}
         missing = sorted(set(np.unique(self.cells).tolist()) - set(colour_of))
@@ -603,7 +642,7 @@ def _cells_from_rgb(rgb: np.ndarray, palette: Mapping[tuple[int, int, int], str]
             raise ValueError(
                 f"palette key {colour!r} must be an (r, g, b) triple of integers in 0..255."
             )
-        if not isinstance(char, str) or len(char) != 1:
+        if not isinstance(char, str) or len(char) != 1 or char not in _LEGEND:
             raise ValueError(
                 f"palette maps {tuple(colour)} to {char!r}; each colour must map to one map "
                 "character (see the legend of GridWorld.from_text)."

@@ -29,6 +29,7 @@ from ._validation import (
     check_no_nan,
     check_scalar,
     readonly,
+    sum_tolerance,
 )
 
 __all__ = ["TabularMDP"]
@@ -121,7 +122,10 @@ class TabularMDP:
             raise ValueError("probabilities contains inf; transition probabilities must be finite.")
 
         term = _terminal_mask(self.terminal, n_states)
-        _check_row_sums(prob.sum(axis=2), term, "probabilities")
+        tolerance = sum_tolerance(self.probabilities)
+        _check_row_sums(prob.sum(axis=2), term, "probabilities", tolerance)
+        if tolerance > SUM_TOLERANCE:  # float32 input: rows renormalised in float64
+            prob = _renormalised(prob, prob.sum(axis=2), term)
         init = check_distribution(self.initial, n_states, "initial")
 
         object.__setattr__(self, "successors", readonly(succ))
@@ -166,11 +170,17 @@ class TabularMDP:
             Initial-state distribution.
         terminal : array_like of bool, shape (n_states,), optional
             Terminal-state mask; rows of ``P`` for terminal states are ignored.
+
+        Notes
+        -----
+        Float32 (or float16) probabilities are checked to their own precision (each row
+        within ``8 eps`` of 1) and renormalised in float64.
         """
         dense = as_float_array(P, "P")
-        if dense.ndim != 3 or dense.shape[0] != dense.shape[2]:
+        if dense.ndim != 3 or dense.shape[0] != dense.shape[2] or 0 in dense.shape:
             raise ValueError(
-                f"P has shape {dense.shape}, expected (n_states, n_actions, n_states)."
+                f"P has shape {dense.shape}, expected (n_states, n_actions, n_states) with "
+                "n_states >= 1 and n_actions >= 1."
             )
         check_no_nan(dense, "P")
         n_states, n_actions, _ = dense.shape
@@ -183,7 +193,11 @@ class TabularMDP:
         if np.isinf(dense).any():
             s, a, t = (int(i) for i in np.argwhere(np.isinf(dense))[0])
             raise ValueError(f"P[{s}, {a}, {t}] is inf; transition probabilities must be finite.")
-        _check_row_sums(dense.sum(axis=2), _terminal_mask(terminal, n_states), "P")
+        tolerance = sum_tolerance(P)
+        mask = _terminal_mask(terminal, n_states)
+        _check_row_sums(dense.sum(axis=2), mask, "P", tolerance)
+        if tolerance > SUM_TOLERANCE:  # float32 input: rows renormalised in float64
+            dense = _renormalised(dense, dense.sum(axis=2), mask)
         nonzero = dense != 0
         width = max(1, int(nonzero.sum(axis=2).max(initial=0)))
         # Stable sort puts the non-zero successors first, in increasing state order.
@@ -214,7 +228,13 @@ class TabularMDP:
         terminal : array_like of bool, shape (n_states,), optional
             Terminal-state mask.
         n_actions : int, optional
-            Required for the stacked form.
+            Required for the stacked form; in the sequence form it must equal the number
+            of matrices if given.
+
+        Notes
+        -----
+        Float32 (or float16) probabilities are checked to their own precision (each row
+        within ``8 eps`` of 1) and renormalised in float64.
         """
         if isinstance(transitions, Sequence) and not sp.issparse(transitions):
             mats = [sp.csr_array(m) for m in transitions]
@@ -227,6 +247,13 @@ class TabularMDP:
                         f"transitions[{a}] has shape {m.shape}, expected ({n_states}, {n_states})."
                     )
             n_act = len(mats)
+            if n_actions is not None:
+                given = int(check_scalar(n_actions, "n_actions", kind=int, min_value=1))
+                if given != n_act:
+                    raise ValueError(
+                        f"n_actions == {given}, but transitions holds {n_act} matrices (one per "
+                        "action)."
+                    )
             stacked = sp.vstack(mats, format="csr")  # row a * S + s
             perm = (np.arange(n_states)[:, None] + n_states * np.arange(n_act)[None, :]).ravel()
             stacked = stacked[perm]  # row s * A + a
@@ -247,6 +274,8 @@ class TabularMDP:
                     f"({n_states * n_act}, {n_states}) = (n_states * n_actions, n_states)."
                 )
         stacked = sp.csr_array(stacked)
+        tolerance = sum_tolerance(stacked.data)
+        stacked = stacked.astype(np.float64)
         stacked.sum_duplicates()
         bad = ~np.isfinite(stacked.data) | (stacked.data < 0)
         if bad.any():
@@ -258,7 +287,12 @@ class TabularMDP:
                 f"{float(stacked.data[k])!r}; transition probabilities must be finite and >= 0."
             )
         sums = np.asarray(stacked.sum(axis=1)).reshape(n_states, n_act)
-        _check_row_sums(sums, _terminal_mask(terminal, n_states), "transitions")
+        mask = _terminal_mask(terminal, n_states)
+        _check_row_sums(sums, mask, "transitions", tolerance)
+        if tolerance > SUM_TOLERANCE:  # float32 input: rows renormalised in float64
+            live = np.repeat(~mask, n_act) & (sums.ravel() > 0)
+            scale = np.where(live, 1.0 / np.where(live, sums.ravel(), 1.0), 1.0)
+            stacked = sp.csr_array(sp.diags_array(scale) @ stacked)
         stacked.eliminate_zeros()
         counts = np.diff(stacked.indptr)
         width = max(1, int(counts.max(initial=0)))
@@ -329,9 +363,18 @@ def _terminal_mask(terminal: Any, n_states: int) -> np.ndarray:
     return term
 
 
-def _check_row_sums(sums: np.ndarray, terminal: np.ndarray, name: str) -> None:
-    """Every non-terminal ``(state, action)`` row of ``name`` sums to 1."""
-    bad = (np.abs(sums - 1.0) > SUM_TOLERANCE) & ~terminal[:, None]
+def _renormalised(prob: np.ndarray, sums: np.ndarray, terminal: np.ndarray) -> np.ndarray:
+    """``prob`` (float64, ``(S, A, K)``) with each non-terminal row divided by its sum."""
+    live = ~terminal[:, None] & (sums > 0)
+    return prob / np.where(live, sums, 1.0)[:, :, None]
+
+
+def _check_row_sums(
+    sums: np.ndarray, terminal: np.ndarray, name: str, tolerance: float = SUM_TOLERANCE
+) -> None:
+    """Every non-terminal ``(state, action)`` row of ``name`` sums to 1 (within
+    ``tolerance``, see :func:`~maxent_grid._validation.sum_tolerance`)."""
+    bad = (np.abs(sums - 1.0) > tolerance) & ~terminal[:, None]
     if bad.any():
         s, a = (int(i) for i in np.argwhere(bad)[0])
         raise ValueError(

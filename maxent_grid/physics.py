@@ -198,9 +198,7 @@ class PhysicsTransitions:
 def _base_seed(rng: Any) -> int:
     if isinstance(rng, np.random.Generator):
         return int(rng.integers(0, 2**63 - 1))
-    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng < 0:
-        raise ValueError(f"rng == {int(rng)}, an int seed must be >= 0.")
-    check_rng(rng)  # validates the type
+    check_rng(rng)  # validates the type and the sign of a seed
     return int(rng)
 
 

@@ -125,6 +125,41 @@ def test_transition_rows_within_tolerance_are_accepted():
     assert mdp.n_states == 2
 
 
+def test_float32_probabilities_are_checked_to_float32_precision_and_renormalised():
+    """Thirds in float32 sum to 1 + 3e-8: accepted (within 8 eps of float32), stored as
+    float64 rows summing to 1 to float64 rounding; a real error is still caught."""
+    third = np.float32(1 / 3)
+    assert abs(3 * float(third) - 1.0) > 1e-9
+    P = np.full((3, 2, 3), third, dtype=np.float32)
+    initial = np.full(3, third, dtype=np.float32)
+    for mdp in (
+        mg.TabularMDP.from_dense(P, initial),
+        mg.TabularMDP.from_sparse([sp.csr_array(P[:, a]) for a in range(2)], initial),
+        mg.TabularMDP(np.broadcast_to(np.arange(3), (3, 2, 3)), P, initial),
+    ):
+        assert mdp.probabilities.dtype == np.float64 and mdp.initial.dtype == np.float64
+        np.testing.assert_allclose(mdp.probabilities.sum(axis=2), 1.0, rtol=0, atol=1e-15)
+        assert abs(mdp.initial.sum() - 1.0) <= 1e-15
+    off = P.copy()
+    off[1, 0] = [0.5, 0.25, 0.2499]
+    with raises(ValueError, r"P: the transition row \(state 1, action 0\) sums to 0\.9998"):
+        mg.TabularMDP.from_dense(off, initial)
+    with raises(ValueError, "initial sums to 0.99"):
+        mg.TabularMDP.from_dense(P, np.array([0.5, 0.25, 0.2499], dtype=np.float32))
+
+
+def test_from_sparse_sequence_must_agree_with_n_actions():
+    eye = sp.eye(2, format="csr")
+    assert mg.TabularMDP.from_sparse([eye, eye], [1, 0], n_actions=2).n_actions == 2
+    with raises(ValueError, r"n_actions == 3, but transitions holds 2 matrices"):
+        mg.TabularMDP.from_sparse([eye, eye], [1, 0], n_actions=3)
+
+
+def test_from_dense_with_no_action_names_P():
+    with raises(ValueError, r"P has shape \(3, 0, 3\), expected \(n_states, n_actions"):
+        mg.TabularMDP.from_dense(np.zeros((3, 0, 3)), [1, 0, 0])
+
+
 def negative_dense() -> np.ndarray:
     P = dense_chain()
     P[0, 1] = [1.1, -0.1]
@@ -548,6 +583,25 @@ def test_unknown_map_character_in_cells_is_named():
         mg.GridWorld.from_cells([["S", "."], ["*", "G"]])
 
 
+@pytest.mark.parametrize("cell", [".#", "#x", "Gx", ""])
+def test_a_cell_of_more_or_less_than_one_character_is_not_truncated(cell):
+    """``".#"`` used to become ``"."``: a wall lost without a word."""
+    with raises(ValueError, f"unknown map character {cell!r} at row 0, column 1"):
+        mg.GridWorld.from_cells([["S", cell], [".", "G"]])
+
+
+def test_two_terrain_classes_of_one_map_cannot_share_a_name():
+    """Shared names gave two ``terrain:water`` features, and ``cost({"water": 5})``
+    weighted only the first of them."""
+    with raises(ValueError, r"characters 'w' and 'x' of the map are both named 'water'"):
+        mg.GridWorld.from_text("S.wxG", terrain_names={"w": "water", "x": "water"})
+    with raises(ValueError, r"characters '\.' and 'w' of the map are both named 'free'"):
+        mg.GridWorld.from_text("S.wG", terrain_names={"w": "free"})
+    # A name is free to reuse when the letter it was given to is not on the map.
+    grid = mg.GridWorld.from_text("S.xG", terrain_names={"x": "water"})
+    assert grid.feature_names == ("terrain:free", "terrain:water", "step_length")
+
+
 def test_ragged_or_empty_maps_are_rejected():
     with raises(ValueError, r"map row 1 has length 2, expected 3"):
         mg.GridWorld.from_text("S.G\n..")
@@ -565,6 +619,11 @@ def test_ragged_or_empty_maps_are_rejected():
         (dict(slip=-0.1), ValueError, r"slip == -0\.1, must be >= 0"),
         (dict(slip=np.nan), ValueError, "slip == nan, must be finite"),
         (dict(terrain_names={"#": "wall"}), ValueError, "terrain_names key '#'"),
+        (dict(connectivity=4.0), ValueError, r"connectivity == 4\.0, must be 4 or 8"),
+        (dict(connectivity=True), ValueError, "connectivity == True, must be 4 or 8"),
+        (dict(cut_corners="False"), TypeError, "cut_corners must be True or False"),
+        (dict(terrain_names={"w": 5}), TypeError, r"terrain_names\['w'\] must be a non-empty"),
+        (dict(terrain_names=[("w", "x")]), TypeError, "terrain_names must be a mapping"),
     ],
 )
 def test_grid_options_are_validated(options, error, match):
@@ -805,3 +864,17 @@ def test_softmin_of_forbidden_rows_is_inf_with_a_zero_policy_not_nan():
         assert values[0] == np.inf
         np.testing.assert_array_equal(policy[0], [0.0, 0.0])
         np.testing.assert_array_equal(policy[1], [1.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda rng: mg.make_random_map((5, 5), rng),
+        lambda rng: mg.sample_trajectories(MDP, STATIONARY, 2, rng, horizon=3),
+    ],
+    ids=["make_random_map", "sample_trajectories"],
+)
+def test_a_negative_seed_is_named(call):
+    """numpy's own message ("expected non-negative integer") did not say which argument."""
+    with raises(ValueError, r"rng == -1, an int seed must be >= 0"):
+        call(-1)

@@ -604,6 +604,7 @@ def test_from_image_with_an_unknown_colour_names_the_pixel(tmp_path):
         ({(1.7, 2, 3): "#"}, r"palette key \(1\.7, 2, 3\) must be .*integers in 0\.\.255"),
         ({"red": "#"}, r"palette key 'red' must be an \(r, g, b\) triple"),
         ({(1, 2): "#"}, r"palette key \(1, 2\) must be an \(r, g, b\) triple"),
+        ({(1, 2, 3): "?"}, r"maps \(1, 2, 3\) to '\?'; each colour must map to one map"),
     ],
 )
 def test_from_image_rejects_malformed_palettes(tmp_path, entry, match):
@@ -617,6 +618,13 @@ def test_from_image_rejects_malformed_palettes(tmp_path, entry, match):
     assert mg.GridWorld.from_image(path, palette).cells.tolist() == [["S", "G"]]
     with pytest.raises(ValueError, match=match):
         mg.GridWorld.from_image(path, {**palette, **entry})
+
+
+def test_from_image_palette_must_be_a_mapping(tmp_path):
+    path = tmp_path / "map.png"
+    Image.fromarray(np.zeros((1, 2, 3), dtype=np.uint8), mode="RGB").save(path)
+    with pytest.raises(TypeError, match="palette must be a mapping of .* got list"):
+        mg.GridWorld.from_image(path, [(0, 0, 0)])
 
 
 def test_random_map_accepts_an_array_shape():
