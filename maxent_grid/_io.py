@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 __all__ = ["FIGURE_FORMATS", "check_output_path", "write_bytes_atomic"]
@@ -78,6 +78,51 @@ def _new_file_mode(path: Path) -> int:
     return 0o666 & ~umask
 
 
+def _staged(path: Path, data: bytes) -> str:
+    """``data`` in a new temporary file beside ``path`` (with ``path``'s future mode); its
+    name.  An ``OSError`` names ``path``, not the temporary file."""
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as error:
+        raise OSError(error.errno, error.strerror, str(path)) from None
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp_name, _new_file_mode(path))
+    except BaseException as error:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp_name)
+        if isinstance(error, OSError):
+            raise OSError(error.errno, error.strerror, str(path)) from None
+        raise
+    return tmp_name
+
+
+def write_files_atomic(files: Sequence[tuple[str | os.PathLike[str], bytes]]) -> list[Path]:
+    """Write several files all or nothing: each is staged in a temporary file beside its
+    destination, and only when every one is staged are they renamed into place.
+
+    A failure while staging (a missing or read-only directory, a full disk) leaves every
+    destination unchanged and no temporary file behind; the ``OSError`` names the
+    destination.  (The renames themselves are atomic one by one.)
+    """
+    paths = [Path(path) for path, _ in files]
+    staged: list[str] = []
+    try:
+        for path, (_, data) in zip(paths, files, strict=True):
+            staged.append(_staged(path, data))
+        for tmp_name, path in zip(staged, paths, strict=True):
+            os.replace(tmp_name, path)
+    except BaseException:
+        for tmp_name in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp_name)
+        raise
+    return paths
+
+
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary file in the same directory, then rename).
 
@@ -98,17 +143,4 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
         If the temporary file cannot be created, written or renamed; the destination is
         then unchanged and no temporary file is left behind.
     """
-    path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp_name, _new_file_mode(path))
-        os.replace(tmp_name, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        raise
-    return path
+    return write_files_atomic([(path, data)])[0]

@@ -4,9 +4,10 @@ access, and vectorisable ``exp`` and ``log``.
 Imported only by the optional numba modules (:mod:`maxent_grid._kernels` and the generated
 :mod:`maxent_grid._fused`), never by ``import maxent_grid``.
 
-Every fused multiply-add here is explicit (:func:`fma`), so the results do not depend on
-whether the calling kernel is compiled with the ``contract`` fast-math flag: the general
-softmin of ``_kernels`` and the generated per-shape kernels of ``_fused`` give the same bits.
+Every fused multiply-add here is explicit (:func:`fma`), and no kernel is compiled with a
+fast-math flag (not even ``contract``, which numba passes on to every callee that sets
+none of its own): the general softmin of ``_kernels`` and the generated per-shape kernels
+of ``_fused`` give the same bits, and their ``Q`` is the numpy path's.
 """
 
 from __future__ import annotations

@@ -41,10 +41,14 @@ buffer, summed afterwards.  Blocks that hold no probability mass are skipped.
 Exponentials and logarithms are vectorisable polynomial evaluations accurate to about one
 ulp (libm's calls do not vectorise; :mod:`maxent_grid._kernel_math`), with explicit fused
 multiply-adds, and exponentials below 3.2e-308 flushed to zero (subnormal arithmetic is
-slow, and such terms do not change a softmin); the only fast-math flag is ``contract``,
-never ``nnan``/``ninf`` (``inf`` costs are meaningful) nor ``reassoc``, and ``Q`` itself
-is computed operation for operation as the numpy path does (the policy magnifies its
-rounding by ``1 / tau``).
+slow, and such terms do not change a softmin).  No kernel has a fast-math flag: ``Q`` is
+computed operation for operation as the numpy path does, because the policy magnifies its
+rounding by ``1 / tau``.  Even ``contract`` alone is excluded, on the drivers too: numba
+compiles a callee that sets no ``fastmath`` of its own with its caller's flags
+(``inherit_if_not_set("fastmath")``), so a ``contract`` driver fused the multiply-adds of
+``Q`` in the general path and the generated kernels (until session 7: ``Q`` one ulp off
+the numpy path, 7e-6 in a policy at temperature 1e-6).  Every fused multiply-add is an
+explicit :func:`fma`.
 
 For the common shapes (8 actions and up to 8 neighbours, 4 actions and up to 5:
 :func:`fused_kind`), a block whose neighbour values are all finite is computed by a
@@ -95,7 +99,7 @@ from numba import njit, prange
 
 from . import _fused
 from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, load_input, softmin_value, store_output
-from .dp import MSG_DEAD_END
+from .dp import LOST_MASS_TOLERANCE, MSG_DEAD_END
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -125,14 +129,12 @@ SMALL_GROUP = 16
 CHUNKS_PER_THREAD = 8
 #: First-arrival time of a state the initial distribution never reaches.
 UNREACHED = np.iinfo(np.int64).max
-#: Tolerance on lost probability mass, as in :func:`maxent_grid.dp._forward_step`.
-LOST_MASS_TOLERANCE = 1e-9
 
 #: Counters of the latest :func:`expected_visitation` call (read by the benchmarks).
 LAST_RUN: dict = {}
 
-_FASTMATH = {"contract"}
-_JIT = dict(cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")
+# No fast-math flag, not even ``contract``: see the module docstring.
+_JIT = EXACT_JIT
 
 
 # ------------------------------------------------------------------ block primitives

@@ -15,6 +15,8 @@ import numpy as np
 
 #: Absolute tolerance on "sums to one" checks (transition rows, distributions, policies).
 SUM_TOLERANCE = 1e-9
+#: Largest magnitude of a finite cost: sums of larger ones along a path overflow float64.
+MAX_ABS_COST = 1e300
 
 
 def sum_tolerance(value: Any) -> float:
@@ -71,8 +73,18 @@ def check_scalar(
 
 
 def check_temperature(temperature: Any) -> float:
-    """Temperature ``tau >= 0``; ``0`` selects the hard-min branch."""
-    return float(check_scalar(temperature, "temperature", min_value=0.0))
+    """Temperature ``tau >= 0``; ``0`` selects the hard-min branch.
+
+    A subnormal temperature (``0 < tau < 2.2e-308``) is rejected: ``1 / tau`` overflows,
+    and ``0 * inf`` would make the policy NaN.
+    """
+    tau = float(check_scalar(temperature, "temperature", min_value=0.0))
+    if 0.0 < tau < np.finfo(np.float64).tiny:
+        raise ValueError(
+            f"temperature == {tau!r} is subnormal (1 / temperature overflows); use 0 for "
+            "the hard minimum, or a temperature >= 2.2e-308."
+        )
+    return tau
 
 
 def check_discount(discount: Any) -> float:
@@ -146,7 +158,19 @@ def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> 
     if np.isneginf(array).any():
         index = tuple(int(i) for i in np.argwhere(np.isneginf(array))[0])
         raise ValueError(f"{name} contains -inf (first at index {index}); costs must be > -inf.")
+    _check_cost_magnitude(array, name)
     return array
+
+
+def _check_cost_magnitude(array: np.ndarray, name: str) -> None:
+    """Finite entries within ``+-MAX_ABS_COST`` (``+inf``, "forbidden", is allowed)."""
+    huge = np.isfinite(array) & (np.abs(array) > MAX_ABS_COST)
+    if huge.any():
+        index = tuple(int(i) for i in np.argwhere(huge)[0])
+        raise ValueError(
+            f"{name}[{', '.join(map(str, index))}] == {float(array[index])!r}: finite costs must "
+            f"lie within +-{MAX_ABS_COST:g} (sums of larger ones along a path overflow)."
+        )
 
 
 def check_terminal_cost(terminal_cost: Any, n_states: int) -> np.ndarray:
@@ -158,6 +182,7 @@ def check_terminal_cost(terminal_cost: Any, n_states: int) -> np.ndarray:
     check_no_nan(array, "terminal_cost")
     if np.isneginf(array).any():
         raise ValueError("terminal_cost contains -inf; terminal costs must be > -inf.")
+    _check_cost_magnitude(array, "terminal_cost")
     return array
 
 

@@ -136,6 +136,22 @@ def _positive_real(text: str) -> float:
     return value
 
 
+#: Ranges of ``render --dpi``, of each side of ``--figsize`` (inches) and of each side of
+#: the image (pixels).  Below 10 dpi FreeType cannot size the fonts; below 2 inches the
+#: title and colour bar do not fit; 16384 pixels a side is already a 1 GiB canvas.
+DPI_RANGE = (10.0, 2400.0)
+FIGSIZE_RANGE = (2.0, 100.0)
+MAX_PIXELS_PER_SIDE = 16384
+
+
+def _dpi(text: str) -> float:
+    value = _real(text)
+    low, high = DPI_RANGE
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"{text!r} must be between {low:g} and {high:g}")
+    return value
+
+
 def _figsize(text: str) -> tuple[float, float]:
     parts = text.split(",")
     if len(parts) != 2:
@@ -143,6 +159,11 @@ def _figsize(text: str) -> tuple[float, float]:
             f"invalid size {text!r}: expected W,H in inches, e.g. 12.8,7.2"
         )
     width, height = (_positive_real(part.strip()) for part in parts)
+    low, high = FIGSIZE_RANGE
+    if not (low <= width <= high and low <= height <= high):
+        raise argparse.ArgumentTypeError(
+            f"invalid size {text!r}: each side must be between {low:g} and {high:g} inches"
+        )
     return width, height
 
 
@@ -505,10 +526,10 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--dpi",
-        type=_positive_real,
+        type=_dpi,
         default=DEFAULT_DPI,
         metavar="D",
-        help="resolution (default 150)",
+        help=f"resolution, {DPI_RANGE[0]:g} to {DPI_RANGE[1]:g} (default 150)",
     )
     parser.add_argument(
         "--figsize",
@@ -595,6 +616,12 @@ def run_render(args: argparse.Namespace) -> int:
     from . import plot
 
     ax = plot.new_axes(grid, figsize=args.figsize, dpi=args.dpi)
+    width, height = (round(float(v)) for v in ax.figure.get_size_inches() * args.dpi)
+    if max(width, height) > MAX_PIXELS_PER_SIDE:
+        raise CLIError(
+            f"the image would be {width} x {height} pixels; --figsize times --dpi must stay "
+            f"within {MAX_PIXELS_PER_SIDE} pixels a side"
+        )
     plot.plot_visitation(grid, visitation.states, ax=ax, log=args.log, starts=placed.starts)
     if policy is not None:
         stride = max(1, math.ceil(max(grid.shape) / MAX_ARROWS_PER_SIDE))
@@ -671,11 +698,8 @@ class Progress:
             self.stream.flush()
 
 
-def _write_json(path: Path, document: Mapping[str, Any]) -> None:
-    from ._io import write_bytes_atomic
-
-    text = json.dumps(document, indent=1, allow_nan=False) + "\n"
-    write_bytes_atomic(path, text.encode("utf-8"))
+def _json_bytes(document: Mapping[str, Any]) -> bytes:
+    return (json.dumps(document, indent=1, allow_nan=False) + "\n").encode("utf-8")
 
 
 def _load_demos(path: str, grid: Any) -> Any:
@@ -822,11 +846,19 @@ def run_fit(args: argparse.Namespace) -> int:
 
     ax = plot.plot_learning_curve({"objective": fit.history.loss}, xlabel="evaluation")
     ax.set_title(f"{args.method} on {grid.name}: {len(demos)} demonstrations", fontsize="medium")
-    try:
-        _write_json(output, document)
-        plot.save_figure(ax.figure, curve)
-    except (OSError, ValueError) as error:
-        raise CLIError(f"cannot write output: {_one_line(str(error))}") from None
+    from ._io import write_files_atomic
+
+    try:  # both files or neither
+        write_files_atomic(
+            [(output, _json_bytes(document)), (curve, plot.figure_bytes(ax, curve.suffix))]
+        )
+    except OSError as error:
+        where = error.filename or output
+        raise CLIError(
+            f"cannot write {str(where)!r}: {_one_line(error.strerror or str(error))}"
+        ) from None
+    except ValueError as error:
+        raise CLIError(f"cannot write {str(curve)!r}: {_one_line(str(error))}") from None
     status = "converged" if fit.converged else "not converged"
     print(
         f"fit {args.method} on {grid.name} ({len(demos)} demonstrations, horizon {horizon}, "

@@ -63,6 +63,9 @@ MSG_DEAD_END = (
     "the policy row is all zeros (no allowed action): the initial distribution puts mass on "
     "states with no feasible trajectory (infinite value)."
 )
+#: Largest probability mass that may be lost at dead ends (rounding) before
+#: :data:`MSG_DEAD_END` is raised; both backends use it.
+LOST_MASS_TOLERANCE = 1e-9
 #: Default relative tolerance of the stationary (infinite-horizon) iterations.
 DEFAULT_TOL = 1e-10
 #: Default iteration cap of the stationary iterations.
@@ -551,7 +554,7 @@ def _forward_step(
         next_dist[terminal_index] += dist[terminal_index]
     live_mass = state_actions.sum()
     expected = dist.sum() - (dist[terminal_index].sum() if terminal_index.size else 0.0)
-    if expected - live_mass > 1e-8:
+    if expected - live_mass > LOST_MASS_TOLERANCE:
         stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0))
         stuck = stuck[~np.isin(stuck, terminal_index)]
         raise ValueError(
@@ -673,7 +676,7 @@ def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_it
         )
     dead_end = (live_policy.sum(axis=1) == 0) & (occupancy > 0)
     dead_end[terminal_index] = False
-    if occupancy[dead_end].sum() > 1e-8:
+    if occupancy[dead_end].sum() > LOST_MASS_TOLERANCE:
         states = np.flatnonzero(dead_end)[:5].tolist()
         when = "in the stationary occupancy"
         raise ValueError(

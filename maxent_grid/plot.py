@@ -53,6 +53,7 @@ from .trajectories import _as_trajectory_list
 __all__ = [
     "new_axes",
     "save_figure",
+    "figure_bytes",
     "plot_map",
     "plot_cost",
     "plot_visitation",
@@ -988,7 +989,19 @@ def save_figure(
     if not isinstance(figure, Figure):
         raise TypeError(f"figure must be a matplotlib Figure or Axes, got {type(figure).__name__}.")
     path = check_output_path(path, SAVE_FORMATS)
-    fmt = path.suffix.lower().lstrip(".")
+    return write_bytes_atomic(path, figure_bytes(figure, path.suffix, dpi=dpi))
+
+
+def figure_bytes(figure: Figure | Axes, fmt: str, *, dpi: float | None = None) -> bytes:
+    """The bytes :func:`save_figure` writes, for a format ``"png"``, ``"svg"`` or ``"pdf"``
+    (a leading dot and any case are accepted), without writing a file."""
+    if isinstance(figure, Axes):
+        figure = figure.figure
+    if not isinstance(figure, Figure):
+        raise TypeError(f"figure must be a matplotlib Figure or Axes, got {type(figure).__name__}.")
+    fmt = str(fmt).lower().lstrip(".")
+    if fmt not in SAVE_FORMATS:
+        raise ValueError(f"fmt == {fmt!r}, must be one of {sorted(SAVE_FORMATS)}.")
     if dpi is not None:
         dpi = check_scalar(dpi, "dpi", min_value=1)
     buffer = io.BytesIO()
@@ -996,4 +1009,4 @@ def save_figure(
         figure.savefig(
             buffer, format=fmt, dpi="figure" if dpi is None else dpi, metadata=SAVE_FORMATS[fmt]
         )
-    return write_bytes_atomic(path, buffer.getvalue())
+    return buffer.getvalue()

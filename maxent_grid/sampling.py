@@ -172,7 +172,8 @@ def trajectory_log_likelihood(
     Returns
     -------
     float, or ndarray of shape (N,) for a sequence; ``-inf`` for a path the policy never
-    takes (e.g. a non-optimal move at temperature 0).
+    takes (e.g. a non-optimal move at temperature 0) and for one that ends where
+    ``V = +inf`` (a start with no allowed path, a forbidden terminal state).
 
     Examples
     --------
@@ -199,6 +200,12 @@ def trajectory_log_likelihood(
         check_trajectory(
             mdp, xi, horizon=solution.horizon, name="trajectory" if single else f"trajectory {i}"
         )
+        values = solution.values if solution.values.ndim == 1 else solution.values[len(xi)]
+        if values[int(xi.states[-1])] == np.inf:
+            # No allowed completion (or a forbidden terminal state): probability 0.  After
+            # a step the policy already says so; for a path of no steps it is the only factor.
+            out[i] = -np.inf
+            continue
         if len(xi) == 0:
             out[i] = 0.0
             continue

@@ -864,3 +864,24 @@ def test_diagnostics_do_not_flag_rounding_noise():
     water = grid.feature_names.index("terrain:water")
     assert np.isfinite(diagnostics.z[water])
     assert not diagnostics.significant[water]
+
+
+def test_paths_with_no_allowed_completion_score_minus_inf():
+    """A path of no steps used to score log p = 0 (the empty product) at a start whose
+    every completion is forbidden; now it is -inf like any impossible path, in both entry
+    points, and its approximation error is 0, not -inf."""
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 1] = P[1, 0, 1] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0], terminal=[False, True])
+    paths = [mg.Trajectory([1], []), mg.Trajectory([0], []), mg.Trajectory([0, 1], [0])]
+    cost = np.zeros((2, 1))
+    forbidden = mg.score_demonstrations(mdp, cost, paths, horizon=1, terminal_cost=[0, np.inf])
+    assert np.all(forbidden.log_likelihood == -np.inf)
+    assert np.all(forbidden.min_cost_score == -np.inf)
+    np.testing.assert_array_equal(forbidden.approximation_error, 0.0)
+    sol = mg.soft_value_iteration(mdp, cost, horizon=1, terminal_cost=[0, np.inf])
+    assert np.all(mg.trajectory_log_likelihood(mdp, sol, paths) == -np.inf)
+    allowed = mg.score_demonstrations(mdp, cost, paths, horizon=1)  # terminal cost 0
+    np.testing.assert_array_equal(allowed.log_likelihood, 0.0)  # the only path, p = 1
+    sol = mg.soft_value_iteration(mdp, cost, horizon=1)
+    np.testing.assert_array_equal(mg.trajectory_log_likelihood(mdp, sol, paths), 0.0)

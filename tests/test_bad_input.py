@@ -296,6 +296,21 @@ def test_nan_cost_is_rejected(name):
 
 
 @pytest.mark.parametrize("name", list(cost_consumers(COST)))
+def test_costs_too_large_to_sum_are_rejected(name):
+    """``-1e308`` used to overflow to ``-inf`` along a path and give NaN values."""
+    cost = np.where(np.arange(S) == 1, -1e308, 1.0)
+    with raises(ValueError, r"cost\[1, 0\] == -1e\+308: finite costs must lie within"):
+        cost_consumers(cost)[name]()
+
+
+def test_terminal_costs_too_large_to_sum_are_rejected():
+    with raises(ValueError, r"terminal_cost\[1\] == 1e\+301: finite costs must lie within"):
+        mg.soft_value_iteration(MDP, COST, horizon=3, terminal_cost=np.eye(S)[1] * 1e301)
+    big = mg.soft_value_iteration(MDP, COST * 1e300, horizon=3, terminal_cost=np.eye(S)[1] * 1e300)
+    assert np.isfinite(big.values).all()
+
+
+@pytest.mark.parametrize("name", list(cost_consumers(COST)))
 def test_nan_state_action_cost_is_rejected(name):
     cost = np.ones((S, A))
     cost[2, 3] = np.nan
@@ -684,6 +699,7 @@ TEMPERATURE_TAKERS = {
         (np.inf, ValueError, "temperature == inf, must be finite"),
         ("1", TypeError, "temperature must be a real number"),
         (None, TypeError, "temperature must be a real number"),
+        (1e-310, ValueError, r"temperature == 1e-310 is subnormal \(1 / temperature overflows"),
     ],
 )
 @pytest.mark.parametrize("name", list(TEMPERATURE_TAKERS))

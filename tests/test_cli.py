@@ -212,6 +212,13 @@ ERROR_CASES = {
     "no directory": (["render", "-o", "{out}/missing/out.png"], "does not exist"),
     "file as directory": (["render", "-o", "{bad_map}/out.png"], "is not a directory"),
     "no output": (["render"], "the following arguments are required: -o/--output"),
+    "dpi too low": (["render", "--dpi", "0.5"], "argument --dpi: '0.5' must be between 10"),
+    "dpi too high": (["render", "--dpi", "1e6"], "argument --dpi: '1e6' must be between 10"),
+    "tiny figure": (["render", "--figsize", "1e-3,1e-3"], "each side must be between 2 and"),
+    "huge image": (
+        ["render", "classroom", "--dpi", "2400", "--figsize", "12.8,7.2"],
+        "the image would be 30720 x 17280 pixels",
+    ),
     "no command": ([], "a command is required"),
     "unknown command": (["frobnicate"], "invalid choice: 'frobnicate'"),
 }

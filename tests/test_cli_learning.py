@@ -150,6 +150,36 @@ def test_user_errors_exit_2_with_one_line_and_no_file(workdir, args, problem):
     assert set(p.name for p in workdir.iterdir()) == before
 
 
+def test_fit_writes_both_files_or_neither(workdir, monkeypatch, capsys):
+    """The weights used to be written before the curve was tried: a failing curve left
+    them behind, and the message named the temporary file."""
+    import errno
+    import tempfile
+
+    from maxent_grid import _io
+
+    real_mkstemp = tempfile.mkstemp
+
+    def full_disk_for_images(*args, **kwargs):
+        if kwargs.get("prefix", "").endswith(".png."):
+            raise OSError(errno.ENOSPC, "No space left on device", "/tmp/.x.png.tmp")
+        return real_mkstemp(*args, **kwargs)
+
+    monkeypatch.setattr(_io.tempfile, "mkstemp", full_disk_for_images)
+    (workdir / "kept.json").write_text("old weights\n")
+    before = set(workdir.iterdir())
+    demos = str(workdir / "demos.json")
+    for output in ("new.json", "kept.json"):
+        status = cli.main(["fit", demos, "--map", "classroom", "-o", str(workdir / output)])
+        err = capsys.readouterr().err
+        curve = workdir / output.replace(".json", ".png")
+        assert status == 2
+        assert err == f"maxent-grid: error: cannot write {str(curve)!r}: No space left on device\n"
+        assert set(workdir.iterdir()) == before  # no new file, no temporary file
+    assert (workdir / "kept.json").read_text() == "old weights\n"
+    (workdir / "kept.json").unlink()
+
+
 def test_progress_bar_on_a_terminal():
     class FakeTTY:
         def __init__(self):

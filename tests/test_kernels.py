@@ -602,6 +602,82 @@ def test_stuck_mass_raises_like_numpy():
     assert messages[0] == messages[1]
 
 
+def test_lost_mass_tolerance_is_the_same_in_both_backends():
+    """Mass between 1e-9 and 1e-8 at a dead end used to raise in one backend only."""
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 0] = P[1, 0, 1] = 1.0
+    cost = np.array([[0.0], [np.inf]])  # state 1 has no allowed action
+    for lost, raises in ((5e-9, True), (5e-10, False)):
+        mdp = mg.TabularMDP.from_dense(P, [1.0 - lost, lost])
+        for backend in ("numpy", "numba"):
+            if raises:
+                with pytest.raises(ValueError, match="no allowed action"):
+                    mg.expected_visitation(mdp, cost, horizon=3, backend=backend)
+            else:
+                ev = mg.expected_visitation(mdp, cost, horizon=3, backend=backend)
+                assert_close(ev.states, [4.0 * (1.0 - lost), lost])
+
+
+def _lottery_mdp(n_actions):
+    """Action 0 reaches a terminal state of cost ``tie``; action 1 is a lottery over two
+    terminal states whose expected cost, summed as the numpy path sums it, is ``tie`` to the
+    bit (a fused multiply-add gives one ulp less); the other actions reach a terminal state
+    of cost 1e9."""
+    p, v1, v2 = 0.8574042765875693, 33585.57530546436, 729655.446429944
+    tie = (0.0 + p * v1) + (1.0 - p) * v2
+    P = np.zeros((5, n_actions, 5))
+    P[:, :, 0] = 1.0
+    P[0, :, :] = 0.0
+    P[0, 0, 3] = 1.0
+    P[0, 1, 1], P[0, 1, 2] = p, 1.0 - p
+    P[0, 2:, 4] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, [1, 0, 0, 0, 0], [False, True, True, True, True])
+    return mdp, np.array([0.0, v1, v2, tie, 1e9])
+
+
+@pytest.mark.parametrize("n_actions", [2, 4, 8])
+def test_compiled_q_rounds_like_numpy_in_a_whole_pass(n_actions):
+    """At temperature 1e-6 one ulp of ``Q`` (3e-11 here) moves the policy by 7e-6.  The
+    compiled pass must sum ``Q`` as the numpy path does, through the public entry point
+    (read-only arrays, parallel drivers), not only when a kernel is called on its own:
+    numba compiled the callees of drivers flagged ``contract`` with that flag, and fused
+    these multiply-adds.  2 actions run the general path, 4 and 8 the generated kernels."""
+    mdp, terminal_cost = _lottery_mdp(n_actions)
+    if n_actions > 2:
+        assert _kernels.fused_kind(n_actions, 4, 1e-6, 256, 8) != 0
+    cost = np.zeros((5, n_actions))
+    want = np.zeros(n_actions)
+    want[:2] = 0.5
+    for backend in ("numpy", "numba"):
+        ev = mg.expected_visitation(
+            mdp, cost, horizon=1, temperature=1e-6, terminal_cost=terminal_cost, backend=backend
+        )
+        np.testing.assert_array_equal(ev.state_actions[0], want)
+
+
+def test_compiled_pass_matches_numpy_at_tiny_temperature_on_random_mdps():
+    """Thirds and fifths as probabilities, costs of order 1e5, temperature 1e-6: the
+    policy magnifies any rounding difference in ``Q`` by 1e6 (a fused ``Q`` gave gaps up to
+    3e-5 in ``state_actions``)."""
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(60):
+        n_states, n_actions = int(rng.integers(3, 9)), int(rng.choice([2, 4, 8]))
+        P = np.zeros((n_states, n_actions, n_states))
+        for s in range(n_states):
+            for a in range(n_actions):
+                targets, weights = rng.integers(0, n_states, 3), rng.choice([1, 2], 3)
+                np.add.at(P[s, a], targets, weights)
+        P /= P.sum(axis=2, keepdims=True)
+        mdp = mg.TabularMDP.from_dense(P, np.eye(n_states)[0])
+        cost = rng.integers(1, 4, size=(n_states, n_actions)) * 1e5
+        kwargs = dict(horizon=int(rng.integers(2, 6)), temperature=1e-6)
+        ref = mg.expected_visitation(mdp, cost, backend="numpy", **kwargs)
+        fast = mg.expected_visitation(mdp, cost, backend="numba", **kwargs)
+        worst = max(worst, np.abs(fast.state_actions - ref.state_actions).max())
+    assert worst < 1e-12
+
+
 def test_auto_picks_numba_for_big_problems(monkeypatch):
     from maxent_grid import dp
 
