@@ -288,7 +288,13 @@ def soft_value_iteration(
         them exits for sure; :func:`first_exit_support`) and a zero policy row.
     temperature : float, default 1.0
         ``tau >= 0`` in ``p(xi) ∝ exp(-cost(xi)/tau)``; ``0`` is exact hard-min value
-        iteration (ties split evenly among minimising actions).
+        iteration (ties split evenly among minimising actions).  Where optimal paths
+        branch, that even split is not the limit ``tau -> 0`` of the soft policy, which
+        weights each tied action by its number of optimal continuations (the path
+        distribution tends to the uniform one over optimal paths): on an open 3 x 4 grid,
+        with the goal in the far corner enforced at horizon 5, the first move is split
+        0.5 / 0.5 at ``tau = 0`` and 0.6 / 0.4 (6 and 4 of the 10 shortest paths) at
+        ``tau = 1e-8``.
     discount : float, default 1.0
         Discount in ``(0, 1]`` applied to the next value.
     terminal_cost : array_like, shape (n_states,), optional

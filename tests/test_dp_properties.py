@@ -458,3 +458,26 @@ def test_forward_visitation_accepts_every_policy_its_validation_accepts():
         assert "policy" in str(error) and "sums to" in str(error), str(error)
     else:
         np.testing.assert_allclose(vis.states.sum(axis=1), 1.0, atol=1e-5)
+
+
+def test_temperature_zero_splits_ties_per_action_not_per_path():
+    """The documented discontinuity at tau = 0: the soft policy's limit weights a tied
+    first move by its number of shortest paths (binomial counts on an open grid), while
+    tau = 0 splits evenly among the minimising actions."""
+    from math import comb
+
+    grid = mg.GridWorld.from_text("S...\n....\n...G")
+    goal = np.where(grid.mdp.terminal, 0.0, np.inf)
+    cost = grid.cost({"step_length": 1.0})
+    right, down = grid.action_names.index("right"), grid.action_names.index("down")
+
+    def first_move(tau):
+        return mg.soft_value_iteration(
+            grid.mdp, cost, horizon=5, temperature=tau, terminal_cost=goal
+        ).policy[0, grid.state_of(0, 0)]
+
+    hard, soft = first_move(0.0), first_move(1e-8)
+    assert hard[right] == hard[down] == 0.5
+    n_paths = comb(5, 2)  # 3 moves right and 2 down, in any order
+    np.testing.assert_allclose(soft[right], comb(4, 2) / n_paths, atol=1e-6)
+    np.testing.assert_allclose(soft[down], comb(4, 3) / n_paths, atol=1e-6)

@@ -238,3 +238,64 @@ def test_max_margin_collapses_on_noisy_demonstrations_while_maxent_fits():
     spread_margin = np.ptp(margin.cost[live])
     spread_maxent = np.ptp(maxent.cost[live])
     assert spread_margin < 0.2 * spread_maxent
+
+
+# ------------------------------------------------------ review probe (session 7)
+PROBE_MAP = "S..ww...\n.#..w.#.\n.#....#.\n..rr...G"
+PROBE_NAMES = {"w": "water", "r": "rock"}
+
+
+@pytest.fixture(scope="module")
+def first_exit_demos():
+    grid = mg.GridWorld.from_text(PROBE_MAP, terrain_names=PROBE_NAMES)
+    cost = grid.cost({"water": 1.0, "rock": 0.5, "step_length": 3.0})
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=None)
+    return grid, mg.sample_trajectories(grid.mdp, sol, 60, rng=0, horizon=200)
+
+
+def test_a_first_exit_model_that_does_not_converge_is_an_error(first_exit_demos):
+    """A constant cost of 1 < log 4 per step makes the first-exit soft values diverge; the
+    kernel fit used to step on that occupancy (loss 773 -> 157065) with only a warning."""
+    grid, demos = first_exit_demos
+    with pytest.raises(ValueError, match=r"first-exit .* did not converge .* Raise base_cost"):
+        mg.fit_maxent_kernel(grid, demos, horizon=None, n_rounds=3)
+    fit = mg.fit_maxent_kernel(grid, demos, horizon=None, n_rounds=4, base_cost=3.0)
+    assert np.all(np.diff(fit.history.loss) < 0)
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "match"),
+    [
+        (dict(step_size=lambda t: -1.0), ValueError, r"step_size\(0\) == -1\.0: every step"),
+        (dict(step_size=lambda t: np.nan), ValueError, r"step_size\(0\) == nan: every step"),
+        (dict(step_size=lambda t: "big"), TypeError, r"step_size\(0\) must return a real"),
+        (dict(l2=10.0), ValueError, r"l2 == 10\.0 with step 1\.0 at round 0: step \* l2"),
+    ],
+)
+def test_learch_checks_every_step(first_exit_demos, options, error, match):
+    """A callable step of -1 and an l2 of 10 (shrink factor -9) were accepted and made the
+    loss climb."""
+    grid, demos = first_exit_demos
+    with pytest.raises(error, match=match):
+        mg.fit_maxent_learch(grid, demos, horizon=None, n_rounds=3, base_cost=3.0, **options)
+
+
+@pytest.mark.parametrize("bandwidth", [-1.0, 0.0, np.nan])
+def test_kernel_bandwidth_is_checked_even_when_round_0_converges(bandwidth):
+    grid = mg.GridWorld.from_text("S..\n.#.\n..G")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=4)
+    demos = mg.sample_trajectories(grid.mdp, sol, 5, rng=0)
+    with pytest.raises(ValueError, match="bandwidth == "):
+        mg.fit_maxent_kernel(grid, demos, horizon=4, bandwidth=bandwidth, tol=1e9)
+
+
+def test_max_margin_stops_at_a_zero_subgradient():
+    """The default tolerance was 0, so rounding (a gap of 1.8e-15) kept the loop running
+    for every round and reported converged=False at the optimum."""
+    grid = mg.GridWorld.from_text(PROBE_MAP, terrain_names=PROBE_NAMES)
+    cost = grid.cost({"water": 4.0, "rock": 2.0, "step_length": 1.0})
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=14)
+    demos = mg.sample_trajectories(grid.mdp, sol, 30, rng=1)
+    fit = mg.fit_max_margin(grid, demos, horizon=14, n_rounds=60)
+    assert fit.converged and fit.n_rounds < 60
+    assert fit.history.gap_max[-1] <= mg.irl.functional.MAX_MARGIN_TOL

@@ -252,3 +252,29 @@ def test_bad_demonstrations_name_the_demonstration_and_step():
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], w, horizon=5)
     with pytest.raises(ValueError, match="fit_max_margin"):
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], w, horizon=2, temperature=0)
+
+
+def test_a_demonstration_ending_at_an_infinite_terminal_cost_is_an_error():
+    """It has probability 0 under the model: the loss was inf, the gradient 0 and every
+    learner reported converged=True."""
+    grid = mg.GridWorld.from_text("S..\n.#.\n..G")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=4)
+    demos = mg.sample_trajectories(grid.mdp, sol, 5, rng=0)
+    terminal_cost = np.zeros(grid.n_states)
+    terminal_cost[int(demos[0].states[-1])] = np.inf
+    match = "demonstration 0 ends in state .* whose terminal_cost is \\+inf"
+    with pytest.raises(ValueError, match=match):
+        mg.maxent_loss_and_gradient(grid, demos, [1.0, 1.0], horizon=4, terminal_cost=terminal_cost)
+    for fit in (mg.fit_maxent_linear, mg.fit_maxent_learch):
+        with pytest.raises(ValueError, match=match):
+            fit(grid, demos, horizon=4, terminal_cost=terminal_cost)
+
+
+def test_problems_on_grids_with_different_features_are_not_merged_by_column():
+    water = mg.GridWorld.from_text("S.w\n..G", terrain_names={"w": "water"})
+    rock = mg.GridWorld.from_text("S.r\n..G", terrain_names={"r": "rock"})
+    sol = mg.soft_value_iteration(water.mdp, water.cost({"step_length": 1.0}), horizon=4)
+    demos = mg.sample_trajectories(water.mdp, sol, 5, rng=0)
+    with pytest.raises(ValueError, match=r"problems 0 and 1 have different features, \[.*water"):
+        mg.fit_maxent_linear([(water, demos), (rock, demos)], horizon=4)
+    assert mg.fit_maxent_linear([(water, demos), (water, demos)], horizon=4).converged

@@ -205,3 +205,59 @@ def test_temperature_sweep_shows_the_collapse():
     assert np.isinf(sweep.held_out_nll[-1]) and np.isfinite(sweep.held_out_nll[:-1]).all()
     assert sweep.visitation_error[-1] > sweep.visitation_error[:-1].max() + 1.0
     assert sweep.visitation_error[0] < 1.0
+
+
+# ------------------------------------------------------ review probe (session 7)
+def _tiny_problem():
+    grid = mg.GridWorld.from_text("S..\n.#.\n..G")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=4)
+    return grid, mg.sample_trajectories(grid.mdp, sol, 5, rng=0)
+
+
+def test_parametric_model_and_parameters_are_checked_against_the_features():
+    """These used to fail inside numpy (a matmul core-dimension error, "cannot reshape
+    array of size 3") or as "cost contains NaN", naming none of the arguments."""
+    from maxent_grid.irl.parametric import LinearCost, MLPCost, parametric_loss_and_gradient
+
+    grid, demos = _tiny_problem()
+    with pytest.raises(ValueError, match="model has n_features == 5, but the features have 2"):
+        mg.fit_maxent_parametric(grid, demos, horizon=4, model=MLPCost(5))
+    with pytest.raises(ValueError, match=r"initial_params has shape \(3,\), expected \(65,\)"):
+        mg.fit_maxent_parametric(grid, demos, horizon=4, initial_params=np.zeros(3))
+    model = LinearCost(2)
+    with pytest.raises(ValueError, match=r"params has shape \(3,\), expected \(2,\)"):
+        parametric_loss_and_gradient(grid, demos, horizon=4, model=model, params=np.zeros(3))
+    with pytest.raises(ValueError, match="params contains NaN or inf"):
+        parametric_loss_and_gradient(grid, demos, horizon=4, model=model, params=[np.nan, 0.0])
+    with pytest.raises(ValueError, match="learning_rate == nan, must be finite"):
+        mg.fit_maxent_parametric(grid, demos, horizon=4, learning_rate=np.nan)  # L-BFGS too
+    loss, _ = parametric_loss_and_gradient(grid, demos, horizon=4, model=model, params=[1, 0.5])
+    assert loss == pytest.approx(mg.maxent_loss_and_gradient(grid, demos, [1, 0.5], horizon=4)[0])
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "match"),
+    [
+        (dict(n_features=0), ValueError, "n_features == 0, must be >= 1"),
+        (dict(n_features=2, hidden=(0,)), ValueError, r"hidden == \(0,\): every layer width"),
+        (dict(n_features=2, hidden=4), TypeError, "hidden must be a tuple of layer widths"),
+        (dict(n_features=2, init_scale=np.nan), ValueError, "init_scale == nan, must be finite"),
+        (dict(n_features=2, positive="yes"), TypeError, "positive must be True or False"),
+    ],
+)
+def test_mlp_cost_arguments_are_checked(options, error, match):
+    from maxent_grid.irl.parametric import MLPCost
+
+    with pytest.raises(error, match=match):
+        MLPCost(**options)
+
+
+def test_linear_fit_checks_step_size_with_either_method():
+    grid, demos = _tiny_problem()
+    with pytest.raises(ValueError, match="step_size == nan, must be finite"):
+        mg.fit_maxent_linear(grid, demos, horizon=4, step_size=np.nan)
+
+
+def test_mmd_rejects_non_finite_samples():
+    with pytest.raises(ValueError, match="X contains NaN or inf"):
+        mg.mmd_rbf(np.full((5, 2), np.nan), np.zeros((5, 2)))

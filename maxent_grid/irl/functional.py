@@ -24,6 +24,7 @@ whatever its size.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -40,6 +41,7 @@ from .._validation import (
     readonly,
 )
 from ..dp import expected_visitation, soft_value_iteration
+from ..exceptions import ConvergenceWarning
 from ..sampling import sample_trajectories
 from .linear import FitHistory, Problem, _as_problems
 from .regressors import make_regressor
@@ -230,7 +232,44 @@ def _schedule(step_size: Any) -> Callable[[int], float]:
     return lambda t: value
 
 
+def _step(schedule: Callable[[int], float], t: int, l2: float) -> float:
+    """The step ``alpha_t``, checked: finite and > 0, and ``alpha_t * l2 < 1`` (the shrink
+    factor ``1 - alpha_t l2`` of the earlier predictors must stay positive)."""
+    try:
+        alpha = float(schedule(t))
+    except (TypeError, ValueError):
+        raise TypeError(f"step_size({t}) must return a real number.") from None
+    if not (np.isfinite(alpha) and alpha > 0.0):
+        raise ValueError(f"step_size({t}) == {alpha!r}: every step must be finite and > 0.")
+    if alpha * l2 >= 1.0:
+        raise ValueError(
+            f"l2 == {l2!r} with step {alpha!r} at round {t}: step * l2 must be < 1 (the factor "
+            "1 - step * l2 that shrinks the earlier predictors would not be positive)."
+        )
+    return alpha
+
+
 def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng):
+    """:func:`_model_counts_unchecked`, with a stationary (``horizon=None``) solve that does
+    not converge turned into a ``ValueError``: its occupancy is not a gradient to step on."""
+    if horizon is not None:
+        return _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        try:
+            return _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng)
+        except ConvergenceWarning as warning:
+            low = float(np.min(cost)) - margin
+            raise ValueError(
+                "the first-exit (horizon=None) model did not converge for the current cost "
+                f"(smallest cost {low:.3g} per step{' after the margin' if margin else ''}, "
+                f"temperature {tau:g}): {warning} Raise base_cost"
+                + (" or lower margin" if margin else "")
+                + ", or use a discount < 1 or a finite horizon."
+            ) from None
+
+
+def _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng):
     """Model state(-action) counts (flat, averaged per demo) and the objective terms."""
     problem = prep.problem
     mdp = problem.mdp
@@ -358,7 +397,7 @@ def _functional_fit(
         y = np.concatenate(y_parts)
         w = np.concatenate(w_parts)
         keep = w > 0
-        alpha = float(schedule(t))
+        alpha = _step(schedule, t, l2)
         record["loss"].append(objective)
         record["gap_norm"].append(float(np.linalg.norm(gap)))
         record["gap_max"].append(float(np.abs(gap).max(initial=0.0)))
@@ -521,9 +560,14 @@ def fit_maxent_kernel(
     loss (Sec. 7.2: ``f(xi_p) k(xi_p, .) - f(xi_q) k(xi_q, .)``).  Other options as in
     :func:`fit_maxent_learch`.
     """
+    bandwidth = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
     return fit_maxent_learch(
         mdp, features, demonstrations, horizon=horizon, regressor=KernelStep(bandwidth), **options
     )
+
+
+#: Default ``tol`` of :func:`fit_max_margin`: a zero subgradient, up to rounding.
+MAX_MARGIN_TOL = 1e-9
 
 
 def fit_max_margin(
@@ -551,6 +595,11 @@ def fit_max_margin(
     As the chapter warns, with sub-optimal demonstrations the optimal plans are cheaper in
     every feature than the demonstrations, so the subgradient keeps shrinking the cost: the
     cost collapses, where MaxEnt at a positive temperature stays well fitted.
+
+    Other keyword options: ``tol`` (default :data:`MAX_MARGIN_TOL`: the loop stops, with
+    ``converged=True``, when the subgradient's largest entry is at most ``tol``; at an
+    optimum it is zero up to rounding), ``discount``, ``update``, ``base_cost`` and
+    ``callback``, as in :func:`fit_maxent_learch`.
     """
     if options.pop("temperature", 0.0) != 0.0:
         raise ValueError("fit_max_margin runs at temperature 0; use fit_maxent_learch otherwise.")
@@ -570,7 +619,7 @@ def fit_max_margin(
         base_cost=options.pop("base_cost", 1.0),
         samples=None,
         rng=None,
-        tol=options.pop("tol", 0.0),
+        tol=options.pop("tol", MAX_MARGIN_TOL),
         margin=margin,
         l2=l2,
         linear=linear,

@@ -121,6 +121,14 @@ def make_problem(
                 "in a terminal state."
             )
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    for i, xi in enumerate(demos):
+        last = int(xi.states[-1])
+        if c_term[last] == np.inf:
+            raise ValueError(
+                f"{prefix} {i} ends in state {last}, whose terminal_cost is +inf: the model "
+                "gives it probability 0 (a demonstration must end where the terminal cost is "
+                "finite)."
+            )
     return Problem(mdp, readonly(phi), tuple(demos), readonly(c_term))
 
 
@@ -174,13 +182,17 @@ def _as_problems(
             "(mdp, features, demonstrations) triples."
         )
     out = []
+    names: dict[int, tuple[str, ...]] = {}  # feature names of problems on a grid's own features
     for k, item in enumerate(problems):
         if isinstance(item, Problem):
             out.append(item)
             continue
         if isinstance(item, Sequence) and len(item) == 2 and isinstance(item[0], GridWorld):
+            names[k] = tuple(item[0].feature_names)
             item = _unpack_world(item[0], item[1], None)
         elif isinstance(item, Sequence) and len(item) in (3, 4) and isinstance(item[0], GridWorld):
+            if item[2] is None or _looks_like_demonstrations(item[1]):
+                names[k] = tuple(item[0].feature_names)
             item = (*_unpack_world(item[0], item[1], item[2]), *item[3:])
         if not isinstance(item, Sequence) or len(item) not in (3, 4):
             raise TypeError(
@@ -202,6 +214,15 @@ def _as_problems(
     if len(widths) != 1:
         raise ValueError(
             f"all problems must have the same number of features, got {sorted(widths)}."
+        )
+    if len(set(names.values())) > 1:
+        j = min(names)
+        k = next(i for i in sorted(names) if names[i] != names[j])
+        raise ValueError(
+            f"problems {j} and {k} have different features, {list(names[j])} and "
+            f"{list(names[k])}: "
+            "one weight vector needs the same feature in each column (pass feature arrays "
+            "built on one list of names)."
         )
     return out
 
@@ -516,6 +537,8 @@ def fit_maxent_linear(
     max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
     if method not in ("lbfgs", "exponentiated"):
         raise ValueError(f"method == {method!r}, must be 'lbfgs' or 'exponentiated'.")
+    # checked whichever method runs (L-BFGS does not use it: a NaN was silently ignored)
+    check_scalar(step_size, "step_size", min_value=0.0, include_min=False)
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     d = problems[0].n_features
     default = np.zeros(d) if method == "lbfgs" else np.ones(d)
@@ -635,7 +658,7 @@ def _fit_exponentiated(objective, theta0, l1, tol, max_iter, step_size, record):
         # dual feasibility grad_k >= 0 (an exact zero is never reached multiplicatively)
         kkt = np.maximum(np.abs(theta * grad), np.maximum(-grad, 0.0))
         if kkt.max(initial=0.0) <= tol:
-            return theta, True, iteration - 1, "moment gap below tol"
+            return theta, True, iteration - 1, "KKT conditions of the positive orthant hold to tol"
         while True:
             candidate = theta * np.exp(-eta * np.clip(grad, -50 / eta, 50 / eta))
             new_loss, new_grad, new_gap = objective(candidate)

@@ -98,6 +98,9 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
         raise ValueError(f"X and Y must be (n, d) and (m, d); got {X.shape} and {Y.shape}.")
     if X.shape[0] < 2 or Y.shape[0] < 2:
         raise ValueError("X and Y need at least 2 rows each for the unbiased estimate.")
+    for name, array in (("X", X), ("Y", Y)):
+        if not np.isfinite(array).all():
+            raise ValueError(f"{name} contains NaN or inf; samples must be finite.")
     if bandwidth is None:
         pooled = np.vstack([X, Y])
         d = np.sqrt(_sq_dists(pooled, pooled))

@@ -60,6 +60,9 @@ class LinearCost:
 
     n_features: int
 
+    def __post_init__(self) -> None:
+        check_scalar(self.n_features, "n_features", kind=int, min_value=1)
+
     def init_params(self, rng: Any = None) -> np.ndarray:
         return np.zeros(self.n_features)
 
@@ -96,6 +99,19 @@ class MLPCost:
     hidden: tuple[int, ...] = (16,)
     positive: bool = True
     init_scale: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_scalar(self.n_features, "n_features", kind=int, min_value=1)
+        if isinstance(self.hidden, int | np.integer) or not all(
+            isinstance(h, int | np.integer) and not isinstance(h, bool) for h in self.hidden
+        ):
+            raise TypeError(f"hidden must be a tuple of layer widths, got {self.hidden!r}.")
+        if any(h < 1 for h in self.hidden):
+            raise ValueError(f"hidden == {tuple(self.hidden)!r}: every layer width must be >= 1.")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        if not isinstance(self.positive, bool | np.bool_):
+            raise TypeError(f"positive must be True or False, got {self.positive!r}.")
+        check_scalar(self.init_scale, "init_scale", min_value=0.0)
 
     def _shapes(self) -> list[tuple[int, int]]:
         sizes = (self.n_features, *self.hidden, 1)
@@ -213,6 +229,32 @@ def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
     return loss / n_total, grad / n_total, gap
 
 
+def _check_model(model: Any, n_features: int) -> None:
+    """``model`` has the three methods, and its ``n_features`` (if it says) matches."""
+    for name in ("init_params", "value", "vjp"):
+        if not callable(getattr(model, name, None)):
+            raise TypeError(f"model must have init_params, value and vjp methods; no {name}.")
+    width = getattr(model, "n_features", None)
+    if width is not None and width != n_features:
+        raise ValueError(
+            f"model has n_features == {width!r}, but the features have {n_features} columns."
+        )
+
+
+def _check_params(params: Any, model: Any, name: str) -> np.ndarray:
+    """Finite 1-D parameters of the size ``model.init_params`` gives."""
+    theta = as_float_array(params, name)
+    expected = np.asarray(model.init_params(0)).size
+    if theta.ndim != 1 or theta.size != expected:
+        raise ValueError(
+            f"{name} has shape {theta.shape}, expected ({expected},): the model's parameter "
+            "count (the size of model.init_params())."
+        )
+    if not np.isfinite(theta).all():
+        raise ValueError(f"{name} contains NaN or inf; parameters must be finite.")
+    return theta
+
+
 def parametric_loss_and_gradient(
     mdp: Any,
     features: Any = None,
@@ -231,7 +273,8 @@ def parametric_loss_and_gradient(
         raise ValueError(MSG_TEMPERATURE_ZERO)
     horizon = check_horizon(horizon, allow_none=True)
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
-    theta = as_float_array(params, "params")
+    _check_model(model, problems[0].n_features)
+    theta = _check_params(params, model, "params")
     loss, grad, _ = _loss_grad(
         problems, [_rows(p) for p in problems], model, theta, horizon, tau, check_discount(discount)
     )
@@ -291,14 +334,13 @@ def fit_maxent_parametric(
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     d = problems[0].n_features
     model = MLPCost(d) if model is None else model
-    for name in ("init_params", "value", "vjp"):
-        if not callable(getattr(model, name, None)):
-            raise TypeError(f"model must have init_params, value and vjp methods; no {name}.")
+    _check_model(model, d)
+    lr = float(check_scalar(learning_rate, "learning_rate", min_value=0.0, include_min=False))
     prepared = [_rows(p) for p in problems]
     params = (
         model.init_params(rng)
         if initial_params is None
-        else as_float_array(initial_params, "initial_params")
+        else _check_params(initial_params, model, "initial_params")
     )
     record = {"loss": [], "gap_norm": [], "gap_max": [], "step": []}
 
@@ -328,7 +370,6 @@ def fit_maxent_parametric(
         params, n_iter, message = result.x, int(result.nit), str(result.message)
         converged = bool(result.success) or np.abs(objective(params)[1]).max() <= tol
     else:
-        lr = float(check_scalar(learning_rate, "learning_rate", min_value=0.0, include_min=False))
         m = np.zeros_like(params)
         v = np.zeros_like(params)
         for k in range(1, max_iter + 1):
