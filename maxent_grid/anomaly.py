@@ -76,7 +76,7 @@ from .dp import SoftSolution, _check_mdp, _operators, soft_value_iteration
 from .grid import GridWorld
 from .mdp import TabularMDP
 from .sampling import sample_trajectories
-from .softmin import _softmin_rows
+from .softmin import _log_policy_entries, _softmin_rows
 from .trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
 
 __all__ = [
@@ -204,18 +204,11 @@ def _steps(
 
 
 def _log_policy(solution: SoftSolution, steps: _Steps) -> np.ndarray:
-    """``log pi_t(a_t|s_t)`` of every step, in log space: ``(V_t(s) - Q_t(s, a)) / tau``.
-
-    Computed from the values rather than ``log(policy)`` so that it stays finite where the
-    policy underflows to 0; ``-inf`` only for forbidden actions (``Q = inf``).
-    """
+    """``log pi_t(a_t|s_t)`` of every step, in log space from ``Q``
+    (:func:`~maxent_grid.softmin._log_policy_entries`): finite where the policy underflows
+    to 0; ``-inf`` only for forbidden actions (``Q = inf``)."""
     t, s, a = steps.time, steps.states, steps.actions
-    q = solution.q_values[t, s, a]
-    v = solution.values[t, s]
-    out = np.full(q.shape, -np.inf)
-    finite = np.isfinite(q)
-    out[finite] = np.minimum((v[finite] - q[finite]) / solution.temperature, 0.0)
-    return out
+    return _log_policy_entries(solution.q_values[t, s], a, solution.temperature)
 
 
 def _log_dynamics(mdp: TabularMDP, steps: _Steps) -> np.ndarray:

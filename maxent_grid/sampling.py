@@ -16,6 +16,7 @@ import numpy as np
 from ._validation import check_horizon, check_rng, check_scalar
 from .dp import SoftSolution, _check_initial, _check_mdp, _check_policy
 from .mdp import TabularMDP
+from .softmin import _log_policy_entries
 from .trajectories import Trajectory, _as_trajectory_list, check_trajectory, step_probabilities
 
 __all__ = ["sample_trajectories", "trajectory_log_likelihood"]
@@ -115,28 +116,22 @@ def sample_trajectories(
 
 
 def _log_policy(solution: SoftSolution, xi: Trajectory) -> np.ndarray:
-    """``log pi_t(a_t | s_t)`` per step, in log space: ``(V_t(s) - Q_t(s, a)) / tau``.
+    """``log pi_t(a_t | s_t)`` per step, in log space from ``Q``
+    (:func:`~maxent_grid.softmin._log_policy_entries`).
 
     Taking ``log`` of the stored policy would underflow to ``-inf`` for improbable but
-    possible moves at low temperature; the difference of values does not.
+    possible moves at low temperature; the log-space form does not.
     """
     t = np.arange(len(xi))
     s, a = xi.states[:-1], xi.actions
     if solution.horizon is None:
-        values, q_values, policy = (
-            solution.values[s],
-            solution.q_values[s, a],
-            solution.policy[s, a],
-        )
+        q_rows, policy = solution.q_values[s], solution.policy[s, a]
     else:
-        values = solution.values[t, s]
-        q_values, policy = solution.q_values[t, s, a], solution.policy[t, s, a]
+        q_rows, policy = solution.q_values[t, s], solution.policy[t, s, a]
     if solution.temperature == 0.0:
         with np.errstate(divide="ignore"):
             return np.log(policy)
-    with np.errstate(invalid="ignore"):
-        log_pi = (values - q_values) / solution.temperature
-    return np.where(np.isfinite(q_values) & np.isfinite(values), np.minimum(log_pi, 0.0), -np.inf)
+    return _log_policy_entries(q_rows, a, solution.temperature)
 
 
 def trajectory_log_likelihood(

@@ -81,6 +81,31 @@ def _softmin_rows(q_values: np.ndarray, temperature: float) -> tuple[np.ndarray,
     return values, weights
 
 
+def _log_policy_entries(q_rows: np.ndarray, chosen: np.ndarray, temperature: float) -> np.ndarray:
+    """``log pi(a | s)`` of the ``chosen`` action of each row of ``Q`` (trusted input,
+    ``temperature > 0``), from ``Q`` alone.
+
+    ``log pi_a = -(Q_a - m) / tau - log sum_b exp(-(Q_b - m) / tau)`` with ``m`` the row
+    minimum: ``Q_a - m`` is exact for close values, so this keeps its accuracy where the
+    form ``(V - Q_a) / tau`` divides the rounding of two large numbers by a small
+    temperature (costs 1e6 and temperature 1e-6: ``log 0.5`` came out as -0.6931368).
+    Finite where the policy underflows to 0; ``-inf`` for a forbidden action (``Q = inf``)
+    and in a row with no finite entry.
+    """
+    row_min = _row_min(q_rows)
+    live = np.isfinite(row_min)
+    shift = np.where(live, row_min, 0.0)
+    with np.errstate(invalid="ignore"):
+        z = (q_rows - shift[:, None]) * (-1.0 / temperature)  # inf entries -> -inf
+    z[~live] = -np.inf
+    with np.errstate(divide="ignore"):
+        log_total = np.log(_row_sum(np.exp(z)))  # >= 0 in a live row (its minimum gives 1)
+    out = np.full(q_rows.shape[0], -np.inf)
+    pick = z[np.arange(q_rows.shape[0]), chosen]
+    out[live] = np.minimum(pick[live] - log_total[live], 0.0)
+    return out
+
+
 def softmin_policy(q_values: Any, temperature: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Soft minimum over the last axis and the Boltzmann policy it induces.
 

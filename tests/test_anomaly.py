@@ -885,3 +885,46 @@ def test_paths_with_no_allowed_completion_score_minus_inf():
     np.testing.assert_array_equal(allowed.log_likelihood, 0.0)  # the only path, p = 1
     sol = mg.soft_value_iteration(mdp, cost, horizon=1)
     np.testing.assert_array_equal(mg.trajectory_log_likelihood(mdp, sol, paths), 0.0)
+
+
+@pytest.mark.parametrize(("step_cost", "temperature"), [(1e6, 1.0), (1.0, 1e-6)])
+def test_exact_scores_count_shortest_paths_at_large_costs_or_small_temperatures(
+    step_cost, temperature
+):
+    """Every shortest path of an open grid ties and every other path is exp(-1e6) less
+    likely, so each shortest one has log p = -log(number of shortest paths), a binomial
+    count, at the contract's extremes (costs 1e6, or temperature 1e-6)."""
+    from math import comb, log
+
+    n = 8
+    rows = ["S" + "." * (n - 1)] + ["." * n] * (n - 2) + ["." * (n - 1) + "G"]
+    grid = mg.GridWorld.from_text("\n".join(rows))
+    cost = grid.cost({"step_length": step_cost})
+    goal = np.where(grid.mdp.terminal, 0.0, np.inf)
+    horizon = 2 * (n - 1)
+    right, down = grid.action_names.index("right"), grid.action_names.index("down")
+    cells = [(0, c) for c in range(n)] + [(r, n - 1) for r in range(1, n)]
+    actions = [right] * (n - 1) + [down] * (n - 1)
+    xi = mg.Trajectory([grid.state_of(*cell) for cell in cells], actions)
+    want = -log(comb(horizon, n - 1))
+    options = dict(horizon=horizon, temperature=temperature, terminal_cost=goal)
+    scores = mg.score_demonstrations(grid.mdp, cost, [xi], **options)
+    np.testing.assert_allclose(scores.log_likelihood, want, rtol=1e-9)
+    sol = mg.soft_value_iteration(grid.mdp, cost, **options)
+    np.testing.assert_allclose(mg.trajectory_log_likelihood(grid.mdp, sol, xi), want, rtol=1e-9)
+
+
+def test_log_policy_is_computed_from_q_differences():
+    """A two-way tie at costs 1e6 and temperature 1e-6 together (beyond the contract's
+    "or"): log pi is exactly log 0.5 from ``Q - min Q``; ``(V - Q) / tau`` gave -0.6931368.
+    (Over many steps the values themselves cannot hold ``tau log(count)`` next to 1e7.)"""
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 1] = P[0, 1, 2] = 1.0
+    P[1, :, 1] = P[2, :, 2] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, [1, 0, 0], [False, True, True])
+    cost = np.array([[1e6 + 0.1, 1e6 + 0.1], [0, 0], [0, 0]])
+    xi = mg.Trajectory([0, 1], [0])
+    sol = mg.soft_value_iteration(mdp, cost, horizon=1, temperature=1e-6)
+    assert mg.trajectory_log_likelihood(mdp, sol, xi) == np.log(0.5)
+    scores = mg.score_demonstrations(mdp, cost, [xi], horizon=1, temperature=1e-6)
+    assert scores.log_likelihood[0] == np.log(0.5)
