@@ -770,7 +770,7 @@ def expected_visitation(
     dist0 = _check_initial(initial, mdp)
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
-    if checkpoint_every is not None and horizon is not None:
+    if checkpoint_every is not None:  # checked even where unused (horizon=None)
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)
         )

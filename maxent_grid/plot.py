@@ -115,6 +115,21 @@ def _per_state(values: Any, grid: GridWorld, name: str) -> np.ndarray:
     return array
 
 
+def _check_visits(values: np.ndarray) -> None:
+    """Visitation is finite and non-negative (a rounding error of ``-1e-12`` of the largest
+    value is let through, and drawn as unvisited)."""
+    if not np.isfinite(values).all():
+        bad = np.flatnonzero(~np.isfinite(values))[:5].tolist()
+        raise ValueError(f"visits is infinite at state(s) {bad}; visitation must be finite.")
+    floor = -1e-12 * max(1.0, float(np.abs(values).max(initial=0.0)))
+    if (values < floor).any():
+        bad = np.flatnonzero(values < floor)[:5].tolist()
+        raise ValueError(
+            f"visits is negative at state(s) {bad}; visitation is non-negative (for signed "
+            "values use plot_visitation_difference or plot_cost)."
+        )
+
+
 def _extent(grid: GridWorld) -> tuple[float, float, float, float]:
     n_rows, n_cols = grid.shape
     return (-0.5, n_cols - 0.5, n_rows - 0.5, -0.5)
@@ -163,6 +178,10 @@ def new_axes(
     return figure.add_subplot()
 
 
+#: Axes of at most this many cells get a tick on every cell.
+SMALL_AXIS_CELLS = 10
+
+
 def _setup_map_axes(ax: Axes, grid: GridWorld, *, ticks: bool = True) -> None:
     """Equal aspect, the map's extent with row 0 on top, integer ticks, column ticks on top."""
     left, right, bottom, top = _extent(grid)
@@ -170,8 +189,12 @@ def _setup_map_axes(ax: Axes, grid: GridWorld, *, ticks: bool = True) -> None:
     ax.set_ylim(bottom, top)
     ax.set_aspect("equal")
     if ticks:
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True, nbins="auto"))
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins="auto"))
+        n_rows, n_cols = grid.shape
+        for axis, n in ((ax.xaxis, n_cols), (ax.yaxis, n_rows)):
+            if n <= SMALL_AXIS_CELLS:  # every cell (a locator puts ticks at -0.4 .. 0.4)
+                axis.set_ticks(range(n))
+            else:
+                axis.set_major_locator(MaxNLocator(integer=True, nbins="auto"))
         ax.xaxis.tick_top()
         ax.xaxis.set_label_position("top")
         ax.set_xlabel("column")
@@ -537,6 +560,7 @@ def plot_visitation(
     """
     grid = _check_grid(grid)
     values = _per_state(visits, grid, "visits")
+    _check_visits(values)
     if ax is None:
         ax = new_axes(grid)
     norm = _visitation_norm(values, bool(log), vmin, vmax)
@@ -835,6 +859,14 @@ def plot_learning_curve(
         curves = {str(key): _curve(value, f"history[{key!r}]") for key, value in history.items()}
     else:
         curves = {"_curve": _curve(history, "history")}
+    if log:
+        for name, values in curves.items():
+            if (values[np.isfinite(values)] <= 0).any():
+                where = "history" if name == "_curve" else f"history[{name!r}]"
+                raise ValueError(
+                    f"{where} has values <= 0, which a log scale cannot show; use log=False "
+                    "(or plot the gap to the best value)."
+                )
     if ax is None:
         ax = new_axes(figsize=(6.0, 4.0))
     for name, values in curves.items():

@@ -49,7 +49,7 @@ from .plot import (
     plot_trajectories,
     plot_visitation,
 )
-from .trajectories import Trajectory
+from .trajectories import Trajectory, check_trajectory
 
 __all__ = [
     "plot_anomaly_scores",
@@ -248,6 +248,7 @@ def plot_step_surprise(
             f"trajectory visits state {int(trajectory.states.max())}, but the grid has "
             f"{grid.n_states} states."
         )
+    check_trajectory(grid.mdp, trajectory)  # every step possible on this grid
     values = as_float_array(surprise, "surprise")
     if values.shape != (len(trajectory),):
         raise ValueError(

@@ -894,3 +894,8 @@ def test_a_negative_seed_is_named(call):
     """numpy's own message ("expected non-negative integer") did not say which argument."""
     with raises(ValueError, r"rng == -1, an int seed must be >= 0"):
         call(-1)
+
+
+def test_checkpoint_every_is_checked_even_for_the_stationary_form():
+    with raises(ValueError, "checkpoint_every == 0, must be >= 1"):
+        mg.expected_visitation(MDP, COST, horizon=None, discount=0.9, checkpoint_every=0)

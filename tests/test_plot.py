@@ -492,3 +492,32 @@ def test_save_figure_leaves_rcparams_untouched(tmp_path):
     salt = matplotlib.rcParams["svg.hashsalt"]
     plot.save_figure(plot.plot_learning_curve([1.0, 0.5]), tmp_path / "curve.svg")
     assert matplotlib.rcParams["svg.hashsalt"] == salt
+
+
+@pytest.mark.parametrize(
+    ("visits", "match"),
+    [
+        ([1.0, -1.0, 0.0, 0.0], r"visits is negative at state\(s\) \[1\]"),
+        ([1.0, np.inf, 0.0, 0.0], r"visits is infinite at state\(s\) \[1\]"),
+    ],
+)
+def test_plot_visitation_rejects_negative_or_infinite_visits(visits, match):
+    """Both used to be drawn blank, as if never visited."""
+    grid = mg.GridWorld.from_text("S\n.\n.\nG")
+    with pytest.raises(ValueError, match=match):
+        plot.plot_visitation(grid, visits)
+    ax = plot.plot_visitation(grid, [1.0, -1e-15, 0.0, 0.0])  # rounding passes
+    assert np.ma.is_masked(image(ax, "visitation").get_array()[1, 0])
+
+
+def test_a_map_one_cell_wide_gets_one_tick_per_cell():
+    """A locator put ticks at -0.4, 0.0 and 0.4 on an axis one cell wide."""
+    grid = mg.GridWorld.from_text("S\n.\n.\nG")
+    ax = plot.plot_visitation(grid, np.ones(4))
+    assert list(ax.get_xticks()) == [0] and list(ax.get_yticks()) == [0, 1, 2, 3]
+
+
+def test_log_learning_curve_rejects_values_it_cannot_show():
+    with pytest.raises(ValueError, match=r"history\['gap'\] has values <= 0, which a log"):
+        plot.plot_learning_curve({"gap": [3.0, 1.0, -1.0]}, log=True)
+    assert plot.plot_learning_curve([3.0, 1.0, 0.5], log=True).get_yscale() == "log"

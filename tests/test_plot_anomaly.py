@@ -264,3 +264,10 @@ def test_no_pyplot_and_no_matplotlib_on_import():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_step_surprise_plot_rejects_an_impossible_path():
+    """A path jumping across the map used to be drawn without complaint."""
+    far = GRID.state_of(3, 4)
+    with pytest.raises(ValueError, match="trajectory"):
+        pa.plot_step_surprise(GRID, mg.Trajectory([0, far], [1]), np.zeros(1))

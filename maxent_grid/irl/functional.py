@@ -498,10 +498,14 @@ def fit_maxent_learch(
     rng : int or Generator, optional
         Required with ``samples``.
     tol : float, default 1e-3
-        Stop when the max-norm moment gap is below ``tol`` (the flag ``converged``).
+        Stop when the max-norm moment gap is below ``tol`` (the flag ``converged``).  With
+        ``samples`` the gap is the sampled one, whose noise can fall below ``tol`` before
+        the exact gap does (with 3 samples per demonstration, 8e-4 sampled against 5e-3
+        exact); check the exact gap of the result (:func:`~maxent_grid.moment_gap`) before
+        trusting ``converged``.
     l2 : float, default 0
         Shrinks earlier predictors by ``1 - alpha_t l2`` each round (regularisation toward
-        the prior ``base_cost``).
+        the prior ``base_cost``); ``alpha_t l2 < 1`` is checked every round.
     callback : callable, optional
         ``callback(round, objective)`` after every round (progress bars).
 
