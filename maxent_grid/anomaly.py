@@ -588,7 +588,7 @@ def step_surprise(
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, [trajectory], horizon, name="trajectory", single=True)
-    return -_log_policy(_solve(mdp, cost_arr, horizon, tau, c_term), steps)
+    return 0.0 - _log_policy(_solve(mdp, cost_arr, horizon, tau, c_term), steps)  # no -0.0
 
 
 # ============================================================================= detection

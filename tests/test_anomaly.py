@@ -928,3 +928,12 @@ def test_log_policy_is_computed_from_q_differences():
     assert mg.trajectory_log_likelihood(mdp, sol, xi) == np.log(0.5)
     scores = mg.score_demonstrations(mdp, cost, [xi], horizon=1, temperature=1e-6)
     assert scores.log_likelihood[0] == np.log(0.5)
+
+
+def test_step_surprise_of_a_forced_move_is_plus_zero():
+    """A move with probability 1 has surprise 0.0, not -0.0."""
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 1] = P[1, 0, 1] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0], terminal=[False, True])
+    surprise = mg.step_surprise(mdp, np.zeros((2, 1)), mg.Trajectory([0, 1], [0]), horizon=1)
+    assert surprise[0] == 0.0 and not np.signbit(surprise[0])
