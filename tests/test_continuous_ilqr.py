@@ -257,3 +257,40 @@ def test_ilqr_names_mismatched_or_malformed_inputs():
     wrong = LinearDynamics(np.eye(3), np.ones((3, 1)))
     with pytest.raises(ValueError, match=r"the solution's states have 2 entries"):
         sample_laplace(wrong, sol, rng=0, n_samples=2, x0=[0.0, 0.0])
+
+
+# ------------------------------------------------------ review probe (session 7)
+def test_no_laplace_approximation_without_positive_curvature():
+    """A free control (zero control weight) has log Z = +inf; the regularised final pass
+    used to report log Z = 9.16 (16.07 at weight 1e-12) and a covariance of 1e6 instead.
+    A cost unbounded below in the controls likewise ended at cost -1.2e171."""
+    from maxent_grid.continuous import FunctionCost, TrackingCost
+
+    dyn = LinearDynamics([[1.0]], [[1.0]])
+    match = "Quu at the ilqr solution is not positive definite: the Laplace approximation"
+    with pytest.raises(ValueError, match=match):
+        ilqr(dyn, TrackingCost([1.0], [0.0], control_weight=[0.0]), [1.0], np.zeros((3, 1)))
+    concave = FunctionCost(lambda x, u, t: float(x @ x - 2.0 * u @ u))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        with pytest.raises(ValueError, match=match):
+            ilqr(dyn, concave, [1.0], np.zeros((3, 1)))
+    sol = ilqr(dyn, TrackingCost([1.0], [0.0], control_weight=[1e-3]), [1.0], np.zeros((3, 1)))
+    assert sol.regularization == 0.0 and np.isfinite(sol.log_partition)
+
+
+def test_regularization_above_its_maximum_is_rejected():
+    dyn = LinearDynamics([[1.0]], [[1.0]])
+    cost = QuadraticCost(np.eye(1), np.eye(1))
+    with pytest.raises(ValueError, match="regularization == 1.0 exceeds max_regularization"):
+        ilqr(dyn, cost, [1.0], np.zeros((3, 1)), regularization=1.0, max_regularization=1e-3)
+
+
+def test_step_and_rollout_name_bad_shapes_and_values():
+    dyn = LinearDynamics([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]])
+    with pytest.raises(ValueError, match=r"x has shape \(3,\) and u \(1,\); expected"):
+        dyn.step([1.0, 2.0, 3.0], [0.0], 0)
+    with pytest.raises(ValueError, match="x0 contains NaN or inf"):
+        dyn.rollout([np.nan, 2.0], np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="controls contains NaN or inf"):
+        dyn.rollout([1.0, 2.0], np.full((3, 1), np.inf))

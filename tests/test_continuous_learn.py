@@ -20,12 +20,14 @@ from test_continuous_lqr import batch_reference
 
 from maxent_grid.continuous import (
     LinearDynamics,
+    QuadraticCost,
     TrackingCost,
     WeightedCost,
     fit_laplace,
     ilqr,
     laplace_loss_and_gradient,
     sample_laplace,
+    soft_lqr,
 )
 from maxent_grid.continuous.anomaly import (
     control_deviations,
@@ -227,3 +229,46 @@ def test_anomaly_bad_input():
         detect_control_anomalies(sol, draws.x, draws.u, k=-1.0)
     with pytest.raises(ValueError, match=r"states has shape \(3, 20, 4\)"):
         control_deviations(sol, draws.x[:, :-1], draws.u)
+
+
+# ------------------------------------------------------ review probe (session 7)
+def _double_integrator_ilqr(temperature):
+    A, B = [[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]]
+    cost = QuadraticCost(np.eye(2), [[0.1]], Qf=5 * np.eye(2))
+    dyn = LinearDynamics(A, B)
+    return dyn, ilqr(dyn, cost, [1.0, 0.0], np.zeros((8, 1)), temperature=temperature)
+
+
+def test_marginal_control_zscores_honour_the_temperature_override():
+    """The iLQR marginal branch used the solution's own temperature, ignoring the
+    override: z-scores at temperature 2 must be those at 0.5 divided by sqrt(4)."""
+    dyn, sol = _double_integrator_ilqr(0.5)
+    draws = sample_laplace(dyn, sol, rng=0, n_samples=3)
+    own = control_deviations(sol, draws.x, draws.u, conditional=False)
+    hot = control_deviations(sol, draws.x, draws.u, conditional=False, temperature=2.0)
+    np.testing.assert_allclose(own.zscores, 2.0 * hot.zscores, rtol=1e-12)
+    marginals = sol.marginals()
+    np.testing.assert_allclose(own.std, marginals.control_std, rtol=1e-12)
+
+
+def test_state_zscores_at_temperature_zero_are_an_error():
+    """Zero spread: states 100 units off used to get z = 0 ("not anomalous")."""
+    hard = soft_lqr(
+        [[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]], np.eye(2), [[0.1]], horizon=8,
+        temperature=0.0, Qf=5 * np.eye(2),
+    )  # fmt: skip
+    x = hard.marginals([1.0, 0.0]).state_mean[None].copy()
+    x[:, 1:] += 100.0
+    with pytest.raises(ValueError, match="temperature == 0 has zero covariance"):
+        state_deviations(hard, x)
+
+
+def test_lane_problem_and_half_planes_check_their_arguments():
+    from maxent_grid.continuous import HalfPlaneCost
+    from maxent_grid.continuous.lane import make_lane_problem
+
+    for bad in (-1.0, np.nan):
+        with pytest.raises(ValueError, match="temperature == "):
+            make_lane_problem(temperature=bad)
+    with pytest.raises(ValueError, match=r"offset has shape \(2,\), expected \(\) or \(1,\)"):
+        HalfPlaneCost([[0.0, 1.0]], [1.0, 2.0])

@@ -164,9 +164,14 @@ def control_deviations(
         std = np.sqrt(np.diagonal(cov, axis1=-2, axis2=-1))
     else:
         if isinstance(solution, ILQRResult):
-            marg = solution.marginals()
-            mean = np.broadcast_to(marg.control_mean, u.shape)
-            std = marg.control_std
+            # the linearised closed loop from the mode's x_0, at the temperature asked for
+            n = x.shape[2]
+            moments = _lq.propagate(
+                solution.fx, solution.fu, solution.K, solution.k, cov, np.zeros(n),
+                np.zeros((n, n)),
+            )  # fmt: skip
+            mean = np.broadcast_to(u_nom + moments.u_mean, u.shape)
+            std = np.sqrt(np.clip(np.diagonal(moments.u_cov, axis1=-2, axis2=-1), 0.0, None))
         else:
             moments = _lq.propagate(
                 solution.A,
@@ -258,9 +263,12 @@ def state_deviations(solution: ILQRResult | SoftLQRResult, states: Any) -> np.nd
 
     For an :class:`ILQRResult` the marginals start from its mode's ``x_0``; for a
     :class:`SoftLQRResult`, from each demonstration's own ``x_0``.  The start state itself
-    (zero variance) gets z-score 0.
+    (zero variance) gets z-score 0.  A solution at temperature 0 has no spread at all, so
+    it raises ``ValueError``, as :func:`control_deviations` does.
     """
     _check_solution(solution)
+    if solution.temperature == 0:
+        raise ValueError("temperature == 0 has zero covariance: no z-scores; give tau > 0.")
     horizon, m = np.shape(solution.u_nominal)
     n_demos = np.shape(states)[0] if np.ndim(states) == 3 else 1
     x, _ = _demos(solution, states, np.zeros((n_demos, horizon, m)))

@@ -714,6 +714,18 @@ class ResidualCost(Cost):
         )
 
 
+def _offsets(offset: Any, n_rows: int) -> np.ndarray:
+    """The offsets ``b`` of ``n_rows`` half-planes: a scalar, or one per row of ``normal``."""
+    b = as_float_array(offset, "offset")
+    if b.ndim > 1 or (b.ndim == 1 and b.shape[0] not in (1, n_rows)):
+        raise ValueError(
+            f"offset has shape {b.shape}, expected () or ({n_rows},) (one per row of normal)."
+        )
+    b = np.broadcast_to(b, (n_rows,)).copy()
+    check_finite(b, "offset")
+    return b
+
+
 class HalfPlaneCost(ResidualCost):
     """Hinges on half-planes of the state: ``sum_k max(0, a_k . x - b_k)^2``.
 
@@ -743,8 +755,7 @@ class HalfPlaneCost(ResidualCost):
         if a.ndim != 2:
             raise ValueError(f"normal has shape {a.shape}, expected (n,) or (k, n).")
         check_finite(a, "normal")
-        b = np.broadcast_to(as_float_array(offset, "offset"), (a.shape[0],)).copy()
-        check_finite(b, "offset")
+        b = _offsets(offset, a.shape[0])
         self.normal, self.offset = a, b
         super().__init__(
             lambda x: x @ a.T - b,
@@ -775,8 +786,7 @@ class ControlHalfPlaneCost(Cost):
         if a.ndim != 2:
             raise ValueError(f"normal has shape {a.shape}, expected (m,) or (k, m).")
         check_finite(a, "normal")
-        b = np.broadcast_to(as_float_array(offset, "offset"), (a.shape[0],)).copy()
-        check_finite(b, "offset")
+        b = _offsets(offset, a.shape[0])
         self.normal, self.offset, self.name = a, b, name
 
     def stage(self, x, u, t):

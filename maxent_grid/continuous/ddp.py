@@ -79,6 +79,12 @@ MSG_NOT_CONVERGED = (
     "ilqr did not converge in max_iter={max_iter} iterations (last relative reduction "
     "{reduction:.3g} > tol={tol:g}); raise max_iter, loosen tol, or start from a better u_init."
 )
+MSG_NO_LAPLACE = (
+    "the curvature Quu at the ilqr solution{element} is not positive definite: the Laplace "
+    "approximation does not exist there (log Z would be +inf). A control the cost does not "
+    "penalise, a cost unbounded below in the controls, or a saddle: make the control cost "
+    "positive definite."
+)
 MSG_REGULARIZATION = (
     "ilqr stopped: the regularization reached max_regularization={mu_max:g} without an "
     "improving step; the problem may be ill-conditioned (check the cost curvature) or "
@@ -103,7 +109,7 @@ class ILQRResult:
         Feedforward deviations of the last backward pass (about 0 at convergence).
     Quu : ndarray, shape (horizon, n_control, n_control)
         Curvature of the action value (Gauss-Newton for ``"ilqr"``, full for ``"ddp"``),
-        unregularised unless ``regularization > 0`` (see below).
+        unregularised (see ``regularization``).
     fx, fu : ndarray, shapes (horizon, n_state, n_state), (horizon, n_state, n_control)
         The dynamics linearised along the mode.
     cost : float
@@ -127,8 +133,9 @@ class ILQRResult:
     gradient_norm : float
         Euclidean norm of ``gradient``.
     regularization : float
-        The ``mu`` in the reported ``Quu`` (0 unless the curvature at the solution was not
-        positive definite).
+        The ``mu`` in the reported ``Quu``: always 0, the Laplace quantities are
+        unregularised (where the curvature at the solution is not positive definite there
+        is no Laplace approximation, and :func:`ilqr` raises ``ValueError``).
     message : str
     """
 
@@ -437,24 +444,18 @@ def _solve_batch(
     for i in np.flatnonzero(~done):
         messages[i] = MSG_NOT_CONVERGED.format(max_iter=max_iter, reduction=last_red[i], tol=tol)
 
-    # The Laplace quantities at the final nominal, unregularised when possible.
+    # The Laplace quantities at the final nominal, unregularised: a curvature that needs
+    # regularising there (a control the cost does not penalise, a cost unbounded below in
+    # the controls, a saddle) means the Laplace approximation does not exist, and any
+    # regularised numbers would be artefacts of mu (log Z = 9.16 for a free control).
     d = _derivatives(dyn, cost, x, u, start_time)
     mu_final = np.zeros(b)
     back = _backward(dyn, d, x, u, start_time, temperature, mu_final, method)
-    while not back.ok.all():
-        bad = np.flatnonzero(~back.ok)
-        mu_final[bad] = np.maximum(MU_MIN, mu_final[bad] * 10.0)
-        if np.any(mu_final[bad] > max_regularization):
-            raise ValueError(
-                "the curvature Quu at the ilqr solution is not positive definite even with "
-                f"regularization {max_regularization:g}; the Laplace approximation does not "
-                "exist there (check that the control cost is positive definite)."
-            )
-        sub = _backward(
-            dyn, _subset(d, bad), x[bad], u[bad], start_time, temperature, mu_final[bad], method
+    if not back.ok.all():
+        i = int(np.flatnonzero(~back.ok)[0])
+        raise ValueError(
+            MSG_NO_LAPLACE.format(element=f" (element {i} of the batch)" if b > 1 else "")
         )
-        for field in ("K", "k", "Quu", "Qu", "Vx", "Vxx", "v", "dV1", "dV2", "ok"):
-            getattr(back, field)[bad] = getattr(sub, field)
     return _Batch(
         x=x,
         u=u,
@@ -530,13 +531,18 @@ def _solver_options(
     temperature, method, max_iter, tol, regularization, max_regularization, line_search
 ) -> dict:
     regularization = float(check_scalar(regularization, "regularization", min_value=0.0))
+    mu_max = check_positive(max_regularization, "max_regularization")
+    if regularization > mu_max:
+        raise ValueError(
+            f"regularization == {regularization!r} exceeds max_regularization == {mu_max!r}."
+        )
     return dict(
         temperature=check_temperature(temperature),
         method=_check_method(method),
         max_iter=check_int(max_iter, "max_iter", min_value=1),
         tol=check_positive(tol, "tol"),
         regularization=regularization,
-        max_regularization=check_positive(max_regularization, "max_regularization"),
+        max_regularization=mu_max,
         line_search=_check_line_search(line_search),
     )
 
@@ -613,6 +619,13 @@ def ilqr(
     Returns
     -------
     ILQRResult
+
+    Raises
+    ------
+    ValueError
+        For bad input, ``regularization > max_regularization``, and when the curvature
+        ``Quu`` at the solution is not positive definite: no Laplace approximation exists
+        (e.g. a zero control cost, or a cost unbounded below in the controls).
 
     Warns
     -----

@@ -114,6 +114,19 @@ class Dynamics:
         hess = 0.5 * (hess + np.swapaxes(hess, -1, -2))
         return hess[..., :n, :n], hess[..., n:, n:], hess[..., n:, :n]
 
+    def _step_inputs(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``x`` and ``u`` as float arrays whose last axes have ``n_state`` and
+        ``n_control`` entries (a ``ValueError`` naming them otherwise; cheap enough for
+        the solvers' inner loops, which is why finiteness is checked by the callers)."""
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        if x.shape[-1:] != (self.n_state,) or u.shape[-1:] != (self.n_control,):
+            raise ValueError(
+                f"x has shape {x.shape} and u {u.shape}; expected (..., {self.n_state}) and "
+                f"(..., {self.n_control}) for {type(self).__name__}."
+            )
+        return x, u
+
     def rollout(self, x0: Any, controls: Any, *, start_time: int = 0) -> np.ndarray:
         """States ``(..., horizon + 1, n_state)`` reached from ``x0`` under ``controls``.
 
@@ -132,6 +145,9 @@ class Dynamics:
             raise ValueError(
                 f"controls has shape {u.shape}, expected (..., horizon, {self.n_control})."
             )
+        for name, array in (("x0", x0), ("controls", u)):
+            if not np.isfinite(array).all():
+                raise ValueError(f"{name} contains NaN or inf; states and controls must be finite.")
         lead = np.broadcast_shapes(x0.shape[:-1], u.shape[:-2])
         horizon = u.shape[-2]
         x = np.empty(lead + (horizon + 1, self.n_state))
@@ -198,8 +214,7 @@ class LinearDynamics(Dynamics):
 
     def step(self, x: np.ndarray, u: np.ndarray, t: Any) -> np.ndarray:
         a, b = self._at(t)
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._step_inputs(x, u)
         return (a @ x[..., None])[..., 0] + (b @ u[..., None])[..., 0]
 
     def jacobians(self, x: np.ndarray, u: np.ndarray, t: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import readonly
+from .._validation import check_temperature, readonly
 from ._checks import check_finite, check_int, check_positive
 from .costs import HalfPlaneCost, ResidualCost, TrackingCost, WeightedCost
 from .dynamics import Dynamics
@@ -258,6 +258,7 @@ def make_lane_problem(
     (array([ 0.,  0.,  0., 10.]), (-1.75, 1.75))
     """
     horizon = check_int(horizon, "horizon", min_value=1)
+    temperature = check_temperature(temperature)
     features = lane_features(speed=speed, lane_offset=lane_offset, road_half_width=road_half_width)
     w = np.array([DEFAULT_WEIGHTS[name] for name in FEATURE_NAMES])
     if weights is not None:

@@ -49,7 +49,7 @@ from scipy import optimize
 from .._validation import as_float_array, check_temperature, readonly
 from ..exceptions import ConvergenceWarning
 from . import _lq
-from ._checks import check_finite, check_int, check_vector
+from ._checks import check_finite, check_int, check_positive, check_vector
 from .costs import Cost, WeightedCost
 from .ddp import ILQRResult, _result, _solve_batch, _solver_options
 from .dynamics import as_dynamics
@@ -444,6 +444,7 @@ def fit_laplace(
     temperature = check_temperature(temperature)
     if temperature == 0:
         raise ValueError(MSG_TEMPERATURE_ZERO)
+    tol = check_positive(tol, "tol")
     data = _prepare(dynamics, features, states, controls, start_time)
     n_features = len(data.terms)
     w0 = (

@@ -131,8 +131,7 @@ class PymunkCar(Dynamics):
         return np.array([x, y, body.angle, vx * c + vy * s])
 
     def step(self, x: Any, u: Any, t: Any) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._step_inputs(x, u)
         lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
         xs = np.broadcast_to(x, lead + (4,)).reshape(-1, 4)
         us = np.broadcast_to(u, lead + (2,)).reshape(-1, 2)
