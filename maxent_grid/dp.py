@@ -373,6 +373,21 @@ def soft_value_iteration(
     )
 
 
+def _policy_settled(new: np.ndarray, old: np.ndarray, tol: float, tau: float) -> bool:
+    """Whether the last change of the values also leaves the policy settled.
+
+    The policy ``exp((V - Q) / tau)`` magnifies an error in ``V`` by ``1 / tau``, so a
+    relative change of ``tol`` is not enough at small temperatures (costs 1e6 at
+    ``tau = 1e-6`` once stopped with the policy at ``[1, 0]`` for ``[0.618, 0.382]``): the
+    absolute change must also be at most ``tol * tau``, or at the rounding floor of the
+    values (4 ulp of the largest), below which no iteration can go.
+    """
+    finite = np.isfinite(new) & np.isfinite(old)
+    step = float(np.abs(new[finite] - old[finite]).max(initial=0.0))
+    floor = 4.0 * np.finfo(np.float64).eps * float(np.abs(new[finite]).max(initial=0.0))
+    return step <= max(tol * tau, floor)
+
+
 def _relative_change(new: np.ndarray, old: np.ndarray) -> float:
     same = new == old  # also covers inf == inf
     with np.errstate(invalid="ignore"):
@@ -410,8 +425,26 @@ def first_exit_support(
         Terminal states with a finite terminal cost, and the non-terminal states above.
     """
     n_states, n_actions = cost.shape
-    goal = terminal & np.isfinite(c_term)
-    finite_cost = np.isfinite(cost).ravel() & ~np.repeat(terminal, n_actions)
+    allowed = np.isfinite(cost).ravel() & ~np.repeat(terminal, n_actions)
+    return _exit_support(matrix, allowed, terminal & np.isfinite(c_term), terminal, False)
+
+
+def _exit_support(
+    matrix: sp.csr_array,
+    allowed: np.ndarray,
+    goal: np.ndarray,
+    terminal: np.ndarray,
+    every_action: bool,
+) -> np.ndarray:
+    """The fixed point behind :func:`first_exit_support` and :func:`_never_exits`.
+
+    ``allowed`` marks the ``(s, a)`` rows that may be taken.  With ``every_action=False``
+    (a planner) an allowed action that can leave the set is dropped; with ``True`` (a
+    stochastic policy, which takes every allowed action) the state itself leaves the set.
+    Either way the set keeps the states that reach a ``goal`` through kept actions.
+    """
+    n_states = terminal.size
+    n_actions = allowed.size // n_states
     row_of_entry = np.repeat(np.arange(n_states * n_actions), np.diff(matrix.indptr))
     state_of_entry = row_of_entry // n_actions
     goals = np.flatnonzero(goal)
@@ -419,10 +452,14 @@ def first_exit_support(
     while True:
         outside = np.zeros(n_states * n_actions, dtype=bool)
         np.logical_or.at(outside, row_of_entry, ~support[matrix.indices])
-        keep = (finite_cost & ~outside)[row_of_entry]  # entries of allowed actions
+        if every_action:
+            leaves = (allowed & outside).reshape(n_states, n_actions).any(axis=1)
+            keep = allowed[row_of_entry] & ~leaves[state_of_entry]
+        else:
+            keep = (allowed & ~outside)[row_of_entry]  # entries of allowed actions
         # Edges from each successor back to its state, and from an extra node
         # (``n_states``) to every goal; a breadth-first search from that node finds the
-        # states that reach a goal through allowed actions.
+        # states that reach a goal through kept actions.
         sources = np.concatenate([matrix.indices[keep], np.full(goals.size, n_states)])
         targets = np.concatenate([state_of_entry[keep], goals])
         edges = sp.csr_array(
@@ -436,6 +473,19 @@ def first_exit_support(
         if np.array_equal(reached, support):
             return reached
         support = reached
+
+
+def _never_exits(
+    matrix: sp.csr_array, policy: np.ndarray, values: np.ndarray, terminal: np.ndarray
+) -> np.ndarray:
+    """Non-terminal states of finite value from which ``policy`` (stationary, ``(S, A)``)
+    fails to reach a terminal state with probability 1: it can enter a cycle it never
+    leaves.  A first-exit fixed point with such states is not the first-exit solution
+    (zero-cost cycles at temperature 0, or policies that underflow to 0 at tiny ones)."""
+    n_actions = policy.shape[1]
+    allowed = (policy > 0).ravel() & ~np.repeat(terminal, n_actions)
+    exits = _exit_support(matrix, allowed, terminal.copy(), terminal, True)
+    return ~exits & ~terminal & np.isfinite(values)
 
 
 def _stationary_soft_value_iteration(
@@ -463,6 +513,7 @@ def _stationary_soft_value_iteration(
             matrix, cost, values, tau, gamma, terminal_index, c_term
         )
         residual = _relative_change(new_values, values)
+        settled = residual <= tol and (tau == 0.0 or _policy_settled(new_values, values, tol, tau))
         if iteration % STALL_CHECK_EVERY == 0:
             # A contraction shrinks the absolute change geometrically; a soft first-exit
             # problem with cheap cycles drifts to -inf at a constant rate instead.
@@ -472,11 +523,25 @@ def _stationary_soft_value_iteration(
                 diverging = True
             reference_change = change
         values = new_values
-        if residual <= tol:
+        if settled:
             converged = True
             break
         if diverging or np.isneginf(values).any():
             break
+    never_exits = False
+    if converged and gamma == 1.0:
+        stuck = np.flatnonzero(_never_exits(matrix, policy, values, mdp.terminal))
+        if stuck.size:
+            converged, never_exits = False, True
+            warnings.warn(
+                "soft_value_iteration (horizon=None) reached a fixed point whose policy never "
+                f"exits from state(s) {stuck[:5].tolist()}: cycles of zero cost at this "
+                "temperature make the first-exit fixed point not unique, and this one is not "
+                "the cheapest exiting solution. Give the cycles a positive cost, use a "
+                "discount < 1, or a finite horizon with terminal_cost = +inf off the goal.",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
     if not converged and diverging:
         warnings.warn(
             f"soft_value_iteration (horizon=None) is diverging: after {iteration} iterations "
@@ -487,7 +552,7 @@ def _stationary_soft_value_iteration(
             ConvergenceWarning,
             stacklevel=3,
         )
-    elif not converged:
+    elif not converged and not never_exits:
         warnings.warn(
             f"soft_value_iteration (horizon=None) did not converge: relative change "
             f"{residual:.3g} > tol={tol:g} after {iteration} iterations. Raise max_iter "
@@ -770,6 +835,13 @@ def expected_visitation(
     dist0 = _check_initial(initial, mdp)
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
+    forbidden_start = (dist0 > 0) & mdp.terminal & np.isposinf(c_term)
+    if forbidden_start.any():
+        raise ValueError(
+            f"initial puts probability mass {float(dist0[forbidden_start].sum()):.3g} on "
+            f"terminal state(s) {np.flatnonzero(forbidden_start)[:5].tolist()} whose "
+            "terminal_cost is +inf: those starts have no feasible trajectory (infinite value)."
+        )
     if checkpoint_every is not None:  # checked even where unused (horizon=None)
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)

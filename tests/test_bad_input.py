@@ -899,3 +899,14 @@ def test_a_negative_seed_is_named(call):
 def test_checkpoint_every_is_checked_even_for_the_stationary_form():
     with raises(ValueError, "checkpoint_every == 0, must be >= 1"):
         mg.expected_visitation(MDP, COST, horizon=None, discount=0.9, checkpoint_every=0)
+
+
+@pytest.mark.parametrize("horizon", [3, None])
+def test_start_mass_on_a_forbidden_terminal_state_is_an_error(horizon):
+    """It used to be accepted silently, with p0 . V0 = inf; mass on a non-terminal state of
+    infinite value already raised the dead-end error."""
+    P = np.zeros((3, 2, 3))
+    P[0, :, 1] = P[1, :, 1] = P[2, :, 2] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[0.5, 0, 0.5], terminal=[False, True, True])
+    with raises(ValueError, r"mass 0\.5 on terminal state\(s\) \[2\] whose terminal_cost is"):
+        mg.expected_visitation(mdp, np.ones((3, 2)), horizon=horizon, terminal_cost=[0, 0, np.inf])

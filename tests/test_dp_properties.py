@@ -380,8 +380,11 @@ def test_stationary_forms_at_extreme_scales_converge_without_warnings(kind, tau)
     assert_no_nan(sol.values, sol.policy, occ.states)
     assert_policy_rows(sol, terminal, atol=1e-12)
     bound = tau * math.log(2) / (1 - problem.discount) if kind == "discounted" else tau * 4
-    assert np.all(hard.values - sol.values >= -1e-12 * np.abs(hard.values))
-    assert np.all(hard.values - sol.values <= bound + 1e-12 * np.abs(hard.values))
+    # Each solve stops within tol = 1e-10 (relative) of its fixed point, up to a factor
+    # 1 / (1 - discount) for the distance left: compare within that, not to the last bit.
+    slack = 1e-10 / (1 - problem.discount) if kind == "discounted" else 1e-10 * 5
+    assert np.all(hard.values - sol.values >= -slack * np.abs(hard.values))
+    assert np.all(hard.values - sol.values <= bound + slack * np.abs(hard.values))
 
 
 # ------------------------------------------------------------------ temperature 0

@@ -744,3 +744,44 @@ def test_expected_visitation_initial_argument_overrides_mdp_initial(seed, horizo
         terminal_cost=problem.terminal_cost,
     )
     assert not np.allclose(default.state_actions, ev.state_actions)
+
+
+# ------------------------------------------------------ review probe (session 7)
+@pytest.mark.parametrize("scale", [1e2, 1e4, 1e6])
+def test_stationary_policy_converges_at_large_costs_and_small_temperatures(scale):
+    """Stay (cost k, then discount 1/2) or exit (cost 2k): log pi_stay = log(pi_exit) / 2
+    for every k and temperature, so pi_stay = 1/phi, the golden ratio's inverse.  A stop
+    on the relative change of V alone left the policy at [1, 0] for k = 1e6, tau = 1e-6
+    (an error of 1e-4 in V is 100 tau)."""
+    P = np.zeros((2, 2, 2))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, :, 1] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0], terminal=[False, True])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = mg.soft_value_iteration(
+            mdp, [[scale, 2 * scale], [0, 0]], horizon=None, temperature=1e-6, discount=0.5
+        )
+    inverse_phi = (math.sqrt(5.0) - 1.0) / 2.0
+    assert sol.converged
+    # the floor: 4 ulp of V ~ 2k, over tau, is 4e-4 in log pi at k = 1e6
+    np.testing.assert_allclose(sol.policy[0], [inverse_phi, inverse_phi**2], atol=5e-4)
+
+
+@pytest.mark.parametrize("temperature", [0.0, 1e-6])
+def test_first_exit_fixed_point_whose_policy_never_exits_is_flagged(temperature):
+    """Staying is free, so V = 0 with a policy that stays forever is a fixed point; it
+    used to come back as converged.  With a positive cost on staying the cheapest exiting
+    path is found: V = [2.2, 1.1, 0]."""
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, 0, 1] = P[1, 1, 2] = 1.0
+    P[2, :, 2] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0, 0], terminal=[False, False, True])
+    free_stay = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
+    with pytest.warns(mg.ConvergenceWarning, match=r"never exits from state\(s\) \[0, 1\]"):
+        sol = mg.soft_value_iteration(mdp, free_stay, horizon=None, temperature=temperature)
+    assert not sol.converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = mg.soft_value_iteration(mdp, free_stay + 0.1, horizon=None, temperature=0.0)
+    np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-12)
+    assert sol.converged and sol.policy[0, 1] == 1.0
