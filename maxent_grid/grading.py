@@ -74,8 +74,12 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
+import io
+import signal
+import threading
 import warnings
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -137,6 +141,24 @@ MSG_MISMATCH = (
     "{name}{index} is {got}, expected {expected} (tolerance rtol={rtol:g}, atol={atol:g})."
 )
 MSG_WARNED = "your function warned: {category}: {message}"
+MSG_EXITED = (
+    "{function} called sys.exit() (SystemExit {code!r}); a function must return its result, "
+    "not end the program."
+)
+MSG_TIMED_OUT = (
+    "{function} ran for more than {seconds:g} s on this case and was stopped (an endless "
+    "loop, or a loop over every path?)."
+)
+MSG_COMPLEX = "{name} has complex values; return real numbers."
+MSG_TEXT = "{name} is a {kind}, not an array of numbers."
+MSG_STDERR = (
+    "Note: your function wrote to stderr ({text!r}); the check captured it, but in a "
+    "notebook graded by nbgrader any output to stderr (print(..., file=sys.stderr), "
+    "logging, progress bars) makes the cell score 0."
+)
+#: Wall-clock limit of one case of a check, in seconds (where a timer can interrupt it:
+#: the main thread of a Unix process).
+CASE_TIME_LIMIT = 60.0
 MSG_LIKELY = "Likely mistake ({key}): {explanation}"
 MSG_ALSO = "Also consistent with ({key}): {explanation}"
 MSG_NO_DIAGNOSIS = (
@@ -353,7 +375,8 @@ class CaseResult:
         Keys of :data:`DIAGNOSES` whose deliberately wrong variant matches the output.
     error_type : str or None
         The name of the exception the student's function raised, if it did (``"None"``
-        when it returned None, as an unfinished function does).
+        when it returned None, as an unfinished function does; ``"SystemExit"`` when it
+        called ``sys.exit``; ``"TimedOut"`` when it ran past :data:`CASE_TIME_LIMIT`).
     """
 
     name: str
@@ -442,12 +465,40 @@ class _BadOutput(Exception):
     pass
 
 
+class _TimedOut(Exception):
+    pass
+
+
 @contextmanager
-def _sandbox(record: bool = True):
-    """Record (not raise, not print) warnings; overflow, 0/0 and x/0 become warnings."""
+def _time_limit(seconds: float):
+    """Raise :class:`_TimedOut` in the block after ``seconds`` of wall time (a no-op where
+    no interval timer is available: off the main thread, or on Windows)."""
+    usable = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+    if not usable:
+        yield
+        return
+
+    def stop(signum, frame):
+        raise _TimedOut
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@contextmanager
+def _sandbox(record: bool = True, stderr: io.StringIO | None = None):
+    """Record (not raise, not print) warnings; overflow, 0/0 and x/0 become warnings;
+    what the student writes to stderr goes to ``stderr`` (nbgrader scores a cell that
+    writes to stderr 0)."""
     with (
         warnings.catch_warnings(record=True) as caught,
         np.errstate(over="warn", divide="warn", invalid="warn", under="ignore"),
+        contextlib.redirect_stderr(io.StringIO() if stderr is None else stderr),
     ):
         warnings.simplefilter("always" if record else "ignore")
         yield caught
@@ -483,6 +534,10 @@ def _as_outputs(raw: Any, spec: _Spec, expected: tuple) -> tuple[np.ndarray, ...
         items = tuple(raw)
     out = []
     for name, item, reference in zip(spec.outputs, items, expected, strict=True):
+        if isinstance(item, str | bytes):
+            raise _BadOutput(MSG_TEXT.format(name=name, kind=type(item).__name__))
+        if np.iscomplexobj(item):
+            raise _BadOutput(MSG_COMPLEX.format(name=name))
         try:
             array = np.array(item, dtype=np.float64)
         except (TypeError, ValueError) as error:
@@ -582,6 +637,8 @@ def _select(spec: _Spec, cases: Any) -> tuple[_Case, ...]:
     if cases is None:
         return battery
     names = [cases] if isinstance(cases, str) else list(cases)
+    if not names:
+        raise ValueError(f"cases is empty; name at least one case of {spec.check}, or pass None.")
     by_name = {case.name: case for case in battery}
     for name in names:
         if name not in by_name:
@@ -591,11 +648,14 @@ def _select(spec: _Spec, cases: Any) -> tuple[_Case, ...]:
     return tuple(by_name[name] for name in names)
 
 
-def _run_case(spec: _Spec, student: Callable, case: _Case) -> CaseResult:
+def _run_case(
+    spec: _Spec, student: Callable, case: _Case, stderr: io.StringIO | None = None
+) -> CaseResult:
     expected = tuple(np.asarray(e, dtype=np.float64) for e in spec.reference(*case.args))
-    with _sandbox() as caught:
+    with _sandbox(stderr=stderr) as caught:
         try:
-            raw = student(*_fresh(case.args))
+            with _time_limit(CASE_TIME_LIMIT):
+                raw = student(*_fresh(case.args))
             if raw is None:
                 message = MSG_CASE_RETURNED_NONE.format(case=case.name, function=spec.function)
                 return CaseResult(case.name, False, 0.0, 1.0, message, (), "None")
@@ -603,6 +663,14 @@ def _run_case(spec: _Spec, student: Callable, case: _Case) -> CaseResult:
         except NotImplementedError:
             message = MSG_CASE_NOT_IMPLEMENTED.format(case=case.name)
             return CaseResult(case.name, False, 0.0, 1.0, message, (), "NotImplementedError")
+        except SystemExit as exit_:
+            details = MSG_EXITED.format(function=spec.function, code=exit_.code)
+            message = MSG_CASE_FAILED.format(case=case.name, details=details)
+            return CaseResult(case.name, False, 0.0, 1.0, message, (), "SystemExit")
+        except _TimedOut:
+            details = MSG_TIMED_OUT.format(function=spec.function, seconds=CASE_TIME_LIMIT)
+            message = MSG_CASE_FAILED.format(case=case.name, details=details)
+            return CaseResult(case.name, False, 0.0, 1.0, message, (), "TimedOut")
         except _BadOutput as bad:
             return CaseResult(
                 case.name, False, 0.0, 1.0, MSG_CASE_FAILED.format(case=case.name, details=bad)
@@ -634,7 +702,8 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
             check=spec.check, n_passed=0, n_cases=n_cases, score=0, max_score=n_cases
         )
         return CheckResult(spec.check, 0.0, float(n_cases), False, (summary, message), records)
-    records = tuple(_run_case(spec, student, case) for case in selected)
+    stderr = io.StringIO()
+    records = tuple(_run_case(spec, student, case, stderr) for case in selected)
     counts = Counter(key for record in records for key in record.diagnoses)
     score = float(sum(r.score for r in records))
     order = {key: i for i, key in enumerate(DIAGNOSES)}
@@ -662,6 +731,9 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
             )
         elif any(r.error_type is None for r in failed):
             feedback.append(MSG_NO_DIAGNOSIS)
+    written = stderr.getvalue().strip()
+    if written:
+        feedback.append(MSG_STDERR.format(text=written.splitlines()[0][:80]))
     return CheckResult(
         check=spec.check,
         score=score,

@@ -656,3 +656,61 @@ def test_the_library_functions_pass_their_own_checks():
 
 def _function_name(check):
     return grading._SPECS[check.__name__.removeprefix("check_")].function
+
+
+# ------------------------------------------------------ review probe (session 7)
+def test_a_correct_answer_that_writes_to_stderr_keeps_its_marks_and_is_told_why():
+    """nbgrader scores a cell that writes to stderr 0, while the report said "all cases
+    passed": the check now captures the student's stderr and says what would happen."""
+    import logging
+    import sys
+
+    def noisy(*args):
+        print("debug", file=sys.stderr)
+        logging.warning("still here")
+        return combination_gap(*args)
+
+    result = grading.check_combination_gap(noisy)
+    assert result.passed and result.score == result.max_score
+    assert any("wrote to stderr ('debug')" in line for line in result.feedback)
+    assert grading.check_combination_gap(combination_gap).feedback[-1].startswith("All")
+
+
+def test_sys_exit_does_not_escape_the_check():
+    import sys
+
+    result = grading.check_combination_gap(lambda *args: sys.exit(3))
+    assert result.score == 0
+    assert all(case.error_type == "SystemExit" for case in result.cases)
+    assert "called sys.exit() (SystemExit 3)" in result.cases[0].message
+
+
+def test_an_endless_loop_is_stopped_at_the_time_limit(monkeypatch):
+    monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
+
+    def endless(*args):
+        while True:
+            time.sleep(0.01)
+
+    result = grading.check_combination_gap(endless, cases=grading.case_names("combination_gap")[:1])
+    assert result.score == 0 and result.cases[0].error_type == "TimedOut"
+    assert "ran for more than 0.2 s" in result.cases[0].message
+
+
+@pytest.mark.parametrize(
+    ("wrap", "match"),
+    [
+        (lambda value: np.array([value + 5j]), "has complex values"),
+        (lambda value: str(value), "is a str, not an array of numbers"),
+    ],
+)
+def test_complex_and_text_answers_are_not_converted_into_marks(wrap, match):
+    """A complex result lost its imaginary part (and the warning), a str was parsed."""
+    result = grading.check_combination_gap(lambda *args: wrap(combination_gap(*args)))
+    assert result.score == 0
+    assert match in result.cases[0].message
+
+
+def test_an_empty_case_list_is_an_error():
+    with pytest.raises(ValueError, match="cases is empty"):
+        grading.check_combination_gap(combination_gap, cases=[])
