@@ -307,6 +307,10 @@ DIAG_LEARCH_REPLACED = (
     "cost replaced instead of updated: boosting adds the new predictor to the old cost, "
     "new_cost = cost + step_size * h(features)."
 )
+DIAG_LEARCH_REGRESSOR = (
+    "the regressor given was not used: fit a copy of the regressor argument (it may be a "
+    "regression tree, not least squares) once per round, and step along its prediction."
+)
 DIAG_LEARCH_UNWEIGHTED = (
     "visits not weighted: each data point carries the expected number of visits of its state "
     "(per trajectory) as its sample_weight, the model's with target +1 and the teacher's "
@@ -352,6 +356,7 @@ DIAGNOSES: dict[str, str] = {
     "learch_no_step": DIAG_LEARCH_NO_STEP,
     "learch_replaced": DIAG_LEARCH_REPLACED,
     "learch_unweighted": DIAG_LEARCH_UNWEIGHTED,
+    "learch_regressor": DIAG_LEARCH_REGRESSOR,
     "learch_final_state": DIAG_LEARCH_FINAL_STATE,
 }
 
@@ -1746,6 +1751,8 @@ def _learch_variant(kind: str):
         if kind == "final":
             options["final"] = True
         X, y, w = _learch_data(P, features, demonstrations, cost, horizon, terminal, **options)
+        if kind == "least_squares":
+            regressor = LinearLeastSquares()
         h = _learch_fit(regressor, X, y, w, unweighted=kind == "unweighted")
         step = h.predict(features)
         if kind == "sign":
@@ -1834,6 +1841,21 @@ def _learch_battery() -> tuple[_Case, ...]:
             ),
         ),
         _Case(
+            # a split on a coordinate is not a plane through them: a function that swaps in
+            # least squares for the regressor it was given fails here
+            "grid with cell coordinates, regression tree of depth 1",
+            _frozen(
+                grid.mdp.to_dense(),
+                grid.state_cells.astype(np.float64),
+                grid_demos,
+                uneven,
+                6,
+                np.array(grid.mdp.terminal),
+                0.5,
+                RegressionTree(max_depth=1),
+            ),
+        ),
+        _Case(
             "one possible path: teacher and model agree",
             _frozen(
                 P_line,
@@ -1862,6 +1884,7 @@ _LEARCH_SPEC = _Spec(
         ("learch_replaced", _learch_variant("replaced")),
         ("learch_replaced", _learch_variant("replaced_no_step")),
         ("learch_unweighted", _learch_variant("unweighted")),
+        ("learch_regressor", _learch_variant("least_squares")),
         ("wrong_start", _learch_variant("uniform_start")),
         ("learch_final_state", _learch_variant("final")),
     ),
@@ -1898,9 +1921,10 @@ def check_learch_round(learch_round: Callable, *, cases: Any = None) -> CheckRes
 
     Battery: a chain with a goal and linear least squares; a terrain grid with a regression
     tree from a constant cost and from an uneven cost; linear least squares with few
-    demonstrations; an MDP with one possible path (teacher and model agree: the cost is
-    unchanged).  Diagnoses: ``learch_sign``, ``learch_no_step``, ``learch_replaced``,
-    ``learch_unweighted``, ``wrong_start``, ``learch_final_state``.
+    demonstrations; a depth-1 tree on cell coordinates (where least squares in its place
+    gives another step); an MDP with one possible path (teacher and model agree: the cost
+    is unchanged).  Diagnoses: ``learch_sign``, ``learch_no_step``, ``learch_replaced``,
+    ``learch_unweighted``, ``learch_regressor``, ``wrong_start``, ``learch_final_state``.
 
     Parameters
     ----------

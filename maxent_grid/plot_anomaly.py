@@ -498,7 +498,7 @@ def plot_forecast(
         From :func:`~maxent_grid.anomaly.forecast_visitation` on ``grid.mdp``.
     ax : matplotlib.axes.Axes, optional
     prefix : Trajectory, optional
-        The observed prefix, drawn as a white line ending in a dot.
+        The observed prefix, drawn as a white line with a dark edge, ending in a dot.
     log : bool, default False
         Logarithmic colour scale.
     cmap : str or Colormap, default "viridis"
@@ -548,7 +548,10 @@ def plot_forecast(
         goals=forecast.goals,
     )
     if prefix is not None:
+        n_lines = len(ax.lines)
         plot_trajectories(grid, [prefix], ax=ax, color="white", alpha=1.0, linewidth=2.5)
+        for line in ax.lines[n_lines:]:  # a dark edge: visible where nothing is predicted
+            line.set_path_effects([patheffects.withStroke(linewidth=4.5, foreground="black")])
         last = grid.state_cells[prefix.states[-1]]
         ax.scatter([last[1]], [last[0]], s=40, c="white", edgecolors="black", zorder=5, label="now")
     outline = [patheffects.withStroke(linewidth=2.5, foreground="white")]

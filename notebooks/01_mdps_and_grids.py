@@ -58,8 +58,8 @@ tiny
 # %% [markdown]
 # Internally the transitions are *successor lists*: for each `(s, a)` a short list of
 # possible next states and their probabilities, shape `(n_states, n_actions, n_successors)`.
-# A grid has one successor per move (four with slip is still only three), so a
-# 512 x 512 map never needs the dense `(S, A, S)` tensor.
+# A grid move has one successor, or three with slip (the intended cell and the two it can
+# veer to), so a 512 x 512 map never needs the dense `(S, A, S)` tensor.
 
 # %%
 tiny.successors[:, :, 0], tiny.probabilities[:, :, 0]

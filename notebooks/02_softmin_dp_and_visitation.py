@@ -61,6 +61,8 @@ ax.semilogx(
     temperatures, q.min() - temperatures * np.log(q.size), ":", label=r"min $-\ \tau\log A$"
 )
 ax.set_xlabel(r"temperature $\tau$")
+ax.set_ylabel("value of the row (0, 0.5, 2)")
+ax.set_title("softmin falls from the min by at most tau log A")
 ax.set_ylim(-3, 0.5)
 ax.legend(frameon=False)
 ax.figure

@@ -115,9 +115,10 @@ ax = plot_learning_curve(
         "max |moment gap|": history.gap_max,
     },
     xlabel="objective evaluation",
-    ylabel="",
+    ylabel="loss gap and moment gap (log scale)",
     log=True,
 )
+ax.set_title("L-BFGS on the MaxEnt loss")
 ax.figure
 
 # %% [markdown]

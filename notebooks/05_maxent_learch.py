@@ -158,9 +158,11 @@ fig
 #
 # The visitation gap, the moment gap of Eq. 7.2.1 on state indicators, keeps shrinking.
 # The learned price of each terrain is on the learner's scale: the teacher ran at
-# $\tau = 0.3$ and the learner at $\tau = 1$, so the learned cost should be about
-# true cost / 0.3, up to a constant (costs are identifiable only up to what the horizon and
-# the goal constraint cannot tell apart). The ranking is right: road < floor < grass, water.
+# $\tau = 0.3$ and the learner at $\tau = 1$, so a learner that could pin every price
+# down would find about true cost / 0.3. These demonstrations cannot: they never step on
+# grass or water (their visits there are 0), so the data say only that both are dear
+# enough to avoid, and any higher price explains them as well. The boosted trees stop at
+# one such price for both. What the data do fix is the ranking road < floor < grass, water.
 
 # %%
 ax = plot_learning_curve(
@@ -169,9 +171,10 @@ ax = plot_learning_curve(
         "max |gap|": fit.history.gap_max,
     },
     xlabel="round",
-    ylabel="",
+    ylabel="loss gap and moment gap (log scale)",
     log=True,
 )
+ax.set_title("MaxEnt-LEARCH, 40 rounds")
 ax.figure
 
 # %%

@@ -39,11 +39,13 @@ from maxent_grid.plot_anomaly import (
 )
 
 # %% [markdown]
-# ## Normal behaviour and three kinds of anomaly
+# ## Normal behaviour and three kinds of odd path
 #
 # Normal demonstrations come from the MaxEnt model of a known cost on the campus map
-# (grass costs a little, water a lot). We add paths nobody sensible takes: a random walk,
-# a wade through the pond, and a path that doubles back on itself.
+# (grass costs a little, water a lot) at temperature 1. We add three kinds of odd path,
+# five of each, all of which reach the goal within the horizon like the normal ones: a
+# detour (ten random steps, then the cheapest way to the goal), a wade (planned by
+# someone who *likes* water), and a path that doubles back on itself four times.
 
 # %%
 grid, demos = mg.load_example_demonstrations("campus-commute")
@@ -53,10 +55,24 @@ terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
 weights = {k: v for k, v in meta["true_weights"].items()}
 cost = grid.cost(weights)
 normal = list(demos)[:60]
-
+start = int(np.flatnonzero(grid.mdp.initial)[0])
 rng = np.random.default_rng(0)
-uniform = np.full((grid.n_states, grid.n_actions), 1.0 / grid.n_actions)
-walks = mg.sample_trajectories(grid.mdp, uniform, 5, rng=rng, horizon=horizon)
+
+
+def cheapest(cost_of, origin, steps):
+    """One cheapest path from ``origin`` to the goal in at most ``steps`` moves."""
+    plan = mg.soft_value_iteration(grid.mdp, cost_of, horizon=steps, temperature=0.0,
+                                   terminal_cost=terminal_cost)
+    return mg.sample_trajectories(grid.mdp, plan, 1, rng=rng,
+                                  initial=np.eye(grid.n_states)[origin])[0]
+
+
+def detour(n_random=10):
+    """Random steps, then the cheapest way to the goal in the time that is left."""
+    uniform = np.full((grid.n_states, grid.n_actions), 1.0 / grid.n_actions)
+    walk = mg.sample_trajectories(grid.mdp, uniform, 1, rng=rng, horizon=n_random)[0]
+    rest = cheapest(cost, int(walk.states[-1]), horizon - len(walk))
+    return mg.Trajectory(np.r_[walk.states, rest.states[1:]], np.r_[walk.actions, rest.actions])
 
 
 def doubled_back(xi, repeats=4):
@@ -67,12 +83,20 @@ def doubled_back(xi, repeats=4):
     back = [b for b in range(grid.n_actions) if grid.mdp.successors[nxt, b, 0] == s][0]
     states = list(xi.states[: mid + 1]) + [nxt, s] * repeats + list(xi.states[mid + 1 :])
     actions = list(xi.actions[:mid]) + [a, back] * repeats + list(xi.actions[mid:])
-    keep = min(len(actions), horizon)
-    return mg.Trajectory(states[: keep + 1], actions[:keep])
+    return mg.Trajectory(states, actions)
 
 
-loops = [doubled_back(xi) for xi in list(demos)[60:65]]
-anomalies = walks + loops
+# paths of the model with 8 steps to spare, so that doubling back still ends in time
+model_short = mg.soft_value_iteration(grid.mdp, cost, horizon=horizon - 8, temperature=tau,
+                                      terminal_cost=terminal_cost)
+kinds = {
+    "detour": [detour() for _ in range(5)],
+    "wade": [cheapest(grid.cost({**weights, "terrain:water": -1.0}), start, horizon)
+             for _ in range(5)],
+    "doubled back": [doubled_back(xi)
+                     for xi in mg.sample_trajectories(grid.mdp, model_short, 5, rng=rng)],
+}
+anomalies = [xi for paths in kinds.values() for xi in paths]
 everything = normal + anomalies
 is_anomaly = np.r_[np.zeros(len(normal), bool), np.ones(len(anomalies), bool)]
 
@@ -80,23 +104,42 @@ is_anomaly = np.r_[np.zeros(len(normal), bool), np.ones(len(anomalies), bool)]
 # ## Exact and approximate scores
 #
 # Higher is more normal (scikit-learn's convention). The per-step versions divide by the
-# path length so that short and long paths compare fairly.
+# path length so that short and long paths compare fairly. We ask, kind by kind, how well
+# each score separates the odd paths from the normal ones (ROC AUC: 1 separates them
+# perfectly, 0.5 is a coin toss).
 
 # %%
 scores = mg.score_demonstrations(grid.mdp, cost, everything, horizon=horizon,
                                  temperature=tau, terminal_cost=terminal_cost)
-for name, values in [("exact", scores.log_likelihood_per_step),
-                     ("min-cost", scores.min_cost_score_per_step)]:
-    print(f"{name:9s} ROC AUC = {mg.anomaly_roc_auc(values, is_anomaly):.3f}")
-gap = scores.approximation_error[np.isfinite(scores.log_likelihood)]
+kind_of = np.r_[np.full(len(normal), "normal"), np.repeat(list(kinds), 5)]
+for kind in kinds:
+    pick = (kind_of == "normal") | (kind_of == kind)
+    aucs = [mg.anomaly_roc_auc(values[pick], is_anomaly[pick])
+            for values in (scores.log_likelihood_per_step, scores.min_cost_score_per_step)]
+    print(f"{kind:13s} ROC AUC: exact {aucs[0]:.2f}, min-cost {aucs[1]:.2f}")
+gap = scores.approximation_error
 print(f"the approximation errs towards 'normal' by {gap.min():.2f} .. {gap.max():.2f} nats")
 
 fig = Figure(figsize=(10, 3.5), layout="constrained")
-plot_anomaly_scores(scores.log_likelihood_per_step, fig.add_subplot(1, 1, 1),
-                    is_anomaly=is_anomaly, label="log-likelihood per step")
+ax = fig.add_subplot(1, 1, 1)
+plot_anomaly_scores(scores.log_likelihood_per_step, ax, is_anomaly=is_anomaly,
+                    label="log-likelihood per step")
+ax.set_title("60 normal paths, then 5 detours, 5 wades and 5 paths that double back")
 fig
 
 # %% [markdown]
+# Only the wades stand out. At temperature 1 the model itself meanders, so a few steps
+# back and forth cost about what its own wandering costs (an AUC near 0.5), and ten random
+# steps followed by the cheapest way to the goal score even *better* per step than a
+# typical normal path (an AUC near 0): under this model they are normal behaviour, and no
+# score can call them anomalous. A wade pays for water at every step, which the model
+# almost never does. An anomaly detector built on a MaxEnt model flags what is
+# *expensive* under the learned cost, not what looks odd to us; at a lower temperature
+# the model wanders less, and its idea of normal is stricter.
+#
+# The approximation error is the same 40 nats for every path: all of them start in the
+# same cell, and for complete paths it is $\log Z(s_0) + \min \mathrm{cost}/\tau$.
+#
 # The min-cost score is an *upper bound* of the exact one for deterministic dynamics: it
 # ignores that many near-optimal paths share the probability mass, by exactly
 # $\log Z(s_0) + \min \mathrm{cost}/\tau \ge 0$. From a single start state the two scores
@@ -111,7 +154,8 @@ worst = int(np.argmin(scores.log_likelihood_per_step))
 surprise = mg.step_surprise(grid.mdp, cost, everything[worst], horizon=horizon,
                             temperature=tau, terminal_cost=terminal_cost)
 fig = Figure(figsize=(9, 5.5), layout="constrained")
-plot_step_surprise(grid, everything[worst], surprise, fig.add_subplot(1, 1, 1))
+ax = plot_step_surprise(grid, everything[worst], surprise, fig.add_subplot(1, 1, 1))
+ax.set_title(f"per-step surprise of the least likely path ({kind_of[worst]})")
 fig
 
 # %% [markdown]
@@ -136,7 +180,8 @@ diagnostics = mg.gradient_diagnostics(room.mdp, fit.cost, terrain, list(room_dem
                                       feature_names=room.feature_names[:2])
 print(diagnostics.table())
 fig = Figure(figsize=(7, 3.0), layout="constrained")
-plot_gradient_diagnostics(diagnostics, fig.add_subplot(1, 1, 1))
+ax = plot_gradient_diagnostics(diagnostics, fig.add_subplot(1, 1, 1))
+ax.set_title("moment gap by feature, model blind to water")
 fig
 
 # %% [markdown]

@@ -19,7 +19,7 @@ from scipy.special import logsumexp
 
 import maxent_grid as mg
 from maxent_grid import grading
-from maxent_grid.irl import RegressionTree
+from maxent_grid.irl import LinearLeastSquares, RegressionTree
 
 
 # ------------------------------------------------------------ independent solutions
@@ -266,6 +266,13 @@ def learch_unweighted(P, features, demonstrations, cost, horizon, terminal, step
     return cost + step_size * regressor.predict(features)
 
 
+def learch_least_squares(P, features, demonstrations, cost, horizon, terminal, step_size, _):
+    """Ignores the regressor it is given (one-hot terrain cannot tell the two apart)."""
+    return learch_round(
+        P, features, demonstrations, cost, horizon, terminal, step_size, LinearLeastSquares()
+    )
+
+
 def ll_without_log_z(P, cost, trajectory, horizon, temperature, terminal):
     return float(-cost[trajectory.states[:-1], trajectory.actions].sum() / temperature)
 
@@ -340,6 +347,7 @@ EXERCISES = {
             (learch_reversed, "learch_sign"),
             (learch_no_step, "learch_no_step"),
             (learch_unweighted, "learch_unweighted"),
+            (learch_least_squares, "learch_regressor"),
         ],
     ),
     "log_likelihood": (

@@ -97,7 +97,16 @@ def test_state_cost_and_terminal_cost():
     mdp = random_mdp(rng, 20, 3, max_successors=2, n_terminal=3)
     terminal_cost = rng.random(20) * 5
     terminal_cost[rng.random(20) < 0.3] = np.inf
-    ref, fast = both(mdp, rng.random(20), horizon=12, terminal_cost=terminal_cost)
+    assert (mdp.terminal & np.isinf(terminal_cost)).any()
+    # no start on a forbidden terminal state (a ValueError in both backends)
+    initial = np.where(mdp.terminal & np.isinf(terminal_cost), 0.0, mdp.initial)
+    ref, fast = both(
+        mdp,
+        rng.random(20),
+        horizon=12,
+        terminal_cost=terminal_cost,
+        initial=initial / initial.sum(),
+    )
     assert_same(ref, fast)
 
 

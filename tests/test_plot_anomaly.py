@@ -271,3 +271,13 @@ def test_step_surprise_plot_rejects_an_impossible_path():
     far = GRID.state_of(3, 4)
     with pytest.raises(ValueError, match="trajectory"):
         pa.plot_step_surprise(GRID, mg.Trajectory([0, far], [1]), np.zeros(1))
+
+
+def test_forecast_prefix_has_a_dark_edge():
+    """A white line alone vanished over cells with no predicted visits (white)."""
+    prefix = mg.Trajectory([0, 1, 2], [1, 1])
+    goals = [GRID.state_of(3, 4), GRID.state_of(0, 4)]
+    fc = an.forecast_visitation(GRID.mdp, COST, prefix, goals, horizon=HORIZON)
+    ax = pa.plot_forecast(GRID, fc, prefix=prefix)
+    edged = [line for line in ax.lines if line.get_path_effects()]
+    assert edged and all(line.get_color() == "white" for line in edged)
