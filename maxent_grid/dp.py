@@ -301,8 +301,11 @@ def soft_value_iteration(
         ``c_T``: ``V_H = c_T``, and ``V_t(g) = c_T(g)`` at every ``t`` for a terminal state
         ``g``.  ``+inf`` forbids ending in a state.  Defaults to 0.
     tol, max_iter : float, int
-        Stationary form only: stop when ``max |V_new - V| <= tol * max(1, |V_new|)``, or
-        warn with a :class:`~maxent_grid.ConvergenceWarning` after ``max_iter`` backups.
+        Stationary form only: stop when ``max |V_new - V| <= tol * max(1, |V_new|)`` and,
+        at a positive temperature, every state's ``|V_new - V|`` is at most
+        ``max(tol * temperature, 4 ulp of V_new)`` (the policy magnifies errors in ``V``
+        by ``1 / temperature``); or warn with a :class:`~maxent_grid.ConvergenceWarning`
+        after ``max_iter`` backups.
 
     Returns
     -------
@@ -379,13 +382,15 @@ def _policy_settled(new: np.ndarray, old: np.ndarray, tol: float, tau: float) ->
     The policy ``exp((V - Q) / tau)`` magnifies an error in ``V`` by ``1 / tau``, so a
     relative change of ``tol`` is not enough at small temperatures (costs 1e6 at
     ``tau = 1e-6`` once stopped with the policy at ``[1, 0]`` for ``[0.618, 0.382]``): the
-    absolute change must also be at most ``tol * tau``, or at the rounding floor of the
-    values (4 ulp of the largest), below which no iteration can go.
+    absolute change of every state must also be at most ``tol * tau``, or its own
+    rounding floor (4 ulp of its value), below which no iteration can go.  The floor is
+    per state: one expensive state elsewhere (even an unreachable one) must not loosen it
+    for the others.
     """
     finite = np.isfinite(new) & np.isfinite(old)
-    step = float(np.abs(new[finite] - old[finite]).max(initial=0.0))
-    floor = 4.0 * np.finfo(np.float64).eps * float(np.abs(new[finite]).max(initial=0.0))
-    return step <= max(tol * tau, floor)
+    step = np.abs(new[finite] - old[finite])
+    floor = 4.0 * np.finfo(np.float64).eps * np.abs(new[finite])
+    return bool(np.all(step <= np.maximum(tol * tau, floor)))
 
 
 def _relative_change(new: np.ndarray, old: np.ndarray) -> float:
@@ -516,9 +521,11 @@ def _stationary_soft_value_iteration(
         settled = residual <= tol and (tau == 0.0 or _policy_settled(new_values, values, tol, tau))
         if iteration % STALL_CHECK_EVERY == 0:
             # A contraction shrinks the absolute change geometrically; a soft first-exit
-            # problem with cheap cycles drifts to -inf at a constant rate instead.
+            # problem with cheap cycles drifts *down* to -inf at a constant rate instead.
+            # Values that climb at a constant rate (from V = 0, through cheap cycles in
+            # front of an expensive exit) are still converging: only a fall counts.
             finite = np.isfinite(new_values) & np.isfinite(values)
-            change = float(np.abs(new_values[finite] - values[finite]).max(initial=0.0))
+            change = float((values[finite] - new_values[finite]).max(initial=0.0))
             if reference_change is not None and change >= 0.999 * reference_change > 0:
                 diverging = True
             reference_change = change

@@ -785,3 +785,39 @@ def test_first_exit_fixed_point_whose_policy_never_exits_is_flagged(temperature)
         sol = mg.soft_value_iteration(mdp, free_stay + 0.1, horizon=None, temperature=0.0)
     np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-12)
     assert sol.converged and sol.policy[0, 1] == 1.0
+
+
+@pytest.mark.parametrize("elsewhere", [0.0, 1e8, 1e12])
+def test_one_expensive_state_elsewhere_does_not_loosen_the_stop(elsewhere):
+    """The rounding floor of the stop is per state: an unreachable terminal state of cost
+    1e12 used to raise it for every state and bring back pi = [1, 0]."""
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, :, 1] = P[2, :, 2] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0, 0], terminal=[False, True, True])
+    sol = mg.soft_value_iteration(
+        mdp, [[1e6, 2e6], [0, 0], [0, 0]], horizon=None, temperature=1e-6, discount=0.5,
+        terminal_cost=[0.0, 0.0, elsewhere],
+    )  # fmt: skip
+    inverse_phi = (math.sqrt(5.0) - 1.0) / 2.0
+    assert sol.converged
+    np.testing.assert_allclose(sol.policy[0], [inverse_phi, inverse_phi**2], atol=5e-4)
+
+
+@pytest.mark.parametrize("temperature", [0.0, 0.1])
+def test_first_exit_values_that_climb_at_a_constant_rate_are_not_diverging(temperature):
+    """From V = 0, cheap cycles in front of an expensive exit (water of cost 1e4 across
+    the map) make the values climb by a constant step for thousands of sweeps; the stall
+    check took that for the soft values' fall to -inf and stopped at V = 2000."""
+    grid = mg.GridWorld.from_text("S.w.G\n..w..", terrain_names={"w": "water"})
+    cost = grid.cost({"water": 1e4, "step_length": 1.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = mg.soft_value_iteration(grid.mdp, cost, horizon=None, temperature=temperature)
+    finite = mg.soft_value_iteration(
+        grid.mdp, cost, horizon=20000, temperature=temperature,
+        terminal_cost=np.where(grid.mdp.terminal, 0.0, np.inf),
+    )  # fmt: skip
+    start = grid.state_of(0, 0)
+    assert sol.converged
+    np.testing.assert_allclose(sol.values[start], finite.values[0, start], rtol=1e-9)
+    assert sol.values[start] > 1e4
