@@ -122,10 +122,7 @@ class TabularMDP:
             raise ValueError("probabilities contains inf; transition probabilities must be finite.")
 
         term = _terminal_mask(self.terminal, n_states)
-        tolerance = sum_tolerance(self.probabilities)
-        _check_row_sums(prob.sum(axis=2), term, "probabilities", tolerance)
-        if tolerance > SUM_TOLERANCE:  # float32 input: rows renormalised in float64
-            prob = _renormalised(prob, prob.sum(axis=2), term)
+        prob = _stochastic_rows(prob, term, "probabilities", sum_tolerance(self.probabilities))
         init = check_distribution(self.initial, n_states, "initial")
 
         object.__setattr__(self, "successors", readonly(succ))
@@ -193,11 +190,7 @@ class TabularMDP:
         if np.isinf(dense).any():
             s, a, t = (int(i) for i in np.argwhere(np.isinf(dense))[0])
             raise ValueError(f"P[{s}, {a}, {t}] is inf; transition probabilities must be finite.")
-        tolerance = sum_tolerance(P)
-        mask = _terminal_mask(terminal, n_states)
-        _check_row_sums(dense.sum(axis=2), mask, "P", tolerance)
-        if tolerance > SUM_TOLERANCE:  # float32 input: rows renormalised in float64
-            dense = _renormalised(dense, dense.sum(axis=2), mask)
+        dense = _stochastic_rows(dense, _terminal_mask(terminal, n_states), "P", sum_tolerance(P))
         nonzero = dense != 0
         width = max(1, int(nonzero.sum(axis=2).max(initial=0)))
         # Stable sort puts the non-zero successors first, in increasing state order.
@@ -363,8 +356,17 @@ def _terminal_mask(terminal: Any, n_states: int) -> np.ndarray:
     return term
 
 
-def _renormalised(prob: np.ndarray, sums: np.ndarray, terminal: np.ndarray) -> np.ndarray:
-    """``prob`` (float64, ``(S, A, K)``) with each non-terminal row divided by its sum."""
+def _stochastic_rows(
+    prob: np.ndarray, terminal: np.ndarray, name: str, tolerance: float
+) -> np.ndarray:
+    """``prob`` (float64, ``(S, A, K)``, rows over the last axis) after checking that every
+    non-terminal row sums to 1 within ``tolerance``; rows of less precise input
+    (``tolerance > SUM_TOLERANCE``, see :func:`~maxent_grid._validation.sum_tolerance`)
+    come back divided by their sums, so that they sum to 1 to float64 rounding."""
+    sums = prob.sum(axis=2)
+    _check_row_sums(sums, terminal, name, tolerance)
+    if tolerance <= SUM_TOLERANCE:
+        return prob
     live = ~terminal[:, None] & (sums > 0)
     return prob / np.where(live, sums, 1.0)[:, :, None]
 

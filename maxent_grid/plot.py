@@ -1016,21 +1016,24 @@ def save_figure(
         For an unsupported extension or a missing or read-only directory (checked before
         rendering).
     """
+    figure = _as_figure(figure)
+    path = check_output_path(path, SAVE_FORMATS)
+    return write_bytes_atomic(path, figure_bytes(figure, path.suffix, dpi=dpi))
+
+
+def _as_figure(figure: Figure | Axes) -> Figure:
+    """The Figure of a Figure or Axes (a ``TypeError`` for anything else)."""
     if isinstance(figure, Axes):
         figure = figure.figure
     if not isinstance(figure, Figure):
         raise TypeError(f"figure must be a matplotlib Figure or Axes, got {type(figure).__name__}.")
-    path = check_output_path(path, SAVE_FORMATS)
-    return write_bytes_atomic(path, figure_bytes(figure, path.suffix, dpi=dpi))
+    return figure
 
 
 def figure_bytes(figure: Figure | Axes, fmt: str, *, dpi: float | None = None) -> bytes:
     """The bytes :func:`save_figure` writes, for a format ``"png"``, ``"svg"`` or ``"pdf"``
     (a leading dot and any case are accepted), without writing a file."""
-    if isinstance(figure, Axes):
-        figure = figure.figure
-    if not isinstance(figure, Figure):
-        raise TypeError(f"figure must be a matplotlib Figure or Axes, got {type(figure).__name__}.")
+    figure = _as_figure(figure)
     fmt = str(fmt).lower().lstrip(".")
     if fmt not in SAVE_FORMATS:
         raise ValueError(f"fmt == {fmt!r}, must be one of {sorted(SAVE_FORMATS)}.")
