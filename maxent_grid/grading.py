@@ -150,6 +150,10 @@ MSG_TIMED_OUT = (
     "loop, or a loop over every path?)."
 )
 MSG_COMPLEX = "{name} has complex values; return real numbers."
+MSG_LOW_PRECISION = (
+    "{names} came back as {dtype}, which keeps about {digits} significant digits: compute "
+    "and return float64."
+)
 MSG_TEXT = "{name} is a {kind}, not an array of numbers."
 MSG_STDERR = (
     "Note: your function wrote to stderr ({text!r}); the check captured it, but in a "
@@ -525,6 +529,22 @@ def _describe(value: Any) -> str:
     return f"{type(value).__name__}" + (f" of shape {shape}" if shape is not None else "")
 
 
+def _low_precision(raw: Any, spec: _Spec) -> str:
+    """A note naming the outputs returned in a float type less precise than float64."""
+    items = (raw,) if len(spec.outputs) == 1 else tuple(raw)
+    low = [
+        (name, np.asarray(item).dtype)
+        for name, item in zip(spec.outputs, items, strict=True)
+        if np.asarray(item).dtype in (np.float32, np.float16)
+    ]
+    if not low:
+        return ""
+    dtype = low[0][1]
+    digits = {np.dtype(np.float32): 7, np.dtype(np.float16): 3}[np.dtype(dtype)]
+    names = " and ".join(name for name, _ in low)
+    return MSG_LOW_PRECISION.format(names=names, dtype=np.dtype(dtype).name, digits=digits)
+
+
 def _as_outputs(raw: Any, spec: _Spec, expected: tuple) -> tuple[np.ndarray, ...]:
     n = len(spec.outputs)
     if n == 1:
@@ -665,6 +685,7 @@ def _run_case(
                 message = MSG_CASE_RETURNED_NONE.format(case=case.name, function=spec.function)
                 return CaseResult(case.name, False, 0.0, 1.0, message, (), "None")
             got = _as_outputs(raw, spec, expected)
+            low = _low_precision(raw, spec)
         except NotImplementedError:
             message = MSG_CASE_NOT_IMPLEMENTED.format(case=case.name)
             return CaseResult(case.name, False, 0.0, 1.0, message, (), "NotImplementedError")
@@ -690,6 +711,8 @@ def _run_case(
     if not wrong:
         return CaseResult(case.name, True, 1.0, 1.0, MSG_CASE_PASSED.format(case=case.name))
     keys = _diagnose(spec, case, got, expected, wrong)
+    if low:
+        messages.append(low)
     if caught:
         first = caught[0]
         messages.append(MSG_WARNED.format(category=first.category.__name__, message=first.message))

@@ -722,3 +722,16 @@ def test_complex_and_text_answers_are_not_converted_into_marks(wrap, match):
 def test_an_empty_case_list_is_an_error():
     with pytest.raises(ValueError, match="cases is empty"):
         grading.check_combination_gap(combination_gap, cases=[])
+
+
+def test_a_float32_answer_is_told_to_use_float64():
+    """It failed the low-temperature case with the unrelated diagnosis hard_min."""
+
+    def in_float32(q_values, temperature):
+        values, policy = softmin_backup(q_values, temperature)
+        return np.float32(values), np.float32(policy)
+
+    result = grading.check_softmin_backup(in_float32)
+    failed = [case for case in result.cases if not case.passed]
+    assert failed and result.score > 0
+    assert all("came back as float32, which keeps about 7" in case.message for case in failed)
