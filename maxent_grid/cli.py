@@ -1047,7 +1047,9 @@ def run_sample(args: argparse.Namespace) -> int:
             output,
             demos,
             grid=grid,
-            metadata={
+            metadata=None
+            if output.suffix.lower() == ".csv"
+            else {
                 "sampled_from": {
                     "horizon": horizon,
                     "temperature": args.temperature,

@@ -224,6 +224,22 @@ def _load_json(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -
         raise ValueError(f"{where!r} is not a demonstration set: no 'trajectories' list.")
     if data.get("format", FORMAT_NAME) != FORMAT_NAME:
         raise ValueError(f"{where!r} has format {data.get('format')!r}, expected {FORMAT_NAME!r}.")
+    version = data.get("version", FORMAT_VERSION)
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise ValueError(
+            f"{where!r} has version {version!r}; this maxent_grid reads version {FORMAT_VERSION}."
+        )
+    recorded = data.get("map")
+    if recorded is not None and not isinstance(recorded, str):
+        raise ValueError(f"{where!r} names its map {recorded!r}; a map name is a string.")
+    if recorded is not None and grid is not None and grid.name and recorded != grid.name:
+        raise ValueError(
+            f"{where!r} holds demonstrations of map {recorded!r}, not of {grid.name!r}: load "
+            "them with that map."
+        )
+    metadata = data.get("metadata", {})
+    if not isinstance(metadata, Mapping):
+        raise ValueError(f"{where!r} has metadata {metadata!r}; metadata is a JSON object.")
     entries = data["trajectories"]
     if not entries:
         raise ValueError(f"{where!r} holds no demonstrations.")
@@ -234,7 +250,7 @@ def _load_json(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -
             raise ValueError(f"{name} in {where!r} is not an object.")
         states = _states_from_entry(entry, grid, name)
         trajectories.append(_build(mdp, grid, states, entry.get("actions"), name))
-    return DemonstrationSet(tuple(trajectories), data.get("map"), dict(data.get("metadata", {})))
+    return DemonstrationSet(tuple(trajectories), recorded, dict(metadata))
 
 
 def _load_csv(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -> DemonstrationSet:
@@ -302,9 +318,16 @@ def save_demonstrations(
 ) -> None:
     """Write demonstrations as JSON or CSV (by extension), atomically.
 
-    With ``grid`` the file stores grid cells ``(row, col)``; otherwise state ids.  Actions
-    are always stored.  ``metadata`` (JSON only) must be JSON-serialisable.
+    With ``grid`` the file stores grid cells ``(row, col)``, after checking every
+    trajectory against the grid's MDP; otherwise state ids.  Actions are always stored.
+    ``metadata`` must be strict JSON (no NaN or inf) and needs a ``.json`` file (a ``.csv``
+    file holds trajectories only: the metadata and map name of a DemonstrationSet are not
+    written there).
     """
+    if Path(path).suffix.lower() == ".csv" and metadata:
+        raise ValueError(
+            "a .csv demonstration file holds trajectories only: save metadata as .json."
+        )
     if isinstance(trajectories, DemonstrationSet):
         metadata = {**trajectories.metadata, **(metadata or {})}
         map_name = map_name or trajectories.map_name
@@ -312,8 +335,12 @@ def save_demonstrations(
     items = list(trajectories)
     if not items or not all(isinstance(t, Trajectory) for t in items):
         raise ValueError("trajectories must be a non-empty sequence of Trajectory.")
+    if grid is not None:  # what load_demonstrations will check, checked before writing
+        for i, xi in enumerate(items):
+            check_trajectory(grid.mdp, xi, name=f"demonstration {i}")
     path = Path(path)
     suffix = path.suffix.lower()
+
     if grid is not None and map_name is None:
         map_name = grid.name
     if suffix == ".json":
@@ -335,11 +362,12 @@ def save_demonstrations(
         try:
             # one line per trajectory keeps large sets compact and diff-friendly
             head = {k: v for k, v in document.items() if k != "trajectories"}
-            lines = [json.dumps(head, indent=1)[:-2] + ',\n "trajectories": [']
+            # strict JSON: NaN and inf metadata are errors, not the tokens NaN / Infinity
+            lines = [json.dumps(head, indent=1, allow_nan=False)[:-2] + ',\n "trajectories": [']
             lines += [" " + json.dumps(e, separators=(",", ":")) + "," for e in entries]
             lines[-1] = lines[-1].rstrip(",")
             text = "\n".join(lines) + "\n ]\n}\n"
-        except TypeError as error:
+        except (TypeError, ValueError) as error:
             raise ValueError(f"metadata is not JSON-serialisable: {error}") from None
     elif suffix == ".csv":
         buffer = io.StringIO()

@@ -127,7 +127,10 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
     ("args", "problem"),
     [
         (("fit", "missing.json", "--map", "classroom", "-o", "x.json"), "does not exist"),
-        (("fit", "demos.json", "--map", "four-rooms", "-o", "x.json"), "demonstration 0"),
+        (
+            ("fit", "demos.json", "--map", "four-rooms", "-o", "x.json"),
+            "holds demonstrations of map 'classroom', not of 'four-rooms'",
+        ),
         (("fit", "demos.json", "--map", "classroom", "-o", "x.txt"), "unsupported extension"),
         (
             ("fit", "demos.json", "--map", "classroom", "--horizon", "2", "-o", "x.json"),

@@ -153,3 +153,54 @@ def test_example_sets_load_and_match_their_true_cost(name):
 def test_unknown_example_set():
     with pytest.raises(ValueError, match="unknown example set"):
         mg.load_example_demonstrations("nope")
+
+
+# ------------------------------------------------------ review probe (session 7)
+def _classroom_file(tmp_path, **changes):
+    grid = mg.load_map("classroom")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=12)
+    path = tmp_path / "demos.json"
+    mg.save_demonstrations(path, mg.sample_trajectories(grid.mdp, sol, 3, rng=0), grid=grid)
+    document = json.loads(path.read_text())
+    document.update(changes)
+    path.write_text(json.dumps(document))
+    return grid, path
+
+
+def test_a_file_of_another_map_is_not_read_into_this_one(tmp_path):
+    """Its cells happened to be legal states of four-rooms and were read as such."""
+    _, path = _classroom_file(tmp_path)
+    with pytest.raises(ValueError, match="holds demonstrations of map 'classroom', not of"):
+        mg.load_demonstrations(path, mg.load_map("four-rooms"))
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        (dict(version=2), "has version 2; this maxent_grid reads version 1"),
+        (dict(version="x"), "has version 'x'"),
+        (dict(map=123), "names its map 123; a map name is a string"),
+        (dict(metadata=None), "has metadata None; metadata is a JSON object"),
+        (dict(metadata="hello"), "has metadata 'hello'"),
+    ],
+)
+def test_malformed_headers_are_named(tmp_path, changes, match):
+    grid, path = _classroom_file(tmp_path, **changes)
+    with pytest.raises(ValueError, match=match):
+        mg.load_demonstrations(path, grid)
+
+
+def test_save_checks_what_it_writes(tmp_path):
+    """An impossible trajectory used to be saved, and then the file could not be loaded;
+    metadata with NaN was written as the non-standard token NaN; metadata given for a CSV
+    file was dropped without a word."""
+    grid = mg.load_map("classroom")
+    with pytest.raises(ValueError, match="demonstration 0"):
+        mg.save_demonstrations(tmp_path / "x.json", [mg.Trajectory([0, 5], [1])], grid=grid)
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=12)
+    demos = mg.sample_trajectories(grid.mdp, sol, 2, rng=0)
+    with pytest.raises(ValueError, match="metadata is not JSON-serialisable"):
+        mg.save_demonstrations(tmp_path / "x.json", demos, grid=grid, metadata={"x": np.nan})
+    with pytest.raises(ValueError, match="a .csv demonstration file holds trajectories only"):
+        mg.save_demonstrations(tmp_path / "x.csv", demos, grid=grid, metadata={"seed": 1})
+    assert list(tmp_path.iterdir()) == []

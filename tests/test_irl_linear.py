@@ -278,3 +278,26 @@ def test_problems_on_grids_with_different_features_are_not_merged_by_column():
     with pytest.raises(ValueError, match=r"problems 0 and 1 have different features, \[.*water"):
         mg.fit_maxent_linear([(water, demos), (rock, demos)], horizon=4)
     assert mg.fit_maxent_linear([(water, demos), (water, demos)], horizon=4).converged
+
+
+@pytest.mark.parametrize("temperature", [1.0, 1e-3, 1e-6])
+def test_causal_nll_stays_finite_at_low_temperature(temperature):
+    """-log of the stored policy was inf where a demonstrated move's probability
+    underflows; the loss now equals minus the log-space policy likelihood."""
+    rng = np.random.default_rng(0)
+    P = rng.random((5, 3, 5))
+    P /= P.sum(axis=2, keepdims=True)
+    mdp = mg.TabularMDP.from_dense(P, np.eye(5)[0])
+    phi = rng.random((5, 3, 2))
+    theta = np.array([1.0, 2.0])
+    teacher = mg.soft_value_iteration(mdp, phi @ theta, horizon=4, temperature=0.8)
+    demos = mg.sample_trajectories(mdp, teacher, 10, rng=1)
+    loss, grad = mg.causal_nll_and_gradient(
+        mdp, phi, demos, theta, horizon=4, temperature=temperature
+    )
+    sol = mg.soft_value_iteration(mdp, phi @ theta, horizon=4, temperature=temperature)
+    want = -np.mean(
+        [mg.trajectory_log_likelihood(mdp, sol, xi, include_dynamics=False) for xi in demos]
+    )
+    assert np.isfinite(loss) and np.isfinite(grad).all()
+    assert loss == pytest.approx(want, rel=1e-12)

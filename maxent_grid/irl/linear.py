@@ -55,6 +55,7 @@ from ..dp import _check_mdp, expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
 from ..grid import GridWorld
 from ..mdp import TabularMDP
+from ..softmin import _log_policy_entries
 from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
 
 __all__ = [
@@ -414,8 +415,9 @@ def causal_nll_and_gradient(
         for xi in problem.demonstrations:
             t = np.arange(len(xi))
             s, a = xi.states[:-1], xi.actions
-            with np.errstate(divide="ignore"):
-                loss -= float(np.log(sol.policy[t, s, a]).sum())
+            # log pi in log space from Q (log of the stored policy underflows to -inf
+            # for a possible but improbable move at low temperature)
+            loss -= float(_log_policy_entries(sol.q_values[t, s], a, tau).sum())
             grad += (dq[t, s, a] - dv[t, s]).sum(axis=0) / tau
             count += 1
     return loss / count, grad / count
