@@ -1054,7 +1054,8 @@ class GradientDiagnostics:
     z : ndarray, shape (n_features,)
         ``mean / standard_error`` (0 where both are 0, ``+-inf`` where only the error is).
     p_value : ndarray, shape (n_features,)
-        Two-sided normal p-value of ``z``.
+        Two-sided p-value of ``z`` under Student's t with ``n_demonstrations - 1`` degrees
+        of freedom (the standard error is estimated from the same differences).
     significant : ndarray of bool, shape (n_features,)
         ``p_value < alpha / n_features`` (Bonferroni over the features).
     feature_names : tuple of str
@@ -1289,7 +1290,10 @@ def gradient_diagnostics(
     z[infinite] = np.copysign(np.inf, mean[infinite])
     from scipy import stats
 
-    p_value = 2.0 * stats.norm.sf(np.abs(z))
+    # Student's t with N - 1 degrees of freedom: the standard error is estimated from the
+    # N differences, and normal p-values from few demonstrations flagged 3.75 times as
+    # often as alpha promises at N = 3, 2.1 times at N = 5.
+    p_value = 2.0 * stats.t.sf(np.abs(z), df=max(steps.n - 1, 1))
     significant = p_value < alpha / d
     return GradientDiagnostics(
         differences=readonly(differences),

@@ -937,3 +937,24 @@ def test_step_surprise_of_a_forced_move_is_plus_zero():
     mdp = mg.TabularMDP.from_dense(P, initial=[1, 0], terminal=[False, True])
     surprise = mg.step_surprise(mdp, np.zeros((2, 1)), mg.Trajectory([0, 1], [0]), horizon=1)
     assert surprise[0] == 0.0 and not np.signbit(surprise[0])
+
+
+def test_gradient_diagnostics_hold_their_false_alarm_rate_with_few_demonstrations():
+    """Demonstrations drawn from the model itself: every flag is a false alarm, and the
+    family-wise rate must stay near alpha = 0.05.  Normal p-values with an estimated
+    standard error flagged 11% of the sets of 10 demonstrations (21% of sets of 5)."""
+    grid = mg.GridWorld.from_text("S..\n...\n..G", slip=0.2)
+    rng = np.random.default_rng(0)
+    features = rng.random((grid.n_states, 3))
+    cost = features @ np.array([1.0, 0.5, 2.0])
+    goal = np.where(grid.mdp.terminal, 0.0, 10.0)  # slip: a soft deadline, not +inf
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=6, terminal_cost=goal)
+    runs, alarms = 600, 0
+    for seed in range(runs):
+        demos = mg.sample_trajectories(grid.mdp, sol, 10, rng=seed)
+        diag = mg.gradient_diagnostics(
+            grid.mdp, cost, features, demos, horizon=6, terminal_cost=goal
+        )
+        alarms += bool(diag.significant.any())
+    rate = alarms / runs
+    assert rate <= 0.05 + 3.0 * np.sqrt(0.05 * 0.95 / runs)  # 0.077

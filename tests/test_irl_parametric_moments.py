@@ -261,3 +261,23 @@ def test_linear_fit_checks_step_size_with_either_method():
 def test_mmd_rejects_non_finite_samples():
     with pytest.raises(ValueError, match="X contains NaN or inf"):
         mg.mmd_rbf(np.full((5, 2), np.nan), np.zeros((5, 2)))
+
+
+def test_moment_gap_takes_the_visitations_discount():
+    """With the default discount=1 the demonstrations' side ignored a discounted model
+    (off by 0.27 from tau * grad); now it follows the visitation, and a contradicting
+    discount is an error."""
+    grid = mg.GridWorld.from_text("S..\n.#.\n..G", slip=0.1)
+    cost = grid.cost({"step_length": 1.0})
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=4, temperature=0.7, discount=0.9)
+    demos = mg.sample_trajectories(grid.mdp, sol, 20, rng=0)
+    starts = np.bincount([int(xi.states[0]) for xi in demos], minlength=grid.n_states)
+    ev = mg.expected_visitation(
+        grid.mdp, cost, horizon=4, temperature=0.7, discount=0.9, initial=starts / len(demos)
+    )
+    _, grad = mg.maxent_loss_and_gradient(
+        grid, demos, [0.0, 1.0], horizon=4, temperature=0.7, discount=0.9
+    )
+    np.testing.assert_allclose(mg.moment_gap(grid.features, demos, ev).gap, 0.7 * grad, atol=1e-12)
+    with pytest.raises(ValueError, match="visitation was computed with discount 0.9"):
+        mg.moment_gap(grid.features, demos, ev, discount=1.0)

@@ -34,7 +34,11 @@ class MomentGap:
 
 
 def moment_gap(
-    features: Any, demonstrations: Sequence[Trajectory], visitation: Any, *, discount: float = 1.0
+    features: Any,
+    demonstrations: Sequence[Trajectory],
+    visitation: Any,
+    *,
+    discount: float | None = None,
 ) -> MomentGap:
     """Feature-moment gap between demonstrations and a model's visitation.
 
@@ -44,7 +48,12 @@ def moment_gap(
     demonstrations : sequence of Trajectory
     visitation : Visitation, ExpectedVisitation or array (S, A) / (H, S, A)
         The model's state-action visitation started from the demonstrations' starts.
-    discount : float, default 1.0
+    discount : float, optional
+        Discount of the demonstrations' feature counts.  Defaults to the visitation's own
+        ``discount`` (an :class:`~maxent_grid.ExpectedVisitation` or a
+        :class:`~maxent_grid.Visitation` carries the discount of its sum over time: 1 for
+        time-indexed rows), else 1; a value that contradicts the visitation's is an error,
+        since the two sides of the gap would be discounted differently.
 
     Returns
     -------
@@ -52,6 +61,14 @@ def moment_gap(
         ``gap`` equals ``temperature * grad L`` of
         :func:`~maxent_grid.maxent_loss_and_gradient` for the same model.
     """
+    own = getattr(visitation, "discount", None)  # the discount of the model's side
+    if discount is None:
+        discount = 1.0 if own is None else float(own)
+    elif own is not None and float(discount) != float(own):
+        raise ValueError(
+            f"discount == {discount!r}, but the visitation was computed with discount "
+            f"{own!r}: both sides of the gap must be discounted alike."
+        )
     empirical = feature_counts(features, list(demonstrations), discount=discount).mean(axis=0)
     gap = empirical - expected_feature_counts(features, visitation)
     return MomentGap(readonly(gap), float(np.abs(gap).max()), float(np.linalg.norm(gap)))
