@@ -281,3 +281,35 @@ def test_moment_gap_takes_the_visitations_discount():
     np.testing.assert_allclose(mg.moment_gap(grid.features, demos, ev).gap, 0.7 * grad, atol=1e-12)
     with pytest.raises(ValueError, match="visitation was computed with discount 0.9"):
         mg.moment_gap(grid.features, demos, ev, discount=1.0)
+
+
+def test_temperature_sweep_compares_from_the_held_out_starts_and_checks_its_input():
+    """The visitation error ran the model from mdp.initial rather than from where the
+    held-out paths start: a correct fit scored 1.62 instead of about 0.08 when the two
+    differ.  A held-out path with state 99 raised an IndexError; a scalar temperature a
+    bare 'float is not iterable'."""
+    grid = mg.GridWorld.from_text("S..\n...\n..G")
+    everywhere = np.where(grid.mdp.terminal, 0.0, 1.0)
+    mdp = mg.TabularMDP(
+        grid.mdp.successors, grid.mdp.probabilities, everywhere / everywhere.sum(),
+        grid.mdp.terminal,
+    )  # fmt: skip
+    goal = np.where(mdp.terminal, 0.0, np.inf)
+    cost = grid.cost({"step_length": 1.0})
+    teacher = mg.soft_value_iteration(mdp, cost, horizon=6, terminal_cost=goal)
+    from_start = np.eye(grid.n_states)[0]
+    train = mg.sample_trajectories(mdp, teacher, 200, rng=1, initial=from_start)
+    test = mg.sample_trajectories(mdp, teacher, 2000, rng=2, initial=from_start)
+    sweep = mg.temperature_sweep(
+        mdp, grid.features, train, [1.0], horizon=6, held_out=test, terminal_cost=goal
+    )
+    assert sweep.visitation_error[0] < 0.2
+    with pytest.raises(ValueError, match="held_out 0"):
+        mg.temperature_sweep(
+            mdp, grid.features, train, [1.0], horizon=6,
+            held_out=[mg.Trajectory([0, 99], [1])], terminal_cost=goal,
+        )  # fmt: skip
+    with pytest.raises(TypeError, match="temperatures must be a sequence"):
+        mg.temperature_sweep(
+            mdp, grid.features, train, 1.0, horizon=6, held_out=test, terminal_cost=goal
+        )

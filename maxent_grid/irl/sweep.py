@@ -11,7 +11,7 @@ import numpy as np
 from .._validation import check_temperature, readonly
 from ..dp import expected_visitation, soft_value_iteration
 from ..sampling import trajectory_log_likelihood
-from ..trajectories import Trajectory, _as_trajectory_list
+from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory
 from .functional import fit_max_margin
 from .linear import fit_maxent_linear
 
@@ -35,8 +35,8 @@ class TemperatureSweep:
     ----------
     temperatures : ndarray, shape (n,)
     visitation_error : ndarray, shape (n,)
-        L1 distance between the model's expected state visits (at its own temperature) and
-        the held-out demonstrations' empirical visits.
+        L1 distance between the model's expected state visits (at its own temperature,
+        started where the held-out demonstrations start) and their empirical visits.
     held_out_nll : ndarray, shape (n,)
         Mean negative log-likelihood of the held-out demonstrations; ``inf`` at temperature
         0 (a deterministic planner gives sub-optimal paths probability 0).
@@ -72,10 +72,21 @@ def temperature_sweep(
     sub-optimal demonstrations the ``temperature -> 0`` limit collapses the cost and explains
     held-out behaviour poorly, while MaxEnt stays well fitted.
     """
+    if np.ndim(temperatures) != 1:
+        raise TypeError(
+            f"temperatures must be a sequence of temperatures, got {temperatures!r}; "
+            "write [1.0] for one."
+        )
     temps = np.array([check_temperature(t) for t in temperatures], dtype=np.float64)
     if temps.size == 0:
         raise ValueError("temperatures is empty.")
-    empirical = empirical_visits(mdp.n_states, held_out)
+    held, _ = _as_trajectory_list(list(held_out), "held_out")
+    for i, xi in enumerate(held):
+        check_trajectory(mdp, xi, horizon=horizon, name=f"held_out {i}")
+    empirical = empirical_visits(mdp.n_states, held)
+    # the model is compared with the held-out paths from where they start
+    starts = np.bincount([int(xi.states[0]) for xi in held], minlength=mdp.n_states)
+    held_starts = starts / len(held)
     errors, nlls, spreads, fits = [], [], [], []
     live = ~mdp.terminal
     for tau in temps:
@@ -102,10 +113,11 @@ def temperature_sweep(
             sol = soft_value_iteration(
                 mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost
             )
-            nll = -float(np.mean(trajectory_log_likelihood(mdp, sol, list(held_out))))
+            nll = -float(np.mean(trajectory_log_likelihood(mdp, sol, held)))
         visits = expected_visitation(
-            mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost
-        ).states
+            mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost,
+            initial=held_starts,
+        ).states  # fmt: skip
         cost = np.asarray(fit.cost)
         cost = cost[live] if cost.ndim == 1 else cost[live].ravel()
         errors.append(float(np.abs(visits - empirical).sum()))
