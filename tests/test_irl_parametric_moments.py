@@ -313,3 +313,12 @@ def test_temperature_sweep_compares_from_the_held_out_starts_and_checks_its_inpu
         mg.temperature_sweep(
             mdp, grid.features, train, 1.0, horizon=6, held_out=test, terminal_cost=goal
         )
+
+
+def test_gradient_estimate_pairs_must_share_their_start_and_mmd_bandwidth_its_square():
+    grid, demos = _tiny_problem()
+    elsewhere = [mg.Trajectory([1, 2], [2])] * len(demos)
+    with pytest.raises(ValueError, match="sample 0 starts in state 1, demonstration 0 in 0"):
+        mg.gradient_estimate(grid.features, demos, elsewhere)
+    with pytest.raises(ValueError, match="bandwidth == 1e-300 is too small"):
+        mg.mmd_rbf(np.zeros((3, 2)), np.ones((3, 2)), bandwidth=1e-300)

@@ -124,6 +124,8 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
         positive = d[d > 0]
         bandwidth = float(np.median(positive)) if positive.size else 1.0
     h = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
+    if h * h == 0.0:
+        raise ValueError(f"bandwidth == {h!r} is too small: its square underflows to 0.")
     kxx = np.exp(-_sq_dists(X, X) / (2 * h * h))
     kyy = np.exp(-_sq_dists(Y, Y) / (2 * h * h))
     kxy = np.exp(-_sq_dists(X, Y) / (2 * h * h))
@@ -164,6 +166,14 @@ def gradient_estimate(
     standard error ``std / sqrt(N)`` shows the ``O(1/sqrt(N))`` rate.
     """
     demos, model = list(demonstrations), list(samples)
+    for i, (xi, sample) in enumerate(zip(demos, model, strict=False)):
+        if isinstance(xi, Trajectory) and isinstance(sample, Trajectory):
+            if int(xi.states[0]) != int(sample.states[0]):
+                raise ValueError(
+                    f"sample {i} starts in state {int(sample.states[0])}, demonstration {i} in "
+                    f"{int(xi.states[0])}: pair each demonstration with a sample of the model "
+                    "from its own start state."
+                )
     if len(demos) != len(model) or len(demos) < 2:
         raise ValueError(
             f"need as many samples as demonstrations (at least 2); got {len(demos)} "
