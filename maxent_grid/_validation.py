@@ -94,17 +94,18 @@ def check_discount(discount: Any) -> float:
     )
 
 
-def check_horizon(horizon: Any, *, allow_none: bool = False) -> int | None:
-    """Horizon: an integer ``>= 1`` (the number of actions), or ``None`` where allowed."""
+def check_horizon(horizon: Any, *, allow_none: bool = False, name: str = "horizon") -> int | None:
+    """Horizon: an integer ``>= 1`` (the number of actions), or ``None`` where allowed;
+    ``name`` is the argument's name in the messages."""
     if horizon is None:
         if allow_none:
             return None
-        raise TypeError("horizon must be an integer >= 1, got None.")
+        raise TypeError(f"{name} must be an integer >= 1, got None.")
     if isinstance(horizon, numbers.Integral) and not isinstance(horizon, bool):
         if horizon < 1:
-            raise ValueError(f"horizon == {horizon}, must be >= 1.")
+            raise ValueError(f"{name} == {horizon}, must be >= 1.")
         return int(horizon)
-    raise TypeError(f"horizon must be an integer >= 1, got {type(horizon).__name__} ({horizon!r}).")
+    raise TypeError(f"{name} must be an integer >= 1, got {type(horizon).__name__} ({horizon!r}).")
 
 
 def as_float_array(value: Any, name: str) -> np.ndarray:

@@ -115,6 +115,31 @@ def _positive_int(text: str) -> int:
     return _integer_at_least(text, 1)
 
 
+#: Largest ``--horizon`` and ``-n`` the CLI takes: beyond them a pass or a sample does not
+#: fit in memory (or time) on a laptop, and numpy's own error named neither option.
+MAX_HORIZON = 100_000
+MAX_TRAJECTORIES = 1_000_000
+
+
+def _bounded_int(maximum: int):
+    def parse(text: str) -> int:
+        value = _integer_at_least(text, 1)
+        if value > maximum:
+            raise argparse.ArgumentTypeError(f"{value} must be <= {maximum}")
+        return value
+
+    return parse
+
+
+def _distinct_output(output: Path, *inputs: str | None) -> None:
+    """Refuse an output path that is one of the command's input files (it would be
+    replaced by the output)."""
+    target = Path(output).resolve()
+    for name in inputs:
+        if name is not None and Path(name).resolve() == target:
+            raise CLIError(f"output {str(output)!r} is also an input file; choose another path")
+
+
 def _seed(text: str) -> int:
     return _integer_at_least(text, 0, " (a numpy seed)")
 
@@ -496,7 +521,7 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--horizon",
-        type=_positive_int,
+        type=_bounded_int(MAX_HORIZON),
         metavar="H",
         help="number of actions (default: twice the shortest start-goal path, or "
         "2*(rows+cols) with slip or without a goal)",
@@ -714,15 +739,17 @@ def _load_demos(path: str, grid: Any) -> Any:
 def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.ndarray]:
     """Horizon (default: the longest demonstration) and the terminal cost to use.
 
-    When every demonstration ends at a goal the goal is enforced (``+inf`` terminal cost
-    elsewhere), as in ``render``.
+    When every demonstration ends at a goal and the dynamics are deterministic, the goal
+    is enforced (``+inf`` terminal cost elsewhere), as in ``render``.
     """
     longest = max(len(xi) for xi in demos)
     horizon = longest if horizon is None else horizon
     if horizon < longest:
         raise CLIError(f"--horizon {horizon} is shorter than the longest demonstration ({longest})")
     ends = np.array([xi.states[-1] for xi in demos])
-    if grid.mdp.terminal[ends].all():
+    if grid.mdp.terminal[ends].all() and grid.mdp.is_deterministic:
+        # (with slip no policy reaches the goal for sure: +inf elsewhere would make every
+        # path impossible, so, as in render, the goal is not enforced)
         return horizon, np.where(grid.mdp.terminal, 0.0, np.inf)
     for i, xi in enumerate(demos):
         if len(xi) < horizon and not grid.mdp.terminal[xi.states[-1]]:
@@ -757,7 +784,7 @@ def _add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         help="linear MaxEnt (L-BFGS), MaxEnt-LEARCH with regression trees, or max-margin "
         "planning (default maxent)",
     )
-    parser.add_argument("--horizon", type=_positive_int, metavar="H")
+    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
     parser.add_argument(
         "--temperature",
         type=_positive_real,
@@ -787,6 +814,8 @@ def run_fit(args: argparse.Namespace) -> int:
         curve = check_output_path(
             args.curve or str(Path(args.output).with_suffix(".png")), FIGURE_FORMATS
         )
+        _distinct_output(output, args.demos)
+        _distinct_output(curve, args.demos)
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
     import maxent_grid as mg
@@ -886,7 +915,7 @@ def _add_score_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--weights", required=True, metavar="FILE", help="weights or cost JSON (from fit)"
     )
-    parser.add_argument("--horizon", type=_positive_int, metavar="H")
+    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
     parser.add_argument(
         "--temperature",
         type=_positive_real,
@@ -917,6 +946,7 @@ def run_score(args: argparse.Namespace) -> int:
         output = check_output_path(args.output, ("csv",))
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
+    _distinct_output(output, args.demos, args.weights)
     user = read_weights_file(args.weights)
     import maxent_grid as mg
 
@@ -997,12 +1027,12 @@ def _add_sample_arguments(parser: argparse.ArgumentParser) -> None:
     cost.add_argument("--weights", metavar="FILE", help="weights or cost JSON (from fit)")
     parser.add_argument(
         "-n",
-        type=_positive_int,
+        type=_bounded_int(MAX_TRAJECTORIES),
         default=10,
         metavar="N",
         help="number of trajectories (default 10)",
     )
-    parser.add_argument("--horizon", type=_positive_int, metavar="H")
+    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
     parser.add_argument("--temperature", type=_positive_real, default=1.0, metavar="T")
     parser.add_argument(
         "--seed", type=_seed, default=0, metavar="S", help="random seed >= 0 (default 0)"
@@ -1020,6 +1050,7 @@ def run_sample(args: argparse.Namespace) -> int:
         output = check_output_path(args.output, ("json", "csv"))
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
+    _distinct_output(output, args.weights)
     if args.cost is not None:
         user, option = parse_cost_spec(args.cost), "--cost"
     elif args.weights is not None:

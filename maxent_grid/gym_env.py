@@ -144,7 +144,9 @@ class GridWorldEnv(gym.Env):
         self.mdp = mdp
         self.cost = readonly(costs)
         self.initial_state_distrib = mdp.initial
-        self.max_episode_steps = check_horizon(max_episode_steps, allow_none=True)
+        self.max_episode_steps = check_horizon(
+            max_episode_steps, allow_none=True, name="max_episode_steps"
+        )
         self.render_mode = render_mode
         self.observation_space = spaces.Discrete(mdp.n_states)
         self.action_space = spaces.Discrete(mdp.n_actions)

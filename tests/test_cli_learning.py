@@ -142,6 +142,18 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
             ("sample", "--map", "classroom", "--seed", "-1", "-o", "x.json"),
             "argument --seed: -1 must be >= 0",
         ),
+        (
+            ("sample", "--map", "classroom", "--horizon", "999999999999", "-o", "x.json"),
+            "argument --horizon: 999999999999 must be <= 100000",
+        ),
+        (
+            ("sample", "--map", "classroom", "-n", "99999999999999999999", "-o", "x.json"),
+            "argument -n: 99999999999999999999 must be <= 1000000",
+        ),
+        (
+            ("fit", "demos.json", "--map", "classroom", "-o", "demos.json"),
+            "output 'demos.json' is also an input file",
+        ),
     ],
 )
 def test_user_errors_exit_2_with_one_line_and_no_file(workdir, args, problem):
@@ -181,6 +193,22 @@ def test_fit_writes_both_files_or_neither(workdir, monkeypatch, capsys):
         assert set(workdir.iterdir()) == before  # no new file, no temporary file
     assert (workdir / "kept.json").read_text() == "old weights\n"
     (workdir / "kept.json").unlink()
+
+
+def test_fit_and_score_with_slip_do_not_enforce_the_goal(tmp_path):
+    """With slip no policy reaches the goal for sure: enforcing it made every path
+    impossible (score wrote -inf for all, fit failed with a dead-end message)."""
+    for args in (
+        ("sample", "--map", "classroom", "-n", "20", "--seed", "1", "--slip", "0.1", "-o",
+         "d.json"),
+        ("fit", "d.json", "--map", "classroom", "--slip", "0.1", "-o", "w.json"),
+        ("score", "d.json", "--map", "classroom", "--weights", "w.json", "--slip", "0.1", "-o",
+         "s.csv"),
+    ):  # fmt: skip
+        result = run(*args, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+    rows = (tmp_path / "s.csv").read_text().splitlines()[1:]
+    assert len(rows) == 20 and all(np.isfinite(float(row.split(",")[2])) for row in rows)
 
 
 def test_progress_bar_on_a_terminal():

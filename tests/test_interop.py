@@ -474,8 +474,10 @@ def test_episode_rules_and_errors():
         interop.to_gymnasium(grid, np.full(grid.n_states, np.inf))
     with pytest.raises(ValueError, match="render_mode == 'human'"):
         interop.to_gymnasium(grid, render_mode="human")
-    with pytest.raises(ValueError, match="max_episode_steps|horizon"):
+    with pytest.raises(ValueError, match="max_episode_steps == 0, must be >= 1"):
         interop.to_gymnasium(grid, max_episode_steps=0)
+    with pytest.raises(TypeError, match="max_episode_steps must be an integer"):
+        interop.to_gymnasium(grid, max_episode_steps=2.5)
     with pytest.raises(TypeError, match="grid must be a GridWorld"):
         interop.to_gymnasium(42)
 
