@@ -229,9 +229,9 @@ def _per_trajectory(values: np.ndarray, steps: _Steps) -> np.ndarray:
 
 def _exact(mdp, solution, steps, include_dynamics: bool) -> np.ndarray:
     """Exact ``log p(xi)``; ``-inf`` for a path that ends where ``V_L = +inf`` (no allowed
-    completion, or a forbidden terminal state).  After a step that is already the policy's
-    zero (an action that risks such a state has ``Q = +inf``); for a path of no steps it is
-    the only factor (the empty product would otherwise score 0)."""
+    completion, or a forbidden terminal state).  For a path with steps the policy already
+    gives such an ending probability 0 (an action that risks it has ``Q = +inf``); for a
+    path of no steps this rule is the only factor (the empty product would score 0)."""
     per_step = _log_policy(solution, steps)
     if include_dynamics:
         per_step = per_step + _log_dynamics(mdp, steps)

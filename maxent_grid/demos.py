@@ -324,7 +324,9 @@ def save_demonstrations(
     file holds trajectories only: the metadata and map name of a DemonstrationSet are not
     written there).
     """
-    if Path(path).suffix.lower() == ".csv" and metadata:
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv" and metadata:
         raise ValueError(
             "a .csv demonstration file holds trajectories only: save metadata as .json."
         )
@@ -338,9 +340,6 @@ def save_demonstrations(
     if grid is not None:  # what load_demonstrations will check, checked before writing
         for i, xi in enumerate(items):
             check_trajectory(grid.mdp, xi, name=f"demonstration {i}")
-    path = Path(path)
-    suffix = path.suffix.lower()
-
     if grid is not None and map_name is None:
         map_name = grid.name
     if suffix == ".json":
