@@ -174,6 +174,25 @@ def _check_cost_magnitude(array: np.ndarray, name: str) -> None:
         )
 
 
+def linear_cost(features: np.ndarray, weights: np.ndarray, name: str = "weights") -> np.ndarray:
+    """``features @ weights`` for finite features and weights, as a checked cost.
+
+    Finite inputs whose product overflows would give ``+inf`` ("forbidden") or ``-inf``
+    without a word; this raises instead, naming ``name`` and the first entry.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        cost = features @ weights
+    bad = ~np.isfinite(cost) | (np.abs(cost) > MAX_ABS_COST)
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{name} too large: the cost features @ {name} at {index} is "
+            f"{float(cost[index])!r}, beyond the +-{MAX_ABS_COST:g} a finite cost may take "
+            f"(largest |{name}| is {float(np.max(np.abs(weights))):g})."
+        )
+    return cost
+
+
 def check_terminal_cost(terminal_cost: Any, n_states: int) -> np.ndarray:
     """Terminal cost ``c_T`` of shape ``(S,)``; ``None`` means zero; ``+inf`` forbids a state."""
     if terminal_cost is None:

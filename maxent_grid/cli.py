@@ -292,7 +292,10 @@ def cost_from_weights(grid: Any, weights: Any, option: str) -> np.ndarray:
             weights = np.broadcast_to(weights[:, None], (grid.n_states, grid.n_actions))
         return np.array(weights)
     resolved = resolve_weights(grid, weights, option)
-    return grid.cost({k: v for k, v in resolved.items() if k in grid.feature_names})
+    try:
+        return grid.cost({k: v for k, v in resolved.items() if k in grid.feature_names})
+    except ValueError as error:
+        raise CLIError(f"{option}: {_one_line(str(error))}") from None
 
 
 def resolve_weights(
@@ -743,6 +746,11 @@ def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.n
     is enforced (``+inf`` terminal cost elsewhere), as in ``render``.
     """
     longest = max(len(xi) for xi in demos)
+    if horizon is None and longest == 0:
+        raise CLIError(
+            "every demonstration is a single cell (no moves), so the horizon cannot be "
+            "taken from them; give --horizon"
+        )
     horizon = longest if horizon is None else horizon
     if horizon < longest:
         raise CLIError(f"--horizon {horizon} is shorter than the longest demonstration ({longest})")

@@ -128,15 +128,44 @@ def _describe(grid: GridWorld | None, state: int) -> str:
     return f"cell {grid.cell_of(int(state))}"
 
 
+def _integers(value: Any, name: str, what: str, shape: str) -> np.ndarray:
+    """``value`` as an int64 array, checked element by element: JSON ``true``/``false``
+    and ``1.0`` are not integers, and a ragged list gets a message, not numpy's."""
+
+    def bad(item: Any) -> bool:
+        return isinstance(item, bool) or not isinstance(item, (int, np.integer))
+
+    def flatten(item: Any, depth: int) -> list:
+        if depth == 0:
+            return [item]
+        if not isinstance(item, (list, tuple)):
+            raise ValueError(f"{name}: {what!r} must be {shape}.")
+        return [x for sub in item for x in flatten(sub, depth - 1)]
+
+    depth = 2 if what == "cells" else 1
+    items = flatten(value, depth)
+    if any(bad(item) for item in items):
+        item = next(item for item in items if bad(item))
+        raise ValueError(f"{name}: {what!r} must hold integers, found {item!r}.")
+    try:
+        return np.array(value, dtype=np.int64)
+    except (ValueError, OverflowError):
+        raise ValueError(f"{name}: {what!r} holds an integer too large for int64.") from None
+
+
 def _states_from_entry(entry: Mapping, grid: GridWorld | None, name: str) -> np.ndarray:
+    if "cells" in entry and "states" in entry:
+        raise ValueError(f"{name} gives both 'cells' and 'states'; give one of them.")
     if "cells" in entry:
         if grid is None:
             raise ValueError(f"{name} gives grid cells, which need a GridWorld to load.")
-        cells = np.asarray(entry["cells"])
-        if cells.ndim != 2 or cells.shape[1] != 2 or cells.shape[0] < 1:
-            raise ValueError(f"{name}: 'cells' must be a list of [row, col] pairs.")
-        if not np.issubdtype(cells.dtype, np.integer):
-            raise ValueError(f"{name}: 'cells' must hold integers.")
+        pairs = "a non-empty list of [row, col] pairs"
+        value = entry["cells"]
+        if not isinstance(value, (list, tuple)) or not value or any(
+            not isinstance(cell, (list, tuple)) or len(cell) != 2 for cell in value
+        ):
+            raise ValueError(f"{name}: 'cells' must be {pairs}.")
+        cells = _integers(value, name, "cells", pairs)
         out = np.empty(cells.shape[0], dtype=np.int64)
         for t, (r, c) in enumerate(cells.tolist()):
             try:
@@ -145,10 +174,10 @@ def _states_from_entry(entry: Mapping, grid: GridWorld | None, name: str) -> np.
                 raise ValueError(f"{name}, step {t}: {error}") from None
         return out
     if "states" in entry:
-        states = np.asarray(entry["states"])
-        if states.ndim != 1 or states.size < 1 or not np.issubdtype(states.dtype, np.integer):
+        value = entry["states"]
+        if not isinstance(value, (list, tuple)) or not value:
             raise ValueError(f"{name}: 'states' must be a non-empty list of integers.")
-        return states.astype(np.int64)
+        return _integers(value, name, "states", "a non-empty list of integers")
     raise ValueError(f"{name} has neither 'cells' nor 'states'.")
 
 
@@ -160,9 +189,14 @@ def _build(
         raise ValueError(f"{name}, step {t}: state {int(states[t])} is out of range.")
     if actions is None:
         actions = infer_actions(mdp, states, name=name)
-    actions = np.asarray(actions)
-    if actions.ndim != 1 or (actions.size and not np.issubdtype(actions.dtype, np.integer)):
-        raise ValueError(f"{name}: 'actions' must be a list of integers.")
+    if isinstance(actions, np.ndarray):
+        if actions.ndim != 1 or (actions.size and not np.issubdtype(actions.dtype, np.integer)):
+            raise ValueError(f"{name}: 'actions' must be a list of integers.")
+        actions = actions.astype(np.int64)
+    else:
+        if not isinstance(actions, (list, tuple)):
+            raise ValueError(f"{name}: 'actions' must be a list of integers.")
+        actions = _integers(actions, name, "actions", "a list of integers")
     if actions.size != states.size - 1:
         raise ValueError(
             f"{name} has {states.size} states and {actions.size} actions; need one action fewer "
@@ -279,6 +313,14 @@ def _load_csv(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) ->
                 rows.sort(key=lambda r: int(r["t"]))
             except (TypeError, ValueError):
                 raise ValueError(f"{name}: column 't' must hold integers.") from None
+            times = [int(r["t"]) for r in rows]
+            if times != list(range(len(rows))):
+                k = next(k for k, t in enumerate(times) if t != k)
+                raise ValueError(
+                    f"{name}, line {rows[k]['_line']}: t = {times[k]} where {k} comes next; "
+                    "column 't' numbers each demonstration's rows 0, 1, 2, ... with no repeat "
+                    "or gap."
+                )
         try:
             if by_cells:
                 cells = [[int(r["row"]), int(r["col"])] for r in rows]

@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_rng, check_scalar, readonly
+from ._validation import as_float_array, check_rng, check_scalar, linear_cost, readonly
 from .mdp import TabularMDP
 
 __all__ = ["GridWorld", "make_random_map", "ACTIONS_4", "ACTIONS_8", "DEFAULT_PALETTE"]
@@ -551,7 +551,7 @@ class GridWorld:
                 )
             if not np.isfinite(vector).all():
                 raise ValueError("weights must be finite.")
-        return self.features @ vector
+        return linear_cost(self.features, vector)
 
     def to_image(
         self, path: str | Path, palette: Mapping[tuple[int, int, int], str] | None = None

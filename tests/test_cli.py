@@ -205,6 +205,10 @@ ERROR_CASES = {
     "off grid": (["render", "classroom", "--goal", "9,9"], "--goal: cell (9, 9) is off the 7x7"),
     "unknown cost": (["render", "classroom", "--cost", "lava=3"], "unknown cost name 'lava'"),
     "malformed cost": (["render", "--cost", "water"], "--cost: malformed item 'water'"),
+    "overflowing cost": (
+        ["render", "classroom", "--cost", "step_length=1e308,water=1e308"],
+        "--cost: weights too large",
+    ),
     "bad json": (["render", "--weights", "{bad_json}"], "is not valid JSON"),
     "temperature": (["render", "--temperature", "-1"], "--temperature: -1 must be >= 0"),
     "connectivity": (["render", "--connectivity", "6"], "--connectivity: invalid choice"),

@@ -42,6 +42,7 @@ def workdir(tmp_path_factory):
         cwd=path,
     )
     assert result.returncode == 0, result.stderr
+    (path / "single.json").write_text('{"trajectories": [{"cells": [[1, 1]]}]}')
     return path
 
 
@@ -135,6 +136,10 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
         (
             ("fit", "demos.json", "--map", "classroom", "--horizon", "2", "-o", "x.json"),
             "shorter than the longest",
+        ),
+        (
+            ("fit", "single.json", "--map", "classroom", "-o", "x.json"),
+            "every demonstration is a single cell (no moves), so the horizon cannot be taken",
         ),
         (("sample", "--map", "nowhere", "-o", "x.json"), "unknown map"),
         (("sample", "--map", "classroom", "--cost", "lava=1", "-o", "x.json"), "unknown cost"),

@@ -204,3 +204,39 @@ def test_save_checks_what_it_writes(tmp_path):
     with pytest.raises(ValueError, match="a .csv demonstration file holds trajectories only"):
         mg.save_demonstrations(tmp_path / "x.csv", demos, grid=grid, metadata={"seed": 1})
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("entry", "match"),
+    [
+        ({"cells": [[0, 0], [0, 1, 2]]}, r"'cells' must be a non-empty list of \[row, col\]"),
+        ({"cells": [[0, 0], [0, True]]}, "'cells' must hold integers, found True"),
+        ({"cells": [[0, 0], [0, 1]], "actions": [True]}, "'actions' must hold integers"),
+        ({"cells": [[0, 0], [0, 1]], "actions": [1.0]}, "'actions' must hold integers"),
+        ({"cells": [[0, 0], [0, 1]], "actions": "1"}, "'actions' must be a list of integers"),
+        ({"cells": [[0, 0], [0, 1]], "states": [0, 1]}, "both 'cells' and 'states'"),
+        ({"states": [False, 1]}, "'states' must hold integers, found False"),
+        ({"states": [2**70, 1]}, "too large for int64"),
+    ],
+)
+def test_json_entries_are_checked_item_by_item(tmp_path, grid, entry, match):
+    """JSON ``true`` used to be read as action 1, a ragged list got numpy's message and an
+    entry with both ``cells`` and ``states`` silently ignored ``states``."""
+    path = tmp_path / "d.json"
+    path.write_text(json.dumps({"trajectories": [entry]}))
+    with pytest.raises(ValueError, match=match):
+        mg.load_demonstrations(path, grid)
+
+
+@pytest.mark.parametrize(
+    ("times", "match"),
+    [("0,2", "line 3: t = 2 where 1 comes next"), ("0,0", "line 3: t = 0 where 1 comes next")],
+)
+def test_csv_time_steps_must_run_without_gaps_or_repeats(tmp_path, grid, times, match):
+    first, second = times.split(",")
+    path = tmp_path / "d.csv"
+    path.write_text(f"demo,t,row,col\n0,{first},0,0\n0,{second},0,1\n")
+    with pytest.raises(ValueError, match=match):
+        mg.load_demonstrations(path, grid)
+    path.write_text("demo,t,row,col\n0,1,0,1\n0,0,0,0\n")  # out of order is fine: sorted by t
+    assert mg.load_demonstrations(path, grid)[0].states.tolist() == [0, 1]

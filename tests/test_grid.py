@@ -520,6 +520,14 @@ def test_cost_rejects_non_finite_dict_weights_instead_of_returning_nan(legend_gr
         legend_grid.cost({"water": bad})
 
 
+def test_cost_that_overflows_is_an_error_not_forbidden(legend_grid):
+    """Finite weights whose cost overflows used to give +inf ("forbidden") silently."""
+    with pytest.raises(ValueError, match=r"weights too large: the cost features @ weights"):
+        legend_grid.cost({"step_length": 1e308, "water": 1e308})
+    with pytest.raises(ValueError, match="weights too large"):
+        legend_grid.cost(np.full(len(legend_grid.feature_names), -1e301))
+
+
 # --------------------------------------------------------------- text, options, images
 
 

@@ -248,6 +248,10 @@ def test_bad_demonstrations_name_the_demonstration_and_step():
         mg.maxent_loss_and_gradient(grid.mdp, grid.features[:5], [good], w, horizon=2)
     with pytest.raises(ValueError, match="weights must be finite"):
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], [np.nan, 0, 0], horizon=2)
+    with pytest.raises(ValueError, match="weights too large"):  # was a silent +inf: forbidden
+        mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], [1e308] * 3, horizon=2)
+    with pytest.raises(ValueError, match="weights too large"):
+        mg.causal_nll_and_gradient(grid.mdp, grid.features, [good], [1e308] * 3, horizon=2)
     with pytest.raises(ValueError, match="ends in non-terminal state"):
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], w, horizon=5)
     with pytest.raises(ValueError, match="fit_max_margin"):

@@ -49,6 +49,7 @@ from .._validation import (
     check_scalar,
     check_temperature,
     check_terminal_cost,
+    linear_cost,
     readonly,
 )
 from ..dp import _check_mdp, expected_visitation, soft_value_iteration
@@ -233,7 +234,7 @@ def _problem_loss_and_gradient(
 ) -> tuple[float, np.ndarray, float]:
     """Sum (not mean) over the problem's demonstrations of the loss terms, and the gradient."""
     mdp, phi = problem.mdp, problem.features
-    cost = phi @ weights
+    cost = linear_cost(phi, weights)
     demos = problem.demonstrations
     counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
     starts = np.array([xi.states[0] for xi in demos])
@@ -395,7 +396,7 @@ def causal_nll_and_gradient(
         )
         sol = soft_value_iteration(
             m,
-            phi @ theta,
+            linear_cost(phi, theta),
             horizon=horizon,
             temperature=tau,
             discount=gamma,
@@ -572,7 +573,7 @@ def fit_maxent_linear(
             ConvergenceWarning,
             stacklevel=2,
         )
-    costs = tuple(readonly(p.features @ theta) for p in problems)
+    costs = tuple(readonly(linear_cost(p.features, theta)) for p in problems)
     history = FitHistory(
         *(readonly(np.array(record[k])) for k in ("loss", "gap_norm", "gap_max", "step"))
     )
