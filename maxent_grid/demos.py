@@ -161,8 +161,10 @@ def _states_from_entry(entry: Mapping, grid: GridWorld | None, name: str) -> np.
             raise ValueError(f"{name} gives grid cells, which need a GridWorld to load.")
         pairs = "a non-empty list of [row, col] pairs"
         value = entry["cells"]
-        if not isinstance(value, (list, tuple)) or not value or any(
-            not isinstance(cell, (list, tuple)) or len(cell) != 2 for cell in value
+        if (
+            not isinstance(value, (list, tuple))
+            or not value
+            or any(not isinstance(cell, (list, tuple)) or len(cell) != 2 for cell in value)
         ):
             raise ValueError(f"{name}: 'cells' must be {pairs}.")
         cells = _integers(value, name, "cells", pairs)
