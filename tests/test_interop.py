@@ -395,7 +395,18 @@ def test_grid_to_gymnasium_and_back_is_the_same_mdp(name, options):
 def test_random_grids_round_trip(seed):
     grid = mg.make_random_map((6, 9), rng=seed, connectivity=4 + 4 * (seed % 2), slip=0.1 * seed)
     cost = np.random.default_rng(seed).uniform(0.5, 2.0, size=(grid.n_states, grid.n_actions))
-    assert_same_model(grid, cost, interop.from_gymnasium(interop.to_gymnasium(grid, cost)))
+    back = interop.from_gymnasium(interop.to_gymnasium(grid, cost))
+    assert_same_model(grid, cost, back)
+    # The terminal rows differ (self-loops against the grid's moves), but nothing reads them.
+    sol, sol_back = (mg.soft_value_iteration(m, c, horizon=12) for m, c in pairs(grid, cost, back))
+    ev, ev_back = (mg.expected_visitation(m, c, horizon=12) for m, c in pairs(grid, cost, back))
+    np.testing.assert_allclose(sol_back.values, sol.values, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(sol_back.policy, sol.policy, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(ev_back.state_actions, ev.state_actions, rtol=0, atol=1e-14)
+
+
+def pairs(grid, cost, back):
+    return ((grid.mdp, cost), (back.mdp, back.cost))
 
 
 @pytest.mark.parametrize("render_mode", [None, "ansi", "rgb_array"])
