@@ -161,6 +161,36 @@ def test_mmd_is_unbiased_and_detects_a_difference():
         mg.mmd_rbf([[0.0]], [[1.0], [2.0]])
 
 
+def test_mmd_by_explicit_loops_with_the_median_of_distinct_pairs():
+    """Reference: the U-statistic and the median heuristic written out pair by pair.
+
+    Feature counts of discrete paths are large and often equal; the old squared-distance
+    expansion left rounding residues of ~1e-6 on equal points, which entered the median as
+    "positive" distances and moved the default bandwidth by about 1%.
+    """
+    rng = np.random.default_rng(3)
+    X = 123.456 + 0.1 * rng.integers(0, 4, size=(12, 3))  # many exact duplicates
+    Y = 123.506 + 0.1 * rng.integers(0, 4, size=(9, 3))
+    pooled = np.vstack([X, Y])
+    pair = [
+        float(np.sqrt(((pooled[i] - pooled[j]) ** 2).sum()))
+        for i in range(len(pooled))
+        for j in range(i + 1, len(pooled))
+    ]
+    h = float(np.median([d for d in pair if d > 0]))
+
+    def k(a, b):
+        return np.exp(-((a - b) ** 2).sum() / (2 * h * h))
+
+    xx = np.mean([k(a, b) for i, a in enumerate(X) for j, b in enumerate(X) if i != j])
+    yy = np.mean([k(a, b) for i, a in enumerate(Y) for j, b in enumerate(Y) if i != j])
+    xy = np.mean([k(a, b) for a in X for b in Y])
+    expected = xx + yy - 2 * xy
+    assert mg.mmd_rbf(X, Y) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    assert mg.mmd_rbf(X, Y, bandwidth=h) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    assert mg.mmd_rbf(np.ones((3, 2)), np.ones((4, 2))) == 0.0  # all equal: h = 1, MMD 0
+
+
 def test_sample_gradient_standard_error_shrinks_as_inverse_sqrt_n():
     grid = mg.load_map("classroom")
     sol = mg.soft_value_iteration(grid.mdp, grid.cost({"water": 0.5, "step_length": 1}), horizon=14)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial import distance
 
 from .._validation import as_float_array, check_scalar, readonly
 from ..trajectories import Trajectory, expected_feature_counts, feature_counts
@@ -75,9 +76,9 @@ def moment_gap(
 
 
 def _sq_dists(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    return np.maximum(
-        (X**2).sum(axis=1)[:, None] + (Y**2).sum(axis=1)[None, :] - 2.0 * X @ Y.T, 0.0
-    )
+    """Squared distances from the differences (exactly 0 for equal rows, unlike the
+    ``|x|^2 + |y|^2 - 2 x.y`` expansion, whose rounding left ``1e-12``-sized residues)."""
+    return distance.cdist(X, Y, "sqeuclidean")
 
 
 def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
@@ -90,7 +91,9 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
     Y : array_like, shape (m, d)
         E.g. the feature counts of model samples.
     bandwidth : float, optional
-        ``h``; defaults to the median pairwise distance of the pooled sample.
+        ``h``; defaults to the median distance between pairs of distinct points of the
+        pooled sample (pairs ``i < j`` at a positive distance: equal feature counts are
+        common with discrete paths), or 1 if all points are equal.
 
     Returns
     -------
@@ -119,8 +122,7 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
         if not np.isfinite(array).all():
             raise ValueError(f"{name} contains NaN or inf; samples must be finite.")
     if bandwidth is None:
-        pooled = np.vstack([X, Y])
-        d = np.sqrt(_sq_dists(pooled, pooled))
+        d = distance.pdist(np.vstack([X, Y]))  # each pair i < j once
         positive = d[d > 0]
         bandwidth = float(np.median(positive)) if positive.size else 1.0
     h = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
