@@ -254,6 +254,9 @@ class GridWorld:
         palette : mapping of (r, g, b) to a map character, optional
             Defaults to :data:`DEFAULT_PALETTE` (black wall, white free, green start, red
             goal, and terrain colours).  Every pixel's colour must be in the palette.
+            Alpha is ignored.  A 16-bit greyscale image is read as 8-bit grey: its values
+            must be multiples of 257 (``v = 257 g`` is the 16-bit form of grey ``g``), so
+            no pixel is rounded into a palette colour it does not have.
         connectivity, slip, cut_corners, terrain_names, name
             As in :meth:`from_text`.
         """
@@ -266,9 +269,19 @@ class GridWorld:
             raise ValueError(f"path {str(path)!r} is not a file.")
         try:
             with Image.open(path) as image:
-                rgb = np.asarray(image.convert("RGB"), dtype=np.int64)
+                mode = image.mode
+                if mode.startswith("I"):
+                    grey = np.asarray(image, dtype=np.int64)
+                else:
+                    rgb = np.asarray(image.convert("RGB"), dtype=np.int64)
         except (OSError, ValueError) as error:
             raise ValueError(f"path {str(path)!r} is not a readable image: {error}") from None
+        if mode == "F":
+            raise ValueError(
+                f"path {str(path)!r} is a floating-point image; save the map as an 8-bit PNG."
+            )
+        if mode.startswith("I"):
+            rgb = _rgb_from_wide_grey(grey, str(path))
         if palette is not None and not isinstance(palette, Mapping):
             raise TypeError(
                 "palette must be a mapping of (r, g, b) colours to map characters, got "
@@ -624,6 +637,19 @@ class GridWorld:
             f"connectivity={self.connectivity}, slip={self.slip}, "
             f"terrain={list(self.terrain_names)})"
         )
+
+
+def _rgb_from_wide_grey(grey: np.ndarray, where: str) -> np.ndarray:
+    """An ``(H, W, 3)`` 8-bit RGB array from 16-bit (or wider integer) grey values."""
+    exact = (grey >= 0) & (grey <= 65535) & (grey % 257 == 0)
+    if not exact.all():
+        row, col = (int(i) for i in np.argwhere(~exact)[0])
+        raise ValueError(
+            f"path {where!r} is a 16-bit greyscale image whose pixel (row {row}, col {col}) "
+            f"has value {int(grey[row, col])}, which is no 8-bit grey (a multiple of 257); "
+            "palette colours are 8-bit, so save the map as an 8-bit PNG."
+        )
+    return np.repeat((grey // 257)[..., None], 3, axis=-1)
 
 
 def _cells_from_rgb(rgb: np.ndarray, palette: Mapping[tuple[int, int, int], str]) -> np.ndarray:

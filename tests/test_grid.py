@@ -604,6 +604,24 @@ def test_from_image_with_an_unknown_colour_names_the_pixel(tmp_path):
         mg.GridWorld.from_image(path)
 
 
+def test_from_image_reads_16_bit_grey_exactly_or_refuses(tmp_path):
+    """Pillow's convert("RGB") clips 16-bit grey at 255: every non-black pixel became white
+    (free floor), so a 16-bit map lost its terrain without a word."""
+    path = tmp_path / "grey16.png"
+    Image.fromarray(np.array([[0, 150 * 257, 65535]], dtype=np.uint16)).save(path)
+    with Image.open(path) as image:
+        assert image.mode.startswith("I")
+    grid = mg.GridWorld.from_image(path)  # black wall, grey 150 rock, white free
+    assert grid.cells.tolist() == [["#", "r", "."]]
+    Image.fromarray(np.array([[0, 150 * 257 + 1, 65535]], dtype=np.uint16)).save(path)
+    with pytest.raises(ValueError, match=r"16-bit .*\(row 0, col 1\) has value 38551"):
+        mg.GridWorld.from_image(path)
+    tiff = tmp_path / "float.tiff"
+    Image.fromarray(np.array([[0.0, 1.0]], dtype=np.float32)).save(tiff)
+    with pytest.raises(ValueError, match="floating-point image"):
+        mg.GridWorld.from_image(tiff)
+
+
 @pytest.mark.parametrize(
     ("entry", "match"),
     [
