@@ -15,6 +15,8 @@ What this file proves:
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -119,6 +121,29 @@ def test_stochastic_loss_is_the_dual_not_the_causal_likelihood():
     assert np.abs(grad - nll_grad).max() > 1e-3
 
 
+@pytest.mark.parametrize("discount", [1.0, 0.5])
+def test_with_a_discount_only_the_causal_nll_is_a_likelihood(discount):
+    """Over every path of a deterministic 2x2 grid, exp(-causal NLL) sums to 1; exp(-L)
+    does only at discount 1 (the docstrings used to claim L == NLL for any discount)."""
+    grid = mg.GridWorld.from_text("S.\n..")
+    w, horizon = np.array([0.0, 1.0]), 3
+    paths = []
+    for actions in itertools.product(range(grid.n_actions), repeat=horizon):
+        states = [grid.state_of(0, 0)]
+        for a in actions:
+            states.append(int(grid.mdp.successors[states[-1], a, 0]))
+        paths.append(mg.Trajectory(states, actions))
+    args = (grid.mdp, grid.features)
+    kw = dict(horizon=horizon, discount=discount)
+    loss = [mg.maxent_loss_and_gradient(*args, [xi], w, **kw)[0] for xi in paths]
+    nll = [mg.causal_nll_and_gradient(*args, [xi], w, **kw)[0] for xi in paths]
+    assert np.exp(-np.array(nll)).sum() == pytest.approx(1.0, rel=1e-12)
+    if discount == 1.0:
+        np.testing.assert_allclose(loss, nll, rtol=1e-12)
+    else:
+        assert abs(np.exp(-np.array(loss)).sum() - 1.0) > 0.1
+
+
 def test_the_two_gradients_agree_on_average_over_the_dynamics():
     # E over demonstrations sampled from the model at theta of both gradients is 0.
     grid = make_grid(slip=0.3)
@@ -178,6 +203,47 @@ def test_l2_regularisation_shrinks_weights_and_l1_sparsifies():
     # dual view: with l1 the moment gap is bounded by l1 * tau in max norm (slack)
     _, grad = mg.maxent_loss_and_gradient(grid.mdp, grid.features, demos, lasso.weights, horizon=12)
     assert np.abs(grad).max() <= 0.5 + 1e-5
+
+
+def terrain_and_direction_problem(n_demos: int = 200):
+    """Mud, water, "moves right" and "moves down" features on a 6x6 map (no two collinear),
+    and demonstrations sampled from weights (2, 4, -0.5, -0.3) at horizon 12."""
+    grid = mg.GridWorld.from_text(
+        "S..w..\n.ww...\n..mm.w\n.m..w.\n...m..\nw....G", terrain_names={"m": "mud"}
+    )
+    right, down = (np.zeros(grid.features.shape[:2]) for _ in range(2))
+    right[:, 1] = down[:, 2] = 1.0
+    phi = np.stack([grid.features[..., 1], grid.features[..., 2], right, down], axis=-1)
+    sol = mg.soft_value_iteration(grid.mdp, phi @ np.array([2.0, 4.0, -0.5, -0.3]), horizon=12)
+    return grid.mdp, phi, mg.sample_trajectories(grid.mdp, sol, n_demos, rng=1)
+
+
+def test_exponentiated_gradient_solves_the_l1_problem_lbfgs_solves():
+    """The exponentiated step and its KKT test used the gradient without the l1 term, so it
+    ran to max_iter on another problem (objective 16.02 against L-BFGS's 15.67)."""
+    mdp, phi, demos = terrain_and_direction_problem()
+    problem = dict(horizon=12, l1=0.3, tol=1e-6)
+    lbfgs = mg.fit_maxent_linear(mdp, phi, demos, **problem)
+    eg = mg.fit_maxent_linear(mdp, phi, demos, method="exponentiated", max_iter=3000, **problem)
+    assert eg.converged and lbfgs.converged
+    positive = lbfgs.weights > 0
+    assert positive.sum() >= 2  # the optimum lies where the exponentiated fit can go
+    np.testing.assert_allclose(eg.weights[positive], lbfgs.weights[positive], rtol=1e-3)
+    np.testing.assert_allclose(eg.weights[~positive], 0.0, atol=1e-3)
+    # the subgradient condition of the l1 problem: grad + l1 == 0 for positive weights
+    _, grad = mg.maxent_loss_and_gradient(mdp, phi, demos, eg.weights, horizon=12)
+    np.testing.assert_allclose(grad[positive] + 0.3, 0.0, atol=1e-5)
+
+
+def test_converged_means_the_documented_rule_was_met():
+    """scipy's success also covers "the loss stopped decreasing" (ftol): converged=True was
+    reported with max|grad| above tol, and no warning."""
+    mdp, phi, demos = terrain_and_direction_problem()
+    with pytest.warns(mg.ConvergenceWarning, match=r"did not reach tol=1e-14"):
+        fit = mg.fit_maxent_linear(mdp, phi, demos, horizon=12, tol=1e-14)
+    _, grad = mg.maxent_loss_and_gradient(mdp, phi, demos, fit.weights, horizon=12)
+    assert not fit.converged and np.abs(grad).max() > 1e-14
+    assert np.abs(grad).max() < 1e-6  # the fit itself is fine: tol is beyond float64
 
 
 def two_problems():

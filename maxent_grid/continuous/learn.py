@@ -418,7 +418,11 @@ def fit_laplace(
         Lower bound of every weight (costs made of non-negative features stay
         non-negative and ``Quu`` positive definite); ``None`` leaves the weights free.
     tol : float, default 1e-6
-        L-BFGS-B's ``gtol`` on the projected gradient (max-norm).
+        L-BFGS-B's ``gtol`` on the projected gradient (max-norm).  ``converged`` is True
+        when L-BFGS-B reports success, by this rule or by its ``ftol`` rule (the loss no
+        longer decreases at float64 precision: the loss comes from inner iLQR solves to
+        ``solver_tol``, which limit how small the gradient can get); ``message`` says
+        which, and ``objective.gradient`` holds the gradient at the result.
     max_iter : int, default 200
         L-BFGS-B iterations.
     method, solver_max_iter, solver_tol

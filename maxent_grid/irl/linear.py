@@ -17,15 +17,21 @@ states.
 
 Two objectives, never mixed
 ---------------------------
-* :func:`maxent_loss_and_gradient` computes ``L``.  With deterministic dynamics ``L`` is the
-  average negative log-likelihood ``-(1/N) sum_i log p(xi_i | s_0^i)``.  With stochastic
-  dynamics it is the maximum-causal-entropy *dual*: its minimiser matches feature moments,
-  but it is not a likelihood.
+* :func:`maxent_loss_and_gradient` computes ``L``.  With deterministic dynamics and
+  ``discount=1`` ``L`` is the average negative log-likelihood
+  ``-(1/N) sum_i log p(xi_i | s_0^i)``.  With stochastic dynamics it is the
+  maximum-causal-entropy *dual*: its minimiser matches feature moments, but it is not a
+  likelihood.  Nor is it one with ``discount < 1``: the demonstrations' costs are then
+  discounted while ``log Z`` comes from the discounted recursion, whose policy is not the
+  distribution ``exp(-discounted cost / tau) / Z`` over paths (summed over all paths,
+  ``exp(-L(xi))`` is not 1); ``L`` stays the dual of the discounted moment matching.
 * :func:`causal_nll_and_gradient` computes the causal negative log-likelihood
   ``-(1/N) sum_i sum_t log pi_t(a_t | s_t)`` and its exact gradient, which carries the extra
   term ``E[phi | s_t, a_t] - E[phi | s_t]`` along the *observed* transitions; it equals ``L``
   (up to the dynamics' own log-probabilities, which do not depend on ``theta``) for
-  deterministic dynamics, and agrees with ``grad L`` only on average over the dynamics.
+  deterministic dynamics with ``discount=1``, and agrees with ``grad L`` only on average
+  over the dynamics.  With ``discount < 1`` the two differ even for deterministic dynamics
+  (the causal NLL is the likelihood of the discounted model's policy; ``L`` is not).
 
 Weights are not identifiable in general (adding a constant to every step cost of a
 fixed-horizon problem changes nothing): judge a fit by its visitation and held-out NLL.
@@ -370,8 +376,9 @@ def causal_nll_and_gradient(
     gradient along a demonstration is ``sum_t (dQ_t(s_t, a_t) - dV_t(s_t))/tau``, where
     ``dV_t(s) = E[discounted feature counts from (t, s)]`` and
     ``dQ_t(s, a) = phi(s, a) + discount * sum_s' P(s'|s,a) dV_{t+1}(s')``.  For
-    deterministic dynamics this equals :func:`maxent_loss_and_gradient`; for stochastic
-    dynamics the two gradients agree only in expectation over the dynamics.
+    deterministic dynamics and ``discount=1`` this equals :func:`maxent_loss_and_gradient`;
+    for stochastic dynamics the two gradients agree only in expectation over the dynamics,
+    and with ``discount < 1`` they differ (only this one is a likelihood then).
 
     Parameters and returns as in :func:`maxent_loss_and_gradient` (``horizon`` must be an
     integer).  Memory is ``O(horizon * n_states * n_features)``: a classroom-size tool.
@@ -568,8 +575,8 @@ def fit_maxent_linear(
         )
     if not converged:
         warnings.warn(
-            f"fit_maxent_linear did not converge in max_iter={max_iter} iterations ({message}); "
-            "raise max_iter, loosen tol, or add l2 regularisation.",
+            f"fit_maxent_linear did not reach tol={tol:g} within max_iter={max_iter} "
+            f"iterations ({message}); raise max_iter, loosen tol, or add l2 regularisation.",
             ConvergenceWarning,
             stacklevel=2,
         )
@@ -645,8 +652,21 @@ def _fit_lbfgs(objective, theta0, l1, tol, max_iter, record):
         )
     else:
         residual = np.abs(grad)
-    converged = bool(result.success or residual.max(initial=0.0) <= tol)
-    return theta, converged, int(result.nit), str(result.message)
+    return theta, *_tol_met(residual, tol, result)
+
+
+def _tol_met(residual: np.ndarray, tol: float, result: Any) -> tuple[bool, int, str]:
+    """``converged`` by the documented rule (max-norm of the optimality residual <= tol),
+    not by scipy's ``success``, which is also True when the loss merely stopped decreasing
+    (its ``ftol`` rule); then the message says so."""
+    worst = float(residual.max(initial=0.0))
+    message = str(result.message)
+    if worst > tol and result.success:
+        message = (
+            f"L-BFGS-B stopped ({message}) with the gradient's max-norm at {worst:.3g} > "
+            f"tol={tol:g}: the loss no longer decreases at float64 precision"
+        )
+    return worst <= tol, int(result.nit), message
 
 
 def _fit_exponentiated(objective, theta0, l1, tol, max_iter, step_size, record):
@@ -656,6 +676,9 @@ def _fit_exponentiated(objective, theta0, l1, tol, max_iter, step_size, record):
     loss, grad, gap = objective(theta)
     _record(record, loss, gap, 0.0)
     eta = float(check_scalar(step_size, "step_size", min_value=0.0, include_min=False))
+    # On the positive orthant the l1 term is l1 * sum(theta): its gradient is l1 everywhere
+    # (objective() adds the term to the loss only, as L-BFGS splits the weights instead).
+    grad = grad + l1
     for iteration in range(1, max_iter + 1):
         # KKT on the positive orthant: complementary slackness theta_k * grad_k == 0 and
         # dual feasibility grad_k >= 0 (an exact zero is never reached multiplicatively)
@@ -668,7 +691,7 @@ def _fit_exponentiated(objective, theta0, l1, tol, max_iter, step_size, record):
             if new_loss <= loss + 1e-12 or eta < 1e-12:
                 break
             eta *= 0.5
-        theta, loss, grad = candidate, new_loss, new_grad
+        theta, loss, grad = candidate, new_loss, new_grad + l1
         _record(record, loss, new_gap, eta)
         # bold driver: grow after a successful step (up to 20x the initial step), halve
         # after a failed one

@@ -35,7 +35,7 @@ from .._validation import (
 )
 from ..dp import expected_visitation
 from ..exceptions import ConvergenceWarning
-from .linear import MSG_TEMPERATURE_ZERO, FitHistory, _as_problems
+from .linear import MSG_TEMPERATURE_ZERO, FitHistory, _as_problems, _tol_met
 
 __all__ = [
     "MLPCost",
@@ -367,8 +367,8 @@ def fit_maxent_parametric(
             method="L-BFGS-B",
             options={"maxiter": max_iter, "gtol": tol, "ftol": 1e-15},
         )
-        params, n_iter, message = result.x, int(result.nit), str(result.message)
-        converged = bool(result.success) or np.abs(objective(params)[1]).max() <= tol
+        params = result.x
+        converged, n_iter, message = _tol_met(np.abs(objective(params)[1]), tol, result)
     else:
         m = np.zeros_like(params)
         v = np.zeros_like(params)
@@ -386,8 +386,8 @@ def fit_maxent_parametric(
             params = params - lr * (m / (1 - 0.9**k)) / (np.sqrt(v / (1 - 0.999**k)) + 1e-8)
     if not converged:
         warnings.warn(
-            f"fit_maxent_parametric did not converge in max_iter={max_iter} ({message}); "
-            "raise max_iter, loosen tol or change learning_rate.",
+            f"fit_maxent_parametric did not reach tol={tol:g} within max_iter={max_iter} "
+            f"({message}); raise max_iter, loosen tol or change learning_rate.",
             ConvergenceWarning,
             stacklevel=2,
         )
