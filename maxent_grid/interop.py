@@ -66,7 +66,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -83,6 +83,7 @@ from ._validation import (
     check_shape,
     check_temperature,
     readonly,
+    sum_tolerance,
 )
 from .mdp import TabularMDP
 
@@ -158,7 +159,9 @@ class TabularModel:
     """Dense tabular model with the attribute layout of imitation and seals.
 
     imitation's ``mce_partition_fh(model)`` and ``mce_occupancy_measures(model)`` read
-    exactly these attributes, so they accept this object as their ``env``.
+    exactly these attributes, so they accept this object as their ``env`` when
+    ``reward_matrix`` is a state reward of shape ``(n_states,)`` (imitation 1.0 reads no
+    other shape; :func:`to_tabular_model` writes that shape for every state cost).
 
     Parameters
     ----------
@@ -238,6 +241,7 @@ class TabularModel:
 def _check_dense_transitions(value: Any, name: str) -> np.ndarray:
     if sp.issparse(value):
         raise TypeError(f"{name} must be a dense array of shape (n_states, n_actions, n_states).")
+    tolerance = sum_tolerance(value)
     array = as_float_array(value, name)
     if array.ndim != 3 or array.shape[0] != array.shape[2] or 0 in array.shape:
         raise ValueError(
@@ -251,13 +255,15 @@ def _check_dense_transitions(value: Any, name: str) -> np.ndarray:
             "must be finite and >= 0."
         )
     sums = array.sum(axis=2)
-    bad = np.abs(sums - 1.0) > SUM_TOLERANCE
+    bad = np.abs(sums - 1.0) > tolerance
     if bad.any():
         s, a = (int(i) for i in np.argwhere(bad)[0])
         raise ValueError(
             f"{name}[{s}, {a}] sums to {float(sums[s, a])!r}; the probabilities of each "
             "(state, action) must sum to 1."
         )
+    if tolerance > SUM_TOLERANCE:  # less precise input (float32): renormalised in float64
+        array = array / sums[:, :, None]
     return array
 
 
@@ -467,7 +473,11 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
                     "initial= is for toy-text tables; a seals-style model carries its own "
                     "initial_state_dist."
                 )
-            return from_tabular_model(env)
+            imported = from_tabular_model(env)
+            # the model's own horizon, the spec's max_episode_steps and any TimeLimit
+            limits = [h for h in (imported.horizon, _episode_limit(env, base)) if h is not None]
+            horizon = min(limits) if limits else None
+            return replace(imported, horizon=horizon)
         raise TypeError(MSG_NO_TABLE.format(name=type(base).__name__))
     if not isinstance(table, Mapping) and not hasattr(table, "__getitem__"):
         raise TypeError(
@@ -673,7 +683,11 @@ def to_tabular_model(
     -------
     TabularModel
         ``transition_matrix`` ``(S, A, S)`` (terminal rows are self-loops),
-        ``reward_matrix`` ``(S, A)``, ``initial_state_dist``, ``horizon``, ``terminal``.
+        ``reward_matrix``, ``initial_state_dist``, ``horizon``, ``terminal``.
+        ``reward_matrix`` has shape ``(S,)`` when every action of a state costs the same
+        (a state cost), else ``(S, A)``.  imitation's ``mce_partition_fh`` and
+        ``mce_occupancy_measures`` (1.0) read only state rewards ``(S,)``: a cost that
+        depends on the action has no imitation equivalent.
 
     Notes
     -----
@@ -690,7 +704,7 @@ def to_tabular_model(
     >>> from maxent_grid import interop
     >>> grid = mg.GridWorld.from_text("S.G")
     >>> model = interop.to_tabular_model(grid, grid.cost({"step_length": 1.0}), horizon=4)
-    >>> model.transition_matrix.shape, model.reward_matrix[:, 1], model.horizon
+    >>> model.transition_matrix.shape, model.reward_matrix, model.horizon
     ((3, 4, 3), array([-1., -1.,  0.]), 4)
     """
     if isinstance(getattr(mdp, "mdp", None), TabularMDP):
@@ -715,6 +729,8 @@ def to_tabular_model(
             )
         rewards = -np.array(costs, dtype=np.float64) / tau
         rewards[goals] = -math.log(mdp.n_actions)
+    if (rewards == rewards[:, :1]).all():  # a state reward: the only kind imitation reads
+        rewards = rewards[:, 0].copy()
     return TabularModel(
         transition_matrix=transitions,
         reward_matrix=rewards,

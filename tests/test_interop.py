@@ -547,13 +547,15 @@ def imitation_mce(model, horizon):
 
     ``Q[H-1] = R``, ``V_t = logsumexp_a Q_t``, ``Q_t = R + T V_{t+1}``, ``pi = exp(Q - V)``;
     ``D_0 = p_0``, ``D_{t+1} = sum_a (D_t pi_t[:, a]) @ T[:, a, :]``, over every state.
+    Like imitation 1.0.1, it broadcasts the reward as ``reward[:, None]`` into ``(S, A)``,
+    which only a state reward of shape ``(S,)`` survives.
     """
     T, R = model.transition_matrix, model.reward_matrix
     n_states, n_actions = model.state_dim, model.action_dim
     V = np.zeros((horizon + 1, n_states))
     Q = np.zeros((horizon, n_states, n_actions))
     for t in reversed(range(horizon)):
-        Q[t] = R + T @ V[t + 1]
+        Q[t, :, :] = R[:, None] + T @ V[t + 1]  # raises for R of shape (S, A), as imitation
         V[t] = logsumexp(Q[t], axis=1)
     pi = np.exp(Q - V[:horizon, :, None])
     D = np.zeros((horizon + 1, n_states))
@@ -569,7 +571,7 @@ def test_tabular_model_reproduces_soft_value_iteration():
     cost = grid.cost({"step_length": 1.0, "water": 2.0})
     horizon, tau = 12, 0.7
     model = interop.to_tabular_model(grid, cost, horizon=horizon, temperature=tau)
-    assert model.transition_matrix.shape == (21, 4, 21) and model.reward_matrix.shape == (21, 4)
+    assert model.transition_matrix.shape == (21, 4, 21) and model.reward_matrix.shape == (21,)
     assert (model.state_dim, model.action_dim, model.n_states, model.n_actions) == (21, 4, 21, 4)
     V, pi, D = imitation_mce(model, horizon)
     solution = mg.soft_value_iteration(grid.mdp, cost, horizon=horizon, temperature=tau)
@@ -584,6 +586,51 @@ def test_tabular_model_reproduces_soft_value_iteration():
     V_plain, _, _ = imitation_mce(plain, horizon)
     goal = int(grid.goal_states[0])
     assert V_plain[0, goal] == pytest.approx(horizon * np.log(4))
+
+
+def test_tabular_model_writes_state_rewards_and_action_rewards_only_when_needed():
+    grid = mg.load_map("classroom", connectivity=8)
+    state_cost = grid.cost({"water": 2.0})  # the same for every action of a state
+    assert interop.to_tabular_model(grid, state_cost, horizon=5).reward_matrix.shape == (21,)
+    step_cost = grid.cost({"step_length": 1.0})  # diagonals cost sqrt(2): depends on a
+    model = interop.to_tabular_model(grid, step_cost, horizon=5)
+    assert model.reward_matrix.shape == (21, 8)
+    live = ~grid.mdp.terminal  # (a terminal state's cost is 0 after the import)
+    np.testing.assert_array_equal(interop.from_tabular_model(model).cost[live], step_cost[live])
+
+
+def test_float32_models_are_read_to_float32_precision():
+    """seals' Random-v0 stores float32 rows that sum to 1 - 3e-8: rejected at 1e-9 before."""
+    rng = np.random.default_rng(0)
+    T = rng.dirichlet(np.ones(5), size=(5, 2)).astype(np.float32)
+    assert np.abs(T.astype(np.float64).sum(axis=2) - 1).max() > 1e-9
+    model = SimpleNamespace(
+        transition_matrix=T, reward_matrix=np.zeros(5, np.float32), initial_state_dist=None
+    )
+    back = interop.from_tabular_model(model)
+    np.testing.assert_allclose(back.mdp.to_dense().sum(axis=2), 1.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(back.mdp.to_dense(), T, rtol=0, atol=1e-7)
+    interop.TabularModel(T, np.zeros(5), np.full(5, 0.2))  # accepted as well
+    T[0, 0, 0] += 1e-5
+    with pytest.raises(ValueError, match=r"transition_matrix\[0, 0\] sums to"):
+        interop.from_tabular_model(model)
+
+
+def test_a_seals_environment_keeps_its_episode_limit():
+    """seals' tabular environments declare the limit in their spec (or a TimeLimit), not
+    in the model's horizon, which from_gymnasium used to read alone."""
+    model = interop.to_tabular_model(mg.GridWorld.from_text("S.G"), np.ones(3))
+    env = SimpleNamespace(
+        **{
+            k: getattr(model, k)
+            for k in ("transition_matrix", "reward_matrix", "initial_state_dist")
+        },
+        horizon=None,
+        spec=SimpleNamespace(max_episode_steps=3),
+    )
+    assert interop.from_gymnasium(env).horizon == 3
+    env.horizon = 2
+    assert interop.from_gymnasium(env).horizon == 2
 
 
 def test_tabular_model_round_trip_and_hard_values():
