@@ -35,10 +35,10 @@ def sum_tolerance(value: Any) -> float:
 
 
 def readonly(array: np.ndarray) -> np.ndarray:
-    """Return ``array`` with its ``writeable`` flag cleared (a view when needed)."""
+    """A read-only view of ``array``; ``array``'s own flag is left alone (it may be the
+    caller's array, which must stay writeable)."""
     if array.flags.writeable:
-        if array.base is not None or not array.flags.owndata:
-            array = array.view()
+        array = array.view()
         array.flags.writeable = False
     return array
 

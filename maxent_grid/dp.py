@@ -43,6 +43,7 @@ from ._validation import (
     check_temperature,
     check_terminal_cost,
     readonly,
+    sum_tolerance,
 )
 from .exceptions import ConvergenceWarning
 from .mdp import TabularMDP
@@ -587,6 +588,7 @@ def _stationary_soft_value_iteration(
 def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray:
     if isinstance(policy, SoftSolution):
         policy = policy.policy
+    tolerance = sum_tolerance(policy)  # 8 eps for float32 rows, else SUM_TOLERANCE
     array = as_float_array(policy, "policy")
     shape = (mdp.n_states, mdp.n_actions)
     if array.ndim not in (2, 3) or array.shape[-2:] != shape:
@@ -595,17 +597,21 @@ def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray:
             f"(horizon, n_states, n_actions)."
         )
     check_no_nan(array, "policy")
-    if (array < 0).any() or (array > 1 + SUM_TOLERANCE).any():
-        index = tuple(int(i) for i in np.argwhere((array < 0) | (array > 1 + SUM_TOLERANCE))[0])
+    if (array < 0).any() or (array > 1 + tolerance).any():
+        index = tuple(int(i) for i in np.argwhere((array < 0) | (array > 1 + tolerance))[0])
         raise ValueError(f"policy{list(index)} == {float(array[index])!r}, must lie in [0, 1].")
     sums = array.sum(axis=-1)
     live = ~mdp.terminal
-    bad = (np.abs(sums - 1.0) > SUM_TOLERANCE) & (sums != 0.0) & live
+    bad = (np.abs(sums - 1.0) > tolerance) & (sums != 0.0) & live
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(
             f"policy row {list(index)} sums to {float(sums[index])!r}; each row must sum to 1 "
             "(or be all zeros where no action is possible)."
+        )
+    if tolerance > SUM_TOLERANCE:  # float32 rows: renormalised in float64
+        array = np.divide(
+            array, sums[..., None], out=np.zeros_like(array), where=sums[..., None] > 0
         )
     return array
 

@@ -125,6 +125,23 @@ def test_transition_rows_within_tolerance_are_accepted():
     assert mdp.n_states == 2
 
 
+def test_float32_policies_are_checked_to_float32_precision():
+    """The library's own policy cast to float32 was rejected by forward_visitation and
+    sample_trajectories (rows summing to 1 + 3e-8 against a 1e-9 tolerance)."""
+    grid = mg.load_map("classroom", slip=0.1)
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=6)
+    policy32 = sol.policy.astype(np.float32)
+    assert np.abs(policy32.astype(np.float64).sum(axis=-1)[:, ~grid.mdp.terminal] - 1).max() > 1e-9
+    vis = mg.forward_visitation(grid.mdp, policy32)
+    np.testing.assert_allclose(vis.states.sum(axis=1), 1.0, rtol=0, atol=1e-14)
+    exact = mg.forward_visitation(grid.mdp, sol.policy)
+    np.testing.assert_allclose(vis.state_actions, exact.state_actions, rtol=0, atol=1e-6)
+    assert len(mg.sample_trajectories(grid.mdp, policy32, 3, rng=0)) == 3
+    policy32[0, 0] = [0.5, 0.25, 0.25, 0.01]
+    with raises(ValueError, r"policy row \[0, 0\] sums to 1\.00999"):
+        mg.forward_visitation(grid.mdp, policy32)
+
+
 def test_float32_probabilities_are_checked_to_float32_precision_and_renormalised():
     """Thirds in float32 sum to 1 + 3e-8: accepted (within 8 eps of float32), stored as
     float64 rows summing to 1 to float64 rounding; a real error is still caught."""

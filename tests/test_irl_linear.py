@@ -16,6 +16,7 @@ What this file proves:
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import pytest
@@ -203,6 +204,32 @@ def test_l2_regularisation_shrinks_weights_and_l1_sparsifies():
     # dual view: with l1 the moment gap is bounded by l1 * tau in max norm (slack)
     _, grad = mg.maxent_loss_and_gradient(grid.mdp, grid.features, demos, lasso.weights, horizon=12)
     assert np.abs(grad).max() <= 0.5 + 1e-5
+
+
+LEARNERS = {
+    "loss": lambda f, c, d: mg.maxent_loss_and_gradient(*f, d, [1.0, 1.0], terminal_cost=c, **H3),
+    "causal": lambda f, c, d: mg.causal_nll_and_gradient(*f, d, [1.0, 1.0], terminal_cost=c, **H3),
+    "linear": lambda f, c, d: mg.fit_maxent_linear(*f, d, terminal_cost=c, max_iter=2, **H3),
+    "learch": lambda f, c, d: mg.fit_maxent_learch(*f, d, terminal_cost=c, n_rounds=2, **H3),
+    "margin": lambda f, c, d: mg.fit_max_margin(*f, d, terminal_cost=c, n_rounds=2, **H3),
+    "kernel": lambda f, c, d: mg.fit_maxent_kernel(*f, d, terminal_cost=c, n_rounds=2, **H3),
+    "parametric": lambda f, c, d: mg.fit_maxent_parametric(*f, d, max_iter=2, **H3),
+}
+H3 = {"horizon": 3}
+
+
+@pytest.mark.parametrize("learner", list(LEARNERS))
+def test_learners_leave_the_callers_arrays_writeable(learner):
+    """They used to clear the writeable flag of the caller's own features and terminal
+    cost: the user's next ``features[0, 0, 0] = 2`` raised "read-only"."""
+    grid = mg.GridWorld.from_text("S..\n..G")
+    demos = [mg.Trajectory([0, 1, 2, 5], [1, 1, 2])]
+    features, terminal_cost = grid.features.copy(), np.zeros(grid.n_states)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)
+        LEARNERS[learner]((grid.mdp, features), terminal_cost, demos)
+    assert features.flags.writeable and terminal_cost.flags.writeable
+    features[0, 0, 0] = 2.0
 
 
 def terrain_and_direction_problem(n_demos: int = 200):

@@ -82,7 +82,12 @@ MSG_TEMPERATURE_ZERO = (
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """One planning problem: an MDP, its features and its demonstrations (validated)."""
+    """One planning problem: an MDP, its features and its demonstrations (validated).
+
+    ``features`` and ``terminal_cost`` are read-only views of the arrays given, not copies
+    (a large grid's ``(S, A, d)`` features are big): the caller's arrays stay writeable, and
+    changing them changes the problem.
+    """
 
     mdp: TabularMDP
     features: np.ndarray
