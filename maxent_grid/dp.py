@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.lib.mixins import NDArrayOperatorsMixin
 from scipy.sparse.csgraph import breadth_first_order
 
 from ._validation import (
@@ -179,8 +180,13 @@ class Visitation:
 
 
 @dataclass(frozen=True, eq=False)
-class ExpectedVisitation:
+class ExpectedVisitation(NDArrayOperatorsMixin):
     """The result of :func:`expected_visitation`: time-summed visitation and ``V_0``.
+
+    The result also *is* the summed visitation ``sum_t rho_t`` of shape ``(S, A)``: it
+    behaves as the array :attr:`state_actions` in numpy functions and arithmetic
+    (``np.asarray(ev)``, ``ev.shape``, ``ev[s, a]``, ``ev.sum()``, ``ev * 2``,
+    ``np.tensordot(ev, features, 2)``), while its attributes carry the rest.
 
     Attributes
     ----------
@@ -210,6 +216,38 @@ class ExpectedVisitation:
         if self.temperature == 0.0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
         return readonly(-self.values / self.temperature)
+
+    # --- the array protocol: the result stands for state_actions ----------------------
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> np.ndarray:
+        if copy:
+            return np.array(self.state_actions, dtype=dtype, copy=True)
+        if dtype is None or np.dtype(dtype) == self.state_actions.dtype:
+            return self.state_actions
+        if copy is False:
+            raise ValueError("converting ExpectedVisitation to another dtype needs a copy.")
+        return self.state_actions.astype(dtype)
+
+    def __array_ufunc__(self, ufunc: Any, method: str, *inputs: Any, **kwargs: Any) -> Any:
+        if any(isinstance(o, ExpectedVisitation) for o in kwargs.get("out", ())):
+            return NotImplemented  # a frozen result is not written into
+        plain = [x.state_actions if isinstance(x, ExpectedVisitation) else x for x in inputs]
+        return getattr(ufunc, method)(*plain, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for names the dataclass lacks: ndarray's (shape, sum, T, ...)
+        state_actions = self.__dict__.get("state_actions")
+        if name.startswith("_") or state_actions is None or not hasattr(state_actions, name):
+            raise AttributeError(f"'ExpectedVisitation' object has no attribute {name!r}")
+        return getattr(state_actions, name)
+
+    def __len__(self) -> int:
+        return len(self.state_actions)
+
+    def __getitem__(self, index: Any) -> Any:
+        return self.state_actions[index]
+
+    def __iter__(self) -> Any:
+        return iter(self.state_actions)
 
 
 # ------------------------------------------------------------------- sparse operators
@@ -823,6 +861,8 @@ def expected_visitation(
     -------
     ExpectedVisitation
         ``state_actions`` ``(S, A)``, ``states`` ``(S,)`` and ``values`` ``V_0`` ``(S,)``.
+        The result itself behaves as the ``(S, A)`` array ``state_actions`` (``ev.shape``,
+        ``np.asarray(ev)``, ``ev.sum()``, arithmetic).
 
     Notes
     -----

@@ -354,6 +354,33 @@ def test_expected_visitation_is_discounted_sum_of_rho(
     assert_close(ev.values, sol.values[0], atol=0.0)
 
 
+def test_expected_visitation_is_the_summed_visitation_array():
+    """Issue 2: ``expected_visitation`` "returns the summed state-action visitation
+    sum_t rho_t, shape (S, A)"; the result is that array in numpy's eyes as well."""
+    problem = random_problem(3, stochastic=True, discount=1.0, horizon=5)
+    mdp = problem.mdp()
+    rho_sum = discounted_rho_sum(mg.forward_visitation(mdp, solve(problem).policy), 1.0)
+    ev = mg.expected_visitation(
+        mdp,
+        problem.cost,
+        horizon=5,
+        temperature=problem.temperature,
+        terminal_cost=problem.terminal_cost,
+    )
+    assert ev.shape == rho_sum.shape == (mdp.n_states, mdp.n_actions) and len(ev) == mdp.n_states
+    assert np.asarray(ev) is ev.state_actions and ev.dtype == np.float64 and ev.ndim == 2
+    assert_close(ev, rho_sum, atol=1e-12)  # np.testing reads it as the array
+    assert_close(ev * 2.0 - rho_sum, rho_sum, atol=1e-12)
+    assert ev.sum() == pytest.approx(rho_sum.sum(), rel=1e-12)
+    assert ev[1, 0] == ev.state_actions[1, 0] and ev[1].shape == (mdp.n_actions,)
+    features = np.arange(mdp.n_states * mdp.n_actions * 2.0).reshape(mdp.n_states, -1, 2)
+    assert_close(np.tensordot(ev, features, 2), np.tensordot(rho_sum, features, 2), atol=1e-10)
+    with pytest.raises(TypeError, match="does not support item assignment"):
+        ev[0, 0] = 1.0  # frozen, as every result
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        _ = ev.nonsense
+
+
 @pytest.mark.parametrize(
     "budgets",
     [(0, 2**40), (0, 0)],
