@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.lib.mixins import NDArrayOperatorsMixin
 from scipy.sparse.csgraph import breadth_first_order
+from scipy.sparse.linalg import spsolve
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -716,8 +717,11 @@ def forward_visitation(
     initial : array_like, shape (n_states,), optional
         Start distribution; defaults to ``mdp.initial``.
     tol, max_iter : float, int
-        Occupancy only: the fixed-point iteration ``d = p_0 + discount P_pi^T d`` stops at
-        relative change ``tol`` or warns after ``max_iter`` sweeps.
+        Occupancy only: ``d = p_0 + discount P_pi^T d`` is solved exactly (sparse LU on the
+        states reachable from the start), then refined until its relative residual is at
+        most ``tol`` (at most ``min(max_iter, 10)`` refinements; a ConvergenceWarning if
+        that fails).  With ``discount == 1`` every state the policy reaches must reach a
+        terminal state, or the visits are infinite and a ValueError says so.
 
     Returns
     -------
@@ -771,35 +775,82 @@ def forward_visitation(
     return Visitation(readonly(states), readonly(state_actions), horizon=steps, discount=1.0)
 
 
+def _reached_from(graph: sp.csr_array, sources: np.ndarray) -> np.ndarray:
+    """States reachable from ``sources`` along the edges of ``graph`` (sources included)."""
+    n = graph.shape[0]
+    start = np.flatnonzero(sources)
+    coo = graph.tocoo()
+    rows = np.concatenate([coo.row, np.full(start.size, n)])  # an extra node n -> sources
+    cols = np.concatenate([coo.col, start])
+    edges = sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n + 1, n + 1))
+    order = breadth_first_order(edges, n, directed=True, return_predecessors=False)
+    reached = np.zeros(n + 1, dtype=bool)
+    reached[order] = True
+    return reached[:n]
+
+
 def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_iter) -> Visitation:
+    """``d = p_0 + discount P_pi^T d`` solved exactly (sparse LU) on the reachable states.
+
+    The fixed-point iteration this replaces stopped on the relative *change* per sweep,
+    which on a slowly mixing chain (thousands of expected visits) left relative errors of
+    5e-7 at ``tol=1e-10``.  ``tol`` now bounds the relative residual, refined by at most
+    ``max_iter`` (and 10) steps of iterative refinement.
+    """
     gamma = check_discount(discount)
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
     max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
+    n_states, n_actions = mdp.n_states, mdp.n_actions
     live_policy = np.array(pol)
     live_policy[terminal_index] = 0.0
-    occupancy = dist0.copy()
+    forward, _, _ = _operators(mdp)
+    pick = sp.csr_array(
+        (
+            live_policy.ravel(),
+            (np.repeat(np.arange(n_states), n_actions), np.arange(forward.shape[0])),
+        ),
+        shape=(n_states, forward.shape[0]),
+    )
+    p_pi = sp.csr_array(pick @ forward)  # P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)
+    p_pi.eliminate_zeros()
+    reached = _reached_from(p_pi, dist0 > 0)
+    dead_end = (live_policy.sum(axis=1) == 0) & ~mdp.terminal
+    if gamma == 1.0:
+        # every reachable state must reach an exit (a terminal state, or a dead end, which
+        # is reported below) with positive probability, or the chain has a closed class
+        # it never leaves and the occupancy is infinite
+        can_exit = _reached_from(sp.csr_array(p_pi.T), mdp.terminal | dead_end)
+        trapped = reached & ~can_exit
+        if trapped.any():
+            raise ValueError(
+                "with discount == 1 the occupancy needs every path to reach a terminal state, "
+                f"but under this policy states {np.flatnonzero(trapped)[:5].tolist()} (reached "
+                "from the start) never do: their expected visits are infinite. Use a "
+                "discount < 1, a finite horizon, or a policy that reaches a terminal state."
+            )
+    index = np.flatnonzero(reached)
+    system = sp.eye_array(index.size, format="csc") - gamma * sp.csc_array(p_pi[index][:, index].T)
+    rhs = dist0[index]
+    solution = np.atleast_1d(spsolve(system, rhs))
     residual = np.inf
-    for _ in range(max_iter):
-        flow = transpose @ (occupancy[:, None] * live_policy).ravel()
-        new = dist0 + gamma * flow
-        residual = _relative_change(new, occupancy)
-        occupancy = new
+    for _ in range(min(max_iter, 10) + 1):
+        error = rhs - system @ solution
+        residual = float(np.abs(error).max()) / max(float(np.abs(solution).max()), 1e-300)
         if residual <= tol:
             break
-        if not np.isfinite(occupancy).all():
-            break
+        solution = solution + np.atleast_1d(spsolve(system, error))
     else:
         warnings.warn(
-            f"forward_visitation (occupancy) did not converge: relative change {residual:.3g} "
-            f"> tol={tol:g} after max_iter={max_iter} sweeps. Raise max_iter, or use a "
-            "discount < 1 or a finite horizon if paths may never reach a terminal state.",
+            f"forward_visitation (occupancy): relative residual {residual:.3g} > tol={tol:g} "
+            "after iterative refinement; the chain is close to never reaching a terminal "
+            "state. Use a discount < 1 or a finite horizon.",
             ConvergenceWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
-    dead_end = (live_policy.sum(axis=1) == 0) & (occupancy > 0)
-    dead_end[terminal_index] = False
+    occupancy = np.zeros(n_states)
+    occupancy[index] = solution
     if occupancy[dead_end].sum() > LOST_MASS_TOLERANCE:
-        states = np.flatnonzero(dead_end)[:5].tolist()
+        states = np.flatnonzero(dead_end & (occupancy > 0))[:5].tolist()
         when = "in the stationary occupancy"
         raise ValueError(
             MSG_DEAD_END.format(mass=occupancy[dead_end].sum(), states=states, when=when)

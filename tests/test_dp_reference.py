@@ -623,13 +623,52 @@ def test_first_exit_zero_cost_cycle_warns_convergence(zero_cost_cycle_problem):
     assert sol.values[0] < -1.0
 
 
-def test_first_exit_occupancy_of_a_never_exiting_policy_warns_convergence(
-    zero_cost_cycle_problem,
-):
+def test_first_exit_occupancy_of_a_never_exiting_policy_is_an_error(zero_cost_cycle_problem):
+    """Its expected visits are infinite; the iteration used to run max_iter sweeps and
+    return a meaningless occupancy with only a warning."""
     mdp = zero_cost_cycle_problem.mdp()
     stay = np.array([[1.0, 0.0], [0.0, 0.0]])
-    with pytest.warns(mg.ConvergenceWarning, match="max_iter"):
-        mg.forward_visitation(mdp, stay, horizon=None, discount=1.0, max_iter=20)
+    with pytest.raises(ValueError, match=r"states \[0\] \(reached from the start\) never do"):
+        mg.forward_visitation(mdp, stay, horizon=None, discount=1.0)
+    occupancy = mg.forward_visitation(mdp, stay, horizon=None, discount=0.9).states
+    assert occupancy[0] == pytest.approx(10.0, rel=1e-14)  # 1 / (1 - 0.9) visits
+
+
+@pytest.mark.parametrize("discount", [1.0, 0.999])
+def test_occupancy_of_a_slowly_mixing_chain_matches_a_dense_solve(discount):
+    """A walk on 25 states drifting away from its one exit (about 1e5 expected visits).
+    The old fixed-point iteration stopped on the change per sweep: relative errors of 5e-7
+    at tol=1e-10, or none reported at all."""
+    n = 25
+    P = np.zeros((n, 2, n))
+    for s in range(n - 1):
+        left, right = max(s - 1, 0), s + 1
+        P[s, 0, left] += 0.7  # action 0 drifts left, away from the exit at n - 1
+        P[s, 0, right] += 0.3
+        P[s, 1, right] += 0.7
+        P[s, 1, left] += 0.3
+    P[n - 1, :, n - 1] = 1.0
+    terminal = np.zeros(n, bool)
+    terminal[-1] = True
+    p0 = np.zeros(n)
+    p0[0] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, p0, terminal)
+    policy = np.tile([0.8, 0.2], (n, 1))
+    policy[-1] = 0.0
+    transitions = np.einsum("sa,sat->st", policy, P)
+    exact = np.linalg.solve(np.eye(n) - discount * transitions.T, p0)
+    vis = mg.forward_visitation(mdp, policy, horizon=None, discount=discount)
+    assert exact.max() > (1e4 if discount == 1.0 else 1e2)
+    np.testing.assert_allclose(vis.states, exact, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(vis.state_actions, exact[:, None] * policy, rtol=1e-10, atol=0)
+
+
+def test_occupancy_without_terminal_states_at_discount_one_is_an_error():
+    """soft_value_iteration refuses this setting; forward_visitation ran 100000 sweeps and
+    returned states summing to 100001, with a warning."""
+    mdp = mg.TabularMDP.from_dense(np.full((2, 2, 2), 0.5), np.array([1.0, 0.0]))
+    with pytest.raises(ValueError, match="discount == 1 the occupancy needs every path"):
+        mg.forward_visitation(mdp, np.full((2, 2), 0.5))
 
 
 @pytest.mark.parametrize("stochastic", [False, True], ids=["deterministic", "stochastic"])
