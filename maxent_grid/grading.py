@@ -80,6 +80,7 @@ import functools
 import io
 import signal
 import threading
+import time
 import warnings
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -149,6 +150,10 @@ MSG_TIMED_OUT = (
     "{function} ran for more than {seconds:g} s on this case and was stopped (an endless "
     "loop, or a loop over every path?)."
 )
+MSG_BUDGET_SPENT = (
+    "not run: the earlier cases used up the {seconds:g} s that {check} allows in all (a "
+    "correct answer takes milliseconds)."
+)
 MSG_COMPLEX = "{name} has complex values; return real numbers."
 MSG_LOW_PRECISION = (
     "{names} came back as {dtype}, which keeps about {digits} significant digits: compute "
@@ -161,8 +166,11 @@ MSG_STDERR = (
     "logging, progress bars) makes the cell score 0."
 )
 #: Wall-clock limit of one case of a check, in seconds (where a timer can interrupt it:
-#: the main thread of a Unix process).
-CASE_TIME_LIMIT = 60.0
+#: the main thread of a Unix process).  A correct answer takes milliseconds per case.
+CASE_TIME_LIMIT = 5.0
+#: Wall-clock budget of a whole check: a case gets at most what is left of it, so an
+#: endless loop is reported well inside nbgrader's default 30 s cell timeout.
+CHECK_TIME_LIMIT = 20.0
 MSG_LIKELY = "Likely mistake ({key}): {explanation}"
 MSG_ALSO = "Also consistent with ({key}): {explanation}"
 MSG_NO_DIAGNOSIS = (
@@ -474,8 +482,9 @@ class _BadOutput(Exception):
     pass
 
 
-class _TimedOut(Exception):
-    pass
+class _TimedOut(BaseException):
+    """Not an :class:`Exception`: a student's ``except Exception: pass`` inside a loop
+    must not swallow the timer."""
 
 
 @contextmanager
@@ -674,12 +683,20 @@ def _select(spec: _Spec, cases: Any) -> tuple[_Case, ...]:
 
 
 def _run_case(
-    spec: _Spec, student: Callable, case: _Case, stderr: io.StringIO | None = None
+    spec: _Spec,
+    student: Callable,
+    case: _Case,
+    stderr: io.StringIO | None = None,
+    seconds: float = CASE_TIME_LIMIT,
 ) -> CaseResult:
     expected = tuple(np.asarray(e, dtype=np.float64) for e in spec.reference(*case.args))
+    if seconds <= 0.0:
+        details = MSG_BUDGET_SPENT.format(check=spec.check, seconds=CHECK_TIME_LIMIT)
+        message = MSG_CASE_FAILED.format(case=case.name, details=details)
+        return CaseResult(case.name, False, 0.0, 1.0, message, (), "TimedOut")
     with _sandbox(stderr=stderr) as caught:
         try:
-            with _time_limit(CASE_TIME_LIMIT):
+            with _time_limit(seconds):
                 raw = student(*_fresh(case.args))
             if raw is None:
                 message = MSG_CASE_RETURNED_NONE.format(case=case.name, function=spec.function)
@@ -694,7 +711,7 @@ def _run_case(
             message = MSG_CASE_FAILED.format(case=case.name, details=details)
             return CaseResult(case.name, False, 0.0, 1.0, message, (), "SystemExit")
         except _TimedOut:
-            details = MSG_TIMED_OUT.format(function=spec.function, seconds=CASE_TIME_LIMIT)
+            details = MSG_TIMED_OUT.format(function=spec.function, seconds=seconds)
             message = MSG_CASE_FAILED.format(case=case.name, details=details)
             return CaseResult(case.name, False, 0.0, 1.0, message, (), "TimedOut")
         except _BadOutput as bad:
@@ -731,7 +748,11 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
         )
         return CheckResult(spec.check, 0.0, float(n_cases), False, (summary, message), records)
     stderr = io.StringIO()
-    records = tuple(_run_case(spec, student, case, stderr) for case in selected)
+    deadline = time.monotonic() + CHECK_TIME_LIMIT
+    records = tuple(
+        _run_case(spec, student, case, stderr, min(CASE_TIME_LIMIT, deadline - time.monotonic()))
+        for case in selected
+    )
     counts = Counter(key for record in records for key in record.diagnoses)
     score = float(sum(r.score for r in records))
     order = {key: i for i, key in enumerate(DIAGNOSES)}

@@ -705,6 +705,38 @@ def test_an_endless_loop_is_stopped_at_the_time_limit(monkeypatch):
     assert "ran for more than 0.2 s" in result.cases[0].message
 
 
+def test_a_loop_that_swallows_exceptions_is_stopped_too(monkeypatch):
+    """The timer's exception was an Exception: ``except Exception: pass`` swallowed it and
+    the check never returned."""
+    monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
+
+    def stubborn(*args):
+        while True:
+            try:
+                time.sleep(0.01)
+            except Exception:
+                pass
+
+    result = grading.check_combination_gap(
+        stubborn, cases=grading.case_names("combination_gap")[:1]
+    )
+    assert result.cases[0].error_type == "TimedOut"
+
+
+def test_a_check_stops_within_its_time_budget(monkeypatch):
+    monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
+    monkeypatch.setattr(grading, "CHECK_TIME_LIMIT", 0.3)
+
+    def endless(*args):
+        while True:
+            time.sleep(0.01)
+
+    names = grading.case_names("combination_gap")[:3]
+    result = grading.check_combination_gap(endless, cases=names)
+    assert [c.error_type for c in result.cases] == ["TimedOut"] * 3
+    assert "not run: the earlier cases used up the 0.3 s" in result.cases[2].message
+
+
 @pytest.mark.parametrize(
     ("wrap", "match"),
     [
