@@ -17,6 +17,8 @@ import numpy as np
 SUM_TOLERANCE = 1e-9
 #: Largest magnitude of a finite cost: sums of larger ones along a path overflow float64.
 MAX_ABS_COST = 1e300
+#: Largest temperature: ``tau * horizon * log(n_actions)`` must stay far from overflow.
+MAX_TEMPERATURE = 1e250
 
 
 def sum_tolerance(value: Any) -> float:
@@ -76,9 +78,16 @@ def check_temperature(temperature: Any) -> float:
     """Temperature ``tau >= 0``; ``0`` selects the hard-min branch.
 
     A subnormal temperature (``0 < tau < 2.2e-308``) is rejected: ``1 / tau`` overflows,
-    and ``0 * inf`` would make the policy NaN.
+    and ``0 * inf`` would make the policy NaN.  So is one above :data:`MAX_TEMPERATURE`,
+    where ``V`` itself overflows within a few steps (NaN policies at ``1e307``).
     """
     tau = float(check_scalar(temperature, "temperature", min_value=0.0))
+    if tau > MAX_TEMPERATURE:
+        raise ValueError(
+            f"temperature == {tau!r} is too large: soft values grow by temperature * "
+            f"log(n_actions) per step and overflow; use a temperature <= {MAX_TEMPERATURE:g} "
+            "(one far above the costs already gives the uniform policy)."
+        )
     if 0.0 < tau < np.finfo(np.float64).tiny:
         raise ValueError(
             f"temperature == {tau!r} is subnormal (1 / temperature overflows); use 0 for "

@@ -50,6 +50,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -61,6 +62,8 @@ import numpy as np
 PROG = "maxent-grid"
 #: Exit status of a user error (as argparse uses).
 EXIT_USAGE = 2
+#: Exit status when stdout is a pipe whose reader has gone (as after SIGPIPE: 128 + 13).
+EXIT_BROKEN_PIPE = 141
 #: Default ``render`` cost: weight of ``step_length`` and of each non-free terrain class.
 DEFAULT_STEP_COST = 1.0
 DEFAULT_TERRAIN_COST = 0.5
@@ -68,6 +71,8 @@ DEFAULT_TERRAIN_COST = 0.5
 DEFAULT_DPI = 150.0
 #: ``render --policy`` draws at most about this many arrows along the longer side of the map.
 MAX_ARROWS_PER_SIDE = 48
+#: Colour of the demonstration paths ``render --demos`` draws over the heatmap.
+DEMO_COLOR = "tab:red"
 
 __all__ = ["main", "build_parser", "CLIError", "Subcommand", "SUBCOMMANDS"]
 
@@ -487,6 +492,7 @@ Examples:
   maxent-grid render -o campus.png
   maxent-grid render classroom --cost water=5,step_length=1 --policy -o classroom.svg
   maxent-grid render four-rooms --start 1,1 --goal 11,11 --temperature 0.5 --log -o rooms.pdf
+  maxent-grid render classroom --demos demos.json -o demos.png   (paths over the visits)
   maxent-grid render terrain-64 --connectivity 8 --slip 0.1 --temperature 0.3 \\
       --dpi 300 --figsize 12.8,7.2 -o terrain-4k.png      (a 3840x2160 PNG)
 
@@ -543,6 +549,11 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         "--policy", action="store_true", help="overlay arrows of the most probable first action"
     )
     parser.add_argument(
+        "--demos",
+        metavar="FILE",
+        help="demonstration set (.json or .csv) to draw as paths over the visitation map",
+    )
+    parser.add_argument(
         "--connectivity", type=int, choices=(4, 8), default=4, help="4 or 8 neighbours (default 4)"
     )
     parser.add_argument(
@@ -578,6 +589,7 @@ def run_render(args: argparse.Namespace) -> int:
         output = check_output_path(args.output, FIGURE_FORMATS)
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
+    _distinct_output(output, args.map, args.weights, args.demos)
     # Validate the cheap inputs before loading anything heavy.
     if args.cost is not None:
         user_weights: Any = parse_cost_spec(args.cost)
@@ -609,6 +621,7 @@ def run_render(args: argparse.Namespace) -> int:
     grid = placed.grid
     # A terrain class can vanish under a moved goal; its weight then has no cell to act on.
     cost = cost_from_weights(grid, weights, option)
+    demos = None if args.demos is None else _load_demos(args.demos, grid)
     n_rows, n_cols = grid.shape
     distance = goal_distance(grid, placed.initial)
     horizon = args.horizon if args.horizon is not None else _horizon_for(grid, distance)
@@ -654,6 +667,9 @@ def run_render(args: argparse.Namespace) -> int:
     if policy is not None:
         stride = max(1, math.ceil(max(grid.shape) / MAX_ARROWS_PER_SIDE))
         plot.plot_policy(grid, policy, ax=ax, stride=stride, color="white", edgecolor="black")
+    if demos is not None:
+        plot.plot_trajectories(grid, demos, ax=ax, color=DEMO_COLOR)
+        goal_note += f", {len(demos)} demonstration{'s' if len(demos) != 1 else ''} drawn"
     name = grid.name or "map"
     ax.set_title(
         f"{name}: expected visits, horizon {horizon}, temperature {args.temperature:g}",
@@ -822,8 +838,8 @@ def run_fit(args: argparse.Namespace) -> int:
         curve = check_output_path(
             args.curve or str(Path(args.output).with_suffix(".png")), FIGURE_FORMATS
         )
-        _distinct_output(output, args.demos)
-        _distinct_output(curve, args.demos)
+        _distinct_output(output, args.demos, args.map)
+        _distinct_output(curve, args.demos, args.map)
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
     import maxent_grid as mg
@@ -954,7 +970,7 @@ def run_score(args: argparse.Namespace) -> int:
         output = check_output_path(args.output, ("csv",))
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
-    _distinct_output(output, args.demos, args.weights)
+    _distinct_output(output, args.demos, args.weights, args.map)
     user = read_weights_file(args.weights)
     import maxent_grid as mg
 
@@ -1058,7 +1074,7 @@ def run_sample(args: argparse.Namespace) -> int:
         output = check_output_path(args.output, ("json", "csv"))
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
-    _distinct_output(output, args.weights)
+    _distinct_output(output, args.weights, args.map)
     if args.cost is not None:
         user, option = parse_cost_spec(args.cost), "--cost"
     elif args.weights is not None:
@@ -1203,7 +1219,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             names = ", ".join(c.name for c in SUBCOMMANDS)
             raise CLIError(f"a command is required ({names}); see 'maxent-grid --help'")
-        return int(args.run(args))
+        status = int(args.run(args))
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return status
     except CLIError as error:
         print(f"{PROG}: error: {_one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:
+        # The reader of a pipe (``maxent-grid maps | head -1``) stopped reading: stop
+        # quietly, as command-line tools do, with stdout pointed at /dev/null so that the
+        # interpreter's final flush does not fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE

@@ -54,8 +54,11 @@ FORMAT_VERSION = 1
 
 
 @dataclass(frozen=True, eq=False)
-class DemonstrationSet:
+class DemonstrationSet(Sequence):
     """Validated demonstrations with the metadata stored beside them.
+
+    A sequence of :class:`~maxent_grid.Trajectory`: it goes wherever a list of
+    trajectories does (learners, likelihoods, plots).
 
     Attributes
     ----------
@@ -237,6 +240,8 @@ def load_demonstrations(path: str | Path, world: GridWorld | TabularMDP) -> Demo
     """
     mdp, grid = _split(world)
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"demonstration file {str(path)!r} is a directory, not a file.")
     if not path.is_file():
         raise ValueError(f"demonstration file {str(path)!r} does not exist.")
     suffix = path.suffix.lower()
@@ -244,6 +249,9 @@ def load_demonstrations(path: str | Path, world: GridWorld | TabularMDP) -> Demo
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise ValueError(f"{str(path)!r} is not a demonstration set (not UTF-8 text).") from None
+    except OSError as error:
+        reason = error.strerror or str(error)
+        raise ValueError(f"cannot read demonstration file {str(path)!r}: {reason}.") from None
     if suffix == ".json":
         return _load_json(text, str(path), mdp, grid)
     if suffix == ".csv":

@@ -851,6 +851,7 @@ def test_diagnostics_do_not_flag_rounding_noise():
         list(demos)[:30],
         horizon=meta["horizon"],
         terminal_cost=goal,
+        tol=1e-5,  # without water the features leave a flat direction: 1e-6 is out of reach
     )
     diagnostics = mg.gradient_diagnostics(
         grid.mdp,

@@ -717,6 +717,7 @@ TEMPERATURE_TAKERS = {
         ("1", TypeError, "temperature must be a real number"),
         (None, TypeError, "temperature must be a real number"),
         (1e-310, ValueError, r"temperature == 1e-310 is subnormal \(1 / temperature overflows"),
+        (1e307, ValueError, r"temperature == 1e\+307 is too large: soft values grow by"),
     ],
 )
 @pytest.mark.parametrize("name", list(TEMPERATURE_TAKERS))

@@ -374,3 +374,56 @@ def test_slip_render_reports_plain_horizon(tmp_path, capsys):
     assert status == 0, captured.err
     assert "goal not enforced (slip)" in captured.out
     assert out.read_text(encoding="utf-8").startswith("<?xml")
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``maxent-grid maps | head -1`` printed a BrokenPipeError traceback."""
+    command = INVOCATIONS["module"]
+    child = subprocess.Popen(
+        [*command, "maps"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    child.stdout.close()  # the reader goes away before the command writes
+    _, stderr = child.communicate(timeout=120)
+    assert stderr == "" and child.returncode == cli.EXIT_BROKEN_PIPE
+
+
+def test_render_draws_the_demonstrations_given(tmp_path, monkeypatch):
+    """Issue 5's ``render --demos FILE``: one path per demonstration, through its cells."""
+    from maxent_grid import plot
+
+    grid = mg.load_map("classroom")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=12)
+    demos = mg.sample_trajectories(grid.mdp, sol, 7, rng=0)
+    mg.save_demonstrations(tmp_path / "d.json", demos, grid=grid, map_name="classroom")
+    drawn = []
+    original = plot.save_figure
+
+    def keep(figure, path, **kwargs):
+        drawn.append(figure.axes[0])
+        return original(figure, path, **kwargs)
+
+    monkeypatch.setattr(plot, "save_figure", keep)
+    out = tmp_path / "out.png"
+    assert (
+        cli.main(["render", "classroom", "--demos", str(tmp_path / "d.json"), "-o", str(out)]) == 0
+    )
+    assert out.is_file()
+    lines = [line for line in drawn[0].lines if line.get_color() == cli.DEMO_COLOR]
+    assert len(lines) == 7
+    for line, xi in zip(lines, demos, strict=True):
+        cells = np.array([grid.cell_of(int(s)) for s in xi.states])
+        np.testing.assert_array_equal(line.get_xdata(), cells[:, 1])
+        np.testing.assert_array_equal(line.get_ydata(), cells[:, 0])
+
+
+def test_render_refuses_impossible_demonstrations_and_its_own_map_as_output(tmp_path):
+    (tmp_path / "d.json").write_text('{"trajectories": [{"cells": [[1, 1], [2, 2]]}]}')
+    result = run("module", "render", "classroom", "--demos", "d.json", "-o", "x.png", cwd=tmp_path)
+    assert result.returncode == 2
+    assert "d.json: demonstration 0, step 1: cell (2, 2) is a wall" in result.stderr
+    mg.load_map("classroom").to_image(tmp_path / "m.png")
+    before = (tmp_path / "m.png").read_bytes()
+    result = run("module", "render", "m.png", "-o", "m.png", cwd=tmp_path)
+    assert result.returncode == 2 and "output 'm.png' is also an input file" in result.stderr
+    assert (tmp_path / "m.png").read_bytes() == before
+    assert not (tmp_path / "x.png").exists()

@@ -43,6 +43,8 @@ def workdir(tmp_path_factory):
     )
     assert result.returncode == 0, result.stderr
     (path / "single.json").write_text('{"trajectories": [{"cells": [[1, 1]]}]}')
+    mg.load_map("classroom").to_image(path / "m.png")
+    (path / "m.csv").write_text(mg.load_map("classroom").text)  # a text map named .csv
     return path
 
 
@@ -158,6 +160,14 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
         (
             ("fit", "demos.json", "--map", "classroom", "-o", "demos.json"),
             "output 'demos.json' is also an input file",
+        ),
+        (
+            ("fit", "demos.json", "--map", "m.png", "--curve", "m.png", "-o", "x.json"),
+            "output 'm.png' is also an input file",
+        ),
+        (
+            ("sample", "--map", "m.csv", "-o", "m.csv"),
+            "output 'm.csv' is also an input file",
         ),
     ],
 )

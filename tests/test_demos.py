@@ -240,3 +240,18 @@ def test_csv_time_steps_must_run_without_gaps_or_repeats(tmp_path, grid, times, 
         mg.load_demonstrations(path, grid)
     path.write_text("demo,t,row,col\n0,1,0,1\n0,0,0,0\n")  # out of order is fine: sorted by t
     assert mg.load_demonstrations(path, grid)[0].states.tolist() == [0, 1]
+
+
+def test_unreadable_files_and_directories_are_named(tmp_path, grid, demos, monkeypatch):
+    """A PermissionError used to escape as a traceback (exit 1 from the CLI)."""
+    path = tmp_path / "d.json"
+    mg.save_demonstrations(path, demos, grid=grid)
+    with pytest.raises(ValueError, match="is a directory, not a file"):
+        mg.load_demonstrations(tmp_path, grid)
+
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(type(path), "read_text", refuse)
+    with pytest.raises(ValueError, match=r"cannot read demonstration file .*d\.json.*denied"):
+        mg.load_demonstrations(path, grid)

@@ -266,7 +266,7 @@ def test_converged_means_the_documented_rule_was_met():
     """scipy's success also covers "the loss stopped decreasing" (ftol): converged=True was
     reported with max|grad| above tol, and no warning."""
     mdp, phi, demos = terrain_and_direction_problem()
-    with pytest.warns(mg.ConvergenceWarning, match=r"did not reach tol=1e-14"):
+    with pytest.warns(mg.ConvergenceWarning, match=r"did not reach tol=1e-14: .*loosen tol"):
         fit = mg.fit_maxent_linear(mdp, phi, demos, horizon=12, tol=1e-14)
     _, grad = mg.maxent_loss_and_gradient(mdp, phi, demos, fit.weights, horizon=12)
     assert not fit.converged and np.abs(grad).max() > 1e-14

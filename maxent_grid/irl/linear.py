@@ -580,8 +580,7 @@ def fit_maxent_linear(
         )
     if not converged:
         warnings.warn(
-            f"fit_maxent_linear did not reach tol={tol:g} within max_iter={max_iter} "
-            f"iterations ({message}); raise max_iter, loosen tol, or add l2 regularisation.",
+            f"fit_maxent_linear did not reach tol={tol:g}: {message}; {_advice(message)}.",
             ConvergenceWarning,
             stacklevel=2,
         )
@@ -660,6 +659,18 @@ def _fit_lbfgs(objective, theta0, l1, tol, max_iter, record):
     return theta, *_tol_met(residual, tol, result)
 
 
+#: What the ConvergenceWarning of a fit suggests, by why it stopped.
+ADVICE_STALLED = (
+    "loosen tol, or add l2 regularisation (a flat direction of the loss, e.g. from collinear "
+    "features, limits how small the gradient can get)"
+)
+ADVICE_MAX_ITER = "raise max_iter, loosen tol, or add l2 regularisation"
+
+
+def _advice(message: str) -> str:
+    return ADVICE_STALLED if "no longer decreases" in message else ADVICE_MAX_ITER
+
+
 def _tol_met(residual: np.ndarray, tol: float, result: Any) -> tuple[bool, int, str]:
     """``converged`` by the documented rule (max-norm of the optimality residual <= tol),
     not by scipy's ``success``, which is also True when the loss merely stopped decreasing
@@ -701,4 +712,4 @@ def _fit_exponentiated(objective, theta0, l1, tol, max_iter, step_size, record):
         # bold driver: grow after a successful step (up to 20x the initial step), halve
         # after a failed one
         eta = min(eta * 1.25, 20.0 * step_size)
-    return theta, False, max_iter, "max_iter reached"
+    return theta, False, max_iter, f"max_iter={max_iter} reached"

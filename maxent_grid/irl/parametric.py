@@ -35,7 +35,7 @@ from .._validation import (
 )
 from ..dp import expected_visitation
 from ..exceptions import ConvergenceWarning
-from .linear import MSG_TEMPERATURE_ZERO, FitHistory, _as_problems, _tol_met
+from .linear import MSG_TEMPERATURE_ZERO, FitHistory, _advice, _as_problems, _tol_met
 
 __all__ = [
     "MLPCost",
@@ -349,7 +349,7 @@ def fit_maxent_parametric(
         loss += 0.5 * l2 * float(theta @ theta)
         return loss, grad + l2 * theta, gap
 
-    converged, message, n_iter = False, "max_iter reached", max_iter
+    converged, message, n_iter = False, f"max_iter={max_iter} reached", max_iter
     if method == "lbfgs":
 
         def fun(theta):
@@ -386,8 +386,8 @@ def fit_maxent_parametric(
             params = params - lr * (m / (1 - 0.9**k)) / (np.sqrt(v / (1 - 0.999**k)) + 1e-8)
     if not converged:
         warnings.warn(
-            f"fit_maxent_parametric did not reach tol={tol:g} within max_iter={max_iter} "
-            f"({message}); raise max_iter, loosen tol or change learning_rate.",
+            f"fit_maxent_parametric did not reach tol={tol:g}: {message}; "
+            f"{_advice(message)}{'' if method == 'lbfgs' else ', or change learning_rate'}.",
             ConvergenceWarning,
             stacklevel=2,
         )
