@@ -156,8 +156,11 @@ def check_no_nan(array: np.ndarray, name: str) -> None:
 def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> np.ndarray:
     """A cost of shape ``(S,)`` (state cost) or ``(S, A)``, broadcast to ``(S, A)``.
 
-    ``+inf`` means "forbidden"; NaN and ``-inf`` are errors.
+    ``+inf`` means "forbidden"; NaN and ``-inf`` are errors, and so is a boolean array
+    (a mask is not a cost: say what a True costs).
     """
+    if getattr(cost, "dtype", None) == bool:
+        raise TypeError(f"{name} has dtype bool; a cost is a number (give cost * mask).")
     array = as_float_array(cost, name)
     if array.ndim == 1:
         check_shape(array, (n_states,), name, "n_states,) or (n_states, n_actions")

@@ -33,13 +33,18 @@ __all__ = [
 
 
 def _as_index_array(value: Any, name: str) -> np.ndarray:
+    # booleans are not indices: [True, False] would silently become states [1, 0]
+    if isinstance(value, list | tuple) and any(isinstance(v, bool | np.bool_) for v in value):
+        raise TypeError(f"{name} must hold integers, got a boolean.")
     array = np.asarray(value)
     if array.ndim != 1:
         raise ValueError(f"{name} has shape {array.shape}, expected a 1-D sequence of integers.")
     if array.size == 0:
         return np.zeros(0, dtype=np.int64)
+    if array.dtype == bool:
+        raise TypeError(f"{name} must hold integers, got dtype bool.")
     if not np.issubdtype(array.dtype, np.integer):
-        if array.dtype.kind not in "fb" or not np.all(np.isfinite(array)):
+        if array.dtype.kind != "f" or not np.all(np.isfinite(array)):
             raise TypeError(f"{name} must hold integers, got dtype {array.dtype}.")
         if not np.all(np.mod(array, 1) == 0):
             raise TypeError(f"{name} must hold integers, got non-integral values.")

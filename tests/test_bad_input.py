@@ -341,6 +341,23 @@ def test_minus_inf_cost_is_rejected(name):
         cost_consumers(NEG_INF_COST)[name]()
 
 
+@pytest.mark.parametrize("name", list(cost_consumers(COST)))
+def test_boolean_cost_is_rejected(name):
+    """A mask is not a cost; it used to be read as costs 0 and 1."""
+    with raises(TypeError, r"cost has dtype bool; a cost is a number"):
+        cost_consumers(np.ones(COST.shape, dtype=bool))[name]()
+
+
+@pytest.mark.parametrize(
+    ("states", "actions"),
+    [([True, False], [1]), (np.array([1, 0], dtype=bool), [1]), ([0, 1], [True])],
+)
+def test_boolean_states_and_actions_are_rejected(states, actions):
+    """``Trajectory([True, False], [True])`` used to become states [1, 0], action 1."""
+    with raises(TypeError, r"(states|actions) must hold integers, got (a boolean|dtype bool)"):
+        mg.Trajectory(states, actions)
+
+
 @pytest.mark.parametrize(
     ("bad", "match"),
     [

@@ -341,6 +341,8 @@ def test_bad_demonstrations_name_the_demonstration_and_step():
         mg.maxent_loss_and_gradient(grid.mdp, grid.features[:5], [good], w, horizon=2)
     with pytest.raises(ValueError, match="weights must be finite"):
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], [np.nan, 0, 0], horizon=2)
+    with pytest.raises(ValueError, match=r"initial_weights has shape \(1,\), expected \(3,\)"):
+        mg.fit_maxent_linear(grid.mdp, grid.features, [good], horizon=2, initial_weights=[1.0])
     with pytest.raises(ValueError, match="weights too large"):  # was a silent +inf: forbidden
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, [good], [1e308] * 3, horizon=2)
     with pytest.raises(ValueError, match="weights too large"):

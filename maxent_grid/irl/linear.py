@@ -341,16 +341,14 @@ def maxent_loss_and_gradient(
     return _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
 
 
-def _check_weights(weights: Any, n_features: int) -> np.ndarray:
+def _check_weights(weights: Any, n_features: int, name: str = "weights") -> np.ndarray:
     if weights is None:
-        raise TypeError("weights is required (shape (n_features,)).")
-    theta = as_float_array(weights, "weights")
+        raise TypeError(f"{name} is required (shape (n_features,)).")
+    theta = as_float_array(weights, name)
     if theta.shape != (n_features,):
-        raise ValueError(
-            f"weights has shape {theta.shape}, expected ({n_features},) (n_features,)."
-        )
+        raise ValueError(f"{name} has shape {theta.shape}, expected ({n_features},) (n_features,).")
     if not np.isfinite(theta).all():
-        raise ValueError("weights must be finite (no NaN or inf).")
+        raise ValueError(f"{name} must be finite (no NaN or inf).")
     return theta
 
 
@@ -557,7 +555,11 @@ def fit_maxent_linear(
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     d = problems[0].n_features
     default = np.zeros(d) if method == "lbfgs" else np.ones(d)
-    theta0 = default if initial_weights is None else _check_weights(initial_weights, d)
+    theta0 = (
+        default
+        if initial_weights is None
+        else _check_weights(initial_weights, d, "initial_weights")
+    )
 
     record: dict[str, Any] = {"loss": [], "gap_norm": [], "gap_max": [], "step": []}
     if callback is not None:
