@@ -159,7 +159,7 @@ def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> 
     ``+inf`` means "forbidden"; NaN and ``-inf`` are errors, and so is a boolean array
     (a mask is not a cost: say what a True costs).
     """
-    if getattr(cost, "dtype", None) == bool:
+    if np.issubdtype(getattr(cost, "dtype", np.float64), np.bool_):
         raise TypeError(f"{name} has dtype bool; a cost is a number (give cost * mask).")
     array = as_float_array(cost, name)
     if array.ndim == 1:
