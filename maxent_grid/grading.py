@@ -240,8 +240,12 @@ DIAG_MASS_NOT_CONSERVED = (
     "where it stays."
 )
 DIAG_POLICY_IGNORED = (
-    "policy ignored: weight each action by its probability, "
+    "policy ignored (every action counted alike): weight each action by its probability, "
     "rho(s, a) = D(s) * pi(a|s), before pushing it through the dynamics."
+)
+DIAG_TEMPERATURE_ONE_TERM = (
+    "the temperature in only one of the two terms: log p(xi) = -cost(xi) / tau - log Z(s_0), "
+    "where log Z = -V_0 / tau comes from the softmin at the same temperature tau."
 )
 DIAG_GRADIENT_SIGN = (
     "sign error: empirical and expected swapped. The gradient of the loss being minimised is "
@@ -339,6 +343,7 @@ DIAGNOSES: dict[str, str] = {
     "max_instead_of_min": DIAG_MAX_INSTEAD_OF_MIN,
     "temperature_ignored": DIAG_TEMPERATURE_IGNORED,
     "temperature_zero": DIAG_TEMPERATURE_ZERO,
+    "temperature_one_term": DIAG_TEMPERATURE_ONE_TERM,
     "policy_not_normalised": DIAG_POLICY_NOT_NORMALISED,
     "wrong_axis": DIAG_WRONG_AXIS,
     "overflow": DIAG_OVERFLOW,
@@ -371,6 +376,11 @@ DIAGNOSES: dict[str, str] = {
     "learch_regressor": DIAG_LEARCH_REGRESSOR,
     "learch_final_state": DIAG_LEARCH_FINAL_STATE,
 }
+
+
+#: Diagnoses that describe a symptom rather than a cause: named after any cause that also
+#: explains the output (summing over actions without the policy also breaks the mass).
+SYMPTOMS = frozenset({"mass_not_conserved"})
 
 
 # ---------------------------------------------------------------------------- results
@@ -756,7 +766,9 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
     counts = Counter(key for record in records for key in record.diagnoses)
     score = float(sum(r.score for r in records))
     order = {key: i for i, key in enumerate(DIAGNOSES)}
-    ranked = tuple(sorted(counts, key=lambda k: (-counts[k], order.get(k, len(order)))))
+    ranked = tuple(
+        sorted(counts, key=lambda k: (k in SYMPTOMS, -counts[k], order.get(k, len(order))))
+    )
     feedback = [
         MSG_SUMMARY.format(
             check=spec.check,
@@ -1061,6 +1073,12 @@ def _v_sum(F, w, observed):
     return float(costs.sum() + log_z), phis.sum(axis=0) - expected
 
 
+def _v_sum_all(F, w, observed):
+    costs, phis, log_z, expected = _likelihood_parts(F, w, observed)
+    n = len(costs)
+    return float(costs.sum() + n * log_z), n * (phis.mean(axis=0) - expected)
+
+
 def _v_no_log_z(F, w, observed):
     costs, phis, _, _ = _likelihood_parts(F, w, observed)
     return float(costs.mean()), phis.mean(axis=0)
@@ -1100,6 +1118,7 @@ _LIKELIHOOD_SPEC = _Spec(
     variants=(
         ("gradient_sign", _v_sign),
         ("sum_not_mean", _v_sum),
+        ("sum_not_mean", _v_sum_all),
         ("forgot_log_z", _v_no_log_z),
         ("uniform_expectation", _v_uniform),
     ),
@@ -1177,13 +1196,17 @@ def _softmin_properties(case: _Case, got: tuple) -> list[str]:
     q = case.args[0]
     values, policy = got
     keys = []
-    if values.shape == (q.shape[1],) and q.shape[0] != q.shape[1]:
-        keys.append("wrong_axis")
+    if q.shape[0] != q.shape[1] and (
+        values.shape == (q.shape[1],) or policy.shape == q.shape[::-1]
+    ):
+        keys.append("wrong_axis")  # one value per action, or the policy (actions, states)
     if policy.shape == q.shape and np.isfinite(policy).all():
         sums = policy.sum(axis=-1)
         live = np.isfinite(q).any(axis=-1)
         if np.any(np.abs(sums[live] - 1.0) > 1e-6):
-            keys.append("policy_not_normalised")
+            # columns that sum to 1 where rows should: normalised over the wrong axis
+            by_column = q.shape[0] == q.shape[1] and np.allclose(policy.sum(axis=0), 1.0)
+            keys.append("wrong_axis" if by_column else "policy_not_normalised")
     return keys
 
 
@@ -1460,7 +1483,10 @@ def _forward_reference(P, distribution, policy, terminal):
 
 
 def _push(P, distribution, policy, terminal, *, axes="sat", keep=True, use_policy=True):
-    weights = policy if use_policy else np.ones_like(policy)
+    if use_policy == "uniform":  # every action equally likely, whatever pi says
+        weights = np.full_like(policy, 1.0 / policy.shape[1])
+    else:
+        weights = policy if use_policy else np.ones_like(policy)
     rho = distribution[:, None] * weights
     rho[terminal] = 0.0
     moved = np.einsum("sa,sat->t", rho, P if axes == "sat" else np.transpose(P, (2, 1, 0)))
@@ -1541,6 +1567,7 @@ _FORWARD_SPEC = _Spec(
         ("forgot_terminal", lambda P, d, pi, term: _push(P, d, pi, term, keep=False)),
         ("transposed_P", lambda P, d, pi, term: _push(P, d, pi, term, axes="tas")),
         ("policy_ignored", lambda P, d, pi, term: _push(P, d, pi, term, use_policy=False)),
+        ("policy_ignored", lambda P, d, pi, term: _push(P, d, pi, term, use_policy="uniform")),
     ),
     properties=_forward_properties,
 )
@@ -1604,6 +1631,12 @@ def _gradient_variant(kind: str):
             return (
                 counts.sum(axis=0) - _model_counts(P, features, weights, horizon, start, terminal),
             )
+        if kind == "sum_all":  # the sum of the per-demonstration gaps: N x the gradient
+            model = _model_counts(P, features, weights, horizon, start, terminal)
+            return (len(demos) * (empirical - model),)
+        if kind == "uniform_all":  # uniform over every state, terminal ones included
+            uniform = np.full(P.shape[0], 1.0 / P.shape[0])
+            return (empirical - _model_counts(P, features, weights, horizon, uniform, terminal),)
         if kind == "uniform_start":
             live = ~np.asarray(terminal)
             uniform = live / live.sum()
@@ -1703,7 +1736,9 @@ _GRADIENT_SPEC = _Spec(
     variants=(
         ("gradient_sign", _gradient_variant("sign")),
         ("sum_not_mean", _gradient_variant("sum")),
+        ("sum_not_mean", _gradient_variant("sum_all")),
         ("wrong_start", _gradient_variant("uniform_start")),
+        ("wrong_start", _gradient_variant("uniform_all")),
         ("wrong_start", _gradient_variant("first_start")),
         ("forgot_terminal", _gradient_variant("forgot_terminal")),
         ("horizon", _gradient_variant("horizon_plus")),
@@ -2010,6 +2045,21 @@ def _ll_variant(kind: str):
             if s0 == 0:
                 return None
             return (-path_cost / tau - log_z[0],)
+        if kind == "cost_not_tempered":  # -cost - log Z_tau
+            return (-path_cost - log_z[s0],) if tau != 1.0 else None
+        if kind == "log_z_not_tempered":  # -cost / tau - log Z_1
+            if tau == 1.0:
+                return None
+            unit = soft_value_iteration(mdp, cost, horizon=horizon, temperature=1.0)
+            return (-path_cost / tau - unit.log_partition[s0],)
+        if kind == "log_z_undivided":  # log Z taken as -V_0, not -V_0 / tau
+            return (-path_cost / tau + sol.values[0][s0],) if tau != 1.0 else None
+        if kind in ("horizon_plus", "horizon_minus"):
+            h = horizon + 1 if kind == "horizon_plus" else horizon - 1
+            if h < max(1, len(trajectory)):
+                return None
+            other = soft_value_iteration(mdp, cost, horizon=h, temperature=tau)
+            return (-path_cost / tau - other.log_partition[s0],)
         return (-path_cost / tau - log_z[s0],)
 
     return variant
@@ -2065,6 +2115,11 @@ _LL_SPEC = _Spec(
         ("log_z_sign", _ll_variant("log_z_sign")),
         ("planner_approximation", _ll_variant("planner")),
         ("temperature_ignored", _ll_variant("unit")),
+        ("temperature_one_term", _ll_variant("cost_not_tempered")),
+        ("temperature_one_term", _ll_variant("log_z_not_tempered")),
+        ("temperature_one_term", _ll_variant("log_z_undivided")),
+        ("horizon", _ll_variant("horizon_plus")),
+        ("horizon", _ll_variant("horizon_minus")),
         ("wrong_start_state", _ll_variant("state_zero")),
     ),
 )
@@ -2092,7 +2147,7 @@ def check_log_likelihood(log_likelihood: Callable, *, cases: Any = None) -> Chec
     Battery: a shortest path at temperatures 1 and 5; a path through water; a dawdling path
     at temperature 0.25; a path from a middle state; a forbidden move.  Diagnoses:
     ``forgot_log_z``, ``log_z_sign``, ``planner_approximation``, ``temperature_ignored``,
-    ``wrong_start_state``.
+    ``temperature_one_term``, ``horizon``, ``wrong_start_state``.
 
     Parameters
     ----------

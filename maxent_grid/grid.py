@@ -6,7 +6,7 @@ Legend of text maps
 ``#``                 wall (not a state; moves into it stay put)
 ``.``                 free floor (terrain class ``free``)
 ``S``                 a start cell (free floor); the initial distribution is uniform over them
-``G``                 a goal cell: a terminal (absorbing) state
+``G``                 a goal cell: a terminal (absorbing) state; every action stays there
 a letter (``a-z``,    a terrain class, e.g. ``w`` water or ``g`` grass; name it with
 ``A-Z`` but S, G)     ``terrain_names={"w": "water"}``
 ====================  ======================================================================
@@ -29,7 +29,8 @@ orthogonal neighbour is a wall), unless ``cut_corners=True``.  With ``slip = p``
 move happens with probability ``1 - p`` and each of the two neighbouring directions in the
 clockwise order (90 degrees off with 4-connectivity, 45 degrees with 8) with probability
 ``p / 2``; each of these moves is blocked by walls by the same rule.  ``connectivity=4,
-slip=2/3`` is FrozenLake's "slippery" model.
+slip=2/3`` is FrozenLake's "slippery" model.  A goal's rows are self-loops (a terminal
+state takes no action: the mass that reaches it stays, as in Gymnasium's toy-text tables).
 
 Features
 --------
@@ -380,6 +381,11 @@ class GridWorld:
                 np.clip(rows + dr, 0, n_rows - 1), np.clip(cols + dc, 0, n_cols - 1)
             ]
             dest[:, a] = np.where(ok, target, np.arange(n_states))
+        chars = cells[free]
+        goal = chars == GOAL
+        # A goal is absorbing: every action stays (a terminal state takes no action, so
+        # nothing reads these rows; as self-loops they match Gymnasium's toy-text tables).
+        dest[goal] = np.flatnonzero(goal)[:, None]
 
         if slip == 0.0:
             successors = dest[:, :, None]
@@ -392,8 +398,6 @@ class GridWorld:
                 np.array([1.0 - slip, slip / 2, slip / 2]), successors.shape
             )
 
-        chars = cells[free]
-        goal = chars == GOAL
         start = chars == START
         if start.any():
             initial = start / start.sum()

@@ -7,12 +7,8 @@ Build an environment with :meth:`GridWorld.to_gymnasium`, :func:`maxent_grid.int
 
 The environment is a sampler of the grid's :class:`~maxent_grid.TabularMDP`, so
 :func:`maxent_grid.from_gymnasium` of it gives back that MDP: the same states, actions,
-initial distribution, terminal mask, costs and transitions out of every non-terminal state.
-Only the rows of terminal states differ (the import stores self-loops, the grid stores its
-moves); no computation reads them, since a terminal state takes no action, so every value,
-policy and visitation comes out the same.
-
-The conventions:
+initial distribution, terminal mask, costs and transitions (goals are self-loops on both
+sides).  The conventions:
 
 * observations are the grid's states (non-wall cells in row-major order, ``Discrete(S)``),
   actions the grid's actions (clockwise from "up": up, right, down, left with

@@ -45,8 +45,7 @@ Gymnasium out: :func:`to_gymnasium`
 :func:`to_gymnasium` wraps a :class:`~maxent_grid.GridWorld` as a
 :class:`~maxent_grid.gym_env.GridWorldEnv` (registered as ``maxent_grid/GridWorld-v0``); see
 that class for the reward, termination and rendering conventions.  ``from_gymnasium`` of that
-environment gives back the grid's MDP, except for the unused rows of terminal states
-(self-loops in place of the grid's moves; values, policies and visitation are the same).
+environment gives back the grid's MDP, transition for transition.
 
 imitation / seals shapes: :func:`to_tabular_model`, :func:`from_tabular_model`
 ------------------------------------------------------------------------------

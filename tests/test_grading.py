@@ -287,6 +287,48 @@ def ll_log_z_of_state_zero(P, cost, trajectory, horizon, temperature, terminal):
     return float(-path_cost / temperature + values[0] / temperature)
 
 
+def nll_summed_fully(outcome_features, weights, observed):
+    nll, gradient = nll_and_gradient(outcome_features, weights, observed)
+    return len(observed) * nll, len(observed) * gradient
+
+
+def softmin_transposed_policy(q_values, temperature):
+    values, policy = softmin_backup(q_values, temperature)
+    return values, policy.T
+
+
+def step_uniform_policy(P, distribution, policy, terminal):
+    return forward_step(P, distribution, np.full_like(policy, 1.0 / policy.shape[1]), terminal)
+
+
+def gradient_n_times(P, features, demonstrations, weights, horizon, terminal):
+    n = len(demonstrations)
+    return n * maxent_gradient(P, features, demonstrations, weights, horizon, terminal)
+
+
+def gradient_uniform_over_all_states(P, features, demonstrations, weights, horizon, terminal):
+    _, policies = soft_policies(P, features @ weights, horizon, terminal)
+    start = np.full(P.shape[0], 1.0 / P.shape[0])
+    expected = expected_counts(P, features, policies, start, terminal)
+    return empirical_counts(features, demonstrations) - expected
+
+
+def ll_horizon_plus_one(P, cost, trajectory, horizon, temperature, terminal):
+    return log_likelihood(P, cost, trajectory, horizon + 1, temperature, terminal)
+
+
+def ll_cost_not_tempered(P, cost, trajectory, horizon, temperature, terminal):
+    values, _ = soft_policies(P, cost, horizon, terminal, temperature)
+    path_cost = cost[trajectory.states[:-1], trajectory.actions].sum()
+    return float(-path_cost + values[trajectory.states[0]] / temperature)
+
+
+def ll_log_z_undivided(P, cost, trajectory, horizon, temperature, terminal):
+    values, _ = soft_policies(P, cost, horizon, terminal, temperature)
+    path_cost = cost[trajectory.states[:-1], trajectory.actions].sum()
+    return float(-path_cost / temperature + values[trajectory.states[0]])
+
+
 EXERCISES = {
     "combination_gap": (
         grading.check_combination_gap,
@@ -301,7 +343,11 @@ EXERCISES = {
     "likelihood_gradient": (
         grading.check_likelihood_gradient,
         nll_and_gradient,
-        [(gradient_swapped, "gradient_sign"), (nll_summed, "sum_not_mean")],
+        [
+            (gradient_swapped, "gradient_sign"),
+            (nll_summed, "sum_not_mean"),
+            (nll_summed_fully, "sum_not_mean"),
+        ],
     ),
     "softmin_backup": (
         grading.check_softmin_backup,
@@ -311,6 +357,7 @@ EXERCISES = {
             (softmin_unit_temperature, "temperature_ignored"),
             (softmin_naive, "overflow"),
             (softmin_unnormalised_policy, "policy_not_normalised"),
+            (softmin_transposed_policy, "wrong_axis"),
         ],
     ),
     "soft_backup": (
@@ -329,6 +376,7 @@ EXERCISES = {
             (step_without_terminal, "forgot_terminal"),
             (step_transposed, "transposed_P"),
             (step_without_policy, "policy_ignored"),
+            (step_uniform_policy, "policy_ignored"),
         ],
     ),
     "maxent_gradient": (
@@ -338,6 +386,8 @@ EXERCISES = {
             (gradient_expected_minus_empirical, "gradient_sign"),
             (gradient_summed, "sum_not_mean"),
             (gradient_uniform_start, "wrong_start"),
+            (gradient_n_times, "sum_not_mean"),
+            (gradient_uniform_over_all_states, "wrong_start"),
         ],
     ),
     "learch_round": (
@@ -357,6 +407,9 @@ EXERCISES = {
             (ll_without_log_z, "forgot_log_z"),
             (ll_unit_temperature, "temperature_ignored"),
             (ll_log_z_of_state_zero, "wrong_start_state"),
+            (ll_horizon_plus_one, "horizon"),
+            (ll_cost_not_tempered, "temperature_one_term"),
+            (ll_log_z_undivided, "temperature_one_term"),
         ],
     ),
 }
@@ -399,7 +452,7 @@ def test_typical_wrong_answer_gets_partial_credit_and_the_right_diagnosis(name, 
     result = check(wrong)
     print(result.report())
     assert 0 < result.score < result.max_score
-    assert key in result.diagnoses
+    assert result.diagnoses[0] == key  # named first: "Likely mistake"
     explanation = grading.DIAGNOSES[key]
     assert any(explanation in line for line in result.feedback)
     # each failed case says what was expected and what came back

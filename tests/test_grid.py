@@ -733,3 +733,16 @@ def test_make_random_map_passes_options_and_terrain_letters():
 def test_make_random_map_validates_its_arguments(kwargs, error, match):
     with pytest.raises(error, match=match):
         mg.make_random_map(**kwargs)
+
+
+@pytest.mark.parametrize(("connectivity", "slip"), [(4, 0.0), (8, 0.2)])
+def test_goals_are_absorbing_self_loops(connectivity, slip):
+    """Every action of a goal stays there (as in Gymnasium's toy-text tables), so the grid
+    and its Gymnasium round trip have the same transition matrix, goal rows included."""
+    grid = mg.GridWorld.from_text("S.G\n.#.\nG..", connectivity=connectivity, slip=slip)
+    dense = grid.mdp.to_dense()
+    for goal in grid.goal_states:
+        np.testing.assert_array_equal(dense[goal, :, goal], 1.0)
+    right = 1 if connectivity == 4 else 2
+    here, goal = grid.state_of(0, 1), grid.state_of(0, 2)
+    assert dense[here, right, goal] == pytest.approx(1.0 - slip)  # the others still move

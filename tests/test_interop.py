@@ -101,13 +101,12 @@ def live_states(imported: interop.ImportedMDP) -> np.ndarray:
 
 
 def assert_same_model(grid: mg.GridWorld, cost: np.ndarray, imported: interop.ImportedMDP):
-    """Same dynamics on non-terminal rows, terminal mask, initial distribution and costs."""
+    """Same dynamics (every row: a goal is a self-loop on both sides), terminal mask,
+    initial distribution and costs."""
     live = ~grid.mdp.terminal
     np.testing.assert_array_equal(imported.mdp.terminal, grid.mdp.terminal)
     np.testing.assert_array_equal(imported.mdp.initial, grid.mdp.initial)
-    np.testing.assert_allclose(
-        imported.mdp.to_dense()[live], grid.mdp.to_dense()[live], rtol=0, atol=1e-15
-    )
+    np.testing.assert_allclose(imported.mdp.to_dense(), grid.mdp.to_dense(), rtol=0, atol=1e-15)
     np.testing.assert_allclose(imported.cost[live], cost[live], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(imported.cost[~live], 0.0)
 
@@ -397,7 +396,7 @@ def test_random_grids_round_trip(seed):
     cost = np.random.default_rng(seed).uniform(0.5, 2.0, size=(grid.n_states, grid.n_actions))
     back = interop.from_gymnasium(interop.to_gymnasium(grid, cost))
     assert_same_model(grid, cost, back)
-    # The terminal rows differ (self-loops against the grid's moves), but nothing reads them.
+    # and every computation on it agrees
     sol, sol_back = (mg.soft_value_iteration(m, c, horizon=12) for m, c in pairs(grid, cost, back))
     ev, ev_back = (mg.expected_visitation(m, c, horizon=12) for m, c in pairs(grid, cost, back))
     np.testing.assert_allclose(sol_back.values, sol.values, rtol=1e-12, atol=1e-14)
