@@ -72,7 +72,7 @@ from .irl import (
 )
 from .maps import DEFAULT_MAP, MapInfo, list_maps, load_map
 from .mdp import TabularMDP
-from .sampling import sample_trajectories, trajectory_log_likelihood
+from .sampling import sample_from_cost, sample_trajectories, trajectory_log_likelihood
 from .softmin import softmin, softmin_policy
 from .trajectories import (
     Trajectory,
@@ -145,6 +145,7 @@ __all__ = [
     "list_maps",
     "load_map",
     "make_random_map",
+    "sample_from_cost",
     "sample_trajectories",
     "soft_value_iteration",
     "softmin",

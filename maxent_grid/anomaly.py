@@ -72,7 +72,7 @@ from ._validation import (
     check_terminal_cost,
     readonly,
 )
-from .dp import SoftSolution, _check_mdp, _operators, soft_value_iteration
+from .dp import SoftSolution, _backup, _check_mdp, _operators, soft_value_iteration
 from .grid import GridWorld
 from .mdp import TabularMDP
 from .sampling import sample_trajectories
@@ -277,9 +277,86 @@ def _score(
     return scores
 
 
-def _solve(mdp, cost, horizon, tau, terminal_cost) -> SoftSolution:
-    return soft_value_iteration(
-        mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+class _AtSteps:
+    """Rows of a ``(H + 1, S, ...)`` array kept only at the ``(t, s)`` pairs a score reads;
+    indexed like the full array, ``rows[t, s]`` with index arrays ``t`` and ``s``."""
+
+    def __init__(self, keys: np.ndarray, rows: np.ndarray, n_states: int) -> None:
+        self.keys, self.rows, self.n_states = keys, rows, n_states
+
+    def __getitem__(self, index: tuple) -> np.ndarray:
+        t, s = (np.asarray(i, dtype=np.int64) for i in index)
+        key = t * self.n_states + s
+        return self.rows[np.searchsorted(self.keys, key)]
+
+
+@dataclass(frozen=True, eq=False)
+class _StepSolution:
+    """The parts of a :class:`SoftSolution` the scores read, at the demonstrations' own
+    ``(t, s)`` only: one backward pass in ``O(S A)`` memory instead of ``(H, S, A)`` arrays
+    (20 GB on the 512 x 512 built-in map)."""
+
+    values: _AtSteps
+    q_values: _AtSteps
+    policy: _AtSteps
+    temperature: float
+
+    @property
+    def log_partition(self) -> _StartValues:
+        return _StartValues(self.values, self.temperature)
+
+
+@dataclass(frozen=True, eq=False)
+class _StartValues:
+    values: _AtSteps
+    temperature: float
+
+    def __getitem__(self, states: Any) -> np.ndarray:
+        s = np.asarray(states, dtype=np.int64)
+        return -self.values[np.zeros_like(s), s] / self.temperature
+
+
+def _keys(t: np.ndarray, s: np.ndarray, n_states: int) -> np.ndarray:
+    return np.unique(np.asarray(t, dtype=np.int64) * n_states + np.asarray(s, dtype=np.int64))
+
+
+def _solve(mdp, cost, horizon, tau, terminal_cost, steps: _Steps | None = None):
+    """The soft (``tau > 0``) or hard-min (``tau = 0``) solution: in full, or with
+    ``steps`` only where those steps read it (their ``Q_t`` and ``pi_t`` rows, ``V`` at
+    their ends and starts): the same numbers, from the same backups."""
+    if steps is None:
+        return soft_value_iteration(
+            mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+        )
+    n_states = mdp.n_states
+    at_q = _keys(steps.time, steps.states, n_states)
+    at_v = np.union1d(
+        _keys(steps.lengths, steps.last, n_states),
+        _keys(np.zeros_like(steps.first), steps.first, n_states),
+    )
+    q_rows = np.empty((at_q.size, mdp.n_actions))
+    p_rows = np.empty((at_q.size, mdp.n_actions))
+    v_rows = np.empty(at_v.size)
+    matrix, _, terminal_index = _operators(mdp)
+
+    def keep(t: int, values: np.ndarray, q: np.ndarray | None, pi: np.ndarray | None) -> None:
+        lo, hi = np.searchsorted(at_v, [t * n_states, (t + 1) * n_states])
+        v_rows[lo:hi] = values[at_v[lo:hi] - t * n_states]
+        if q is not None:
+            lo, hi = np.searchsorted(at_q, [t * n_states, (t + 1) * n_states])
+            q_rows[lo:hi] = q[at_q[lo:hi] - t * n_states]
+            p_rows[lo:hi] = pi[at_q[lo:hi] - t * n_states]
+
+    values = np.array(terminal_cost, dtype=np.float64)
+    keep(horizon, values, None, None)
+    for t in range(horizon - 1, -1, -1):
+        values, q, pi = _backup(matrix, cost, values, tau, 1.0, terminal_index, terminal_cost)
+        keep(t, values, q, pi)
+    return _StepSolution(
+        values=_AtSteps(at_v, v_rows, n_states),
+        q_values=_AtSteps(at_q, q_rows, n_states),
+        policy=_AtSteps(at_q, p_rows, n_states),
+        temperature=tau,
     )
 
 
@@ -422,8 +499,8 @@ def score_demonstrations(
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
-    soft = _solve(mdp, cost_arr, horizon, tau, c_term)
-    hard = _solve(mdp, cost_arr, horizon, 0.0, c_term)
+    soft = _solve(mdp, cost_arr, horizon, tau, c_term, steps)
+    hard = _solve(mdp, cost_arr, horizon, 0.0, c_term, steps)
     complete = (steps.lengths == horizon) | mdp.terminal[steps.last]
     costs = _running_costs(cost_arr, steps) + np.where(complete, c_term[steps.last], 0.0)
     return AnomalyScores(
@@ -524,7 +601,7 @@ def anomaly_scores(
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
     # the min-cost method needs only the optimal (temperature-0) planner
-    solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term)
+    solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term, steps)
     return _score(
         mdp, solution, cost_arr, steps, method, tau, bool(include_dynamics), bool(per_step)
     )
@@ -588,7 +665,7 @@ def step_surprise(
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, [trajectory], horizon, name="trajectory", single=True)
-    return 0.0 - _log_policy(_solve(mdp, cost_arr, horizon, tau, c_term), steps)  # no -0.0
+    return 0.0 - _log_policy(_solve(mdp, cost_arr, horizon, tau, c_term, steps), steps)  # no -0.0
 
 
 # ============================================================================= detection
@@ -767,8 +844,9 @@ def fit_anomaly_detector(
     q = _check_contamination(contamination)
     cost_arr = readonly(np.array(check_cost(cost, mdp.n_states, mdp.n_actions)))
     c_term = readonly(np.array(check_terminal_cost(terminal_cost, mdp.n_states)))
-    solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
+    # in full: the detector keeps it to score new demonstrations
+    solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term)
     scores = _score(
         mdp, solution, cost_arr, steps, method, tau, bool(include_dynamics), bool(per_step)
     )
@@ -1000,7 +1078,7 @@ def axis_deviations(
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     items = _demonstration_list(demonstrations)
     steps = _steps(mdp, items, horizon)
-    solution = _solve(mdp, cost_arr, horizon, tau, c_term)
+    solution = _solve(mdp, cost_arr, horizon, tau, c_term, steps)
     cells = grid.state_cells.astype(np.float64)
     s, t = steps.states, steps.time
     policy = solution.policy[t, s]  # (M, A)

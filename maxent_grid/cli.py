@@ -1090,14 +1090,17 @@ def run_sample(args: argparse.Namespace) -> int:
     enforce = distance <= horizon
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf) if enforce else None
     try:
-        sol = mg.soft_value_iteration(
+        # (values at checkpoints, policies recomputed per stretch: no (H, S, A) arrays,
+        # which on terrain-512 would take 20 GB)
+        demos = mg.sample_from_cost(
             grid.mdp,
             cost,
+            args.n,
+            args.seed,
             horizon=horizon,
             temperature=args.temperature,
             terminal_cost=terminal_cost,
         )
-        demos = mg.sample_trajectories(grid.mdp, sol, args.n, rng=args.seed)
         mg.save_demonstrations(
             output,
             demos,

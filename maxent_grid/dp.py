@@ -859,6 +859,63 @@ def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_it
     return Visitation(readonly(occupancy), readonly(state_actions), horizon=None, discount=gamma)
 
 
+def _policies_forward(
+    backup: Any,
+    c_term: np.ndarray,
+    horizon: int,
+    n_states: int,
+    n_actions: int,
+    checkpoint_every: int | None = None,
+) -> tuple[np.ndarray, Any]:
+    """Run the backward pass and return ``V_0`` and an iterator over ``(t, pi_t)`` for
+    ``t = 0 .. H-1``, in time order, without holding every ``pi_t`` at once.
+
+    Small problems keep ``pi_0 .. pi_{H-1}`` from the backward pass (``8 H S A`` bytes up
+    to :data:`STORE_ALL_POLICIES_BYTES`).  Otherwise the backward pass keeps ``V_t`` every
+    ``k`` steps (every step if all fit :data:`STORE_ALL_VALUES_BYTES`, else
+    ``k = ceil(sqrt(H))``, or ``checkpoint_every``), and each segment's policies are
+    recomputed from its checkpoint just before they are needed: memory ``O(S H / k + S A)``
+    for one extra backup per step.  ``backup(V_{t+1})`` returns ``(V_t, Q_t, pi_t)``.
+    """
+    if checkpoint_every is None and horizon * n_states * n_actions * 8 <= STORE_ALL_POLICIES_BYTES:
+        stored: list[np.ndarray] = [np.empty(0)] * horizon
+        values0 = c_term.copy()
+        for t in range(horizon - 1, -1, -1):
+            values0, _, stored[t] = backup(values0)
+
+        def from_storage():
+            for t in range(horizon):
+                policy_t, stored[t] = stored[t], np.empty(0)  # free as we go
+                yield t, policy_t
+
+        return values0, from_storage()
+    if checkpoint_every is not None:
+        spacing = checkpoint_every
+    elif (horizon + 1) * n_states * 8 <= STORE_ALL_VALUES_BYTES:
+        spacing = 1
+    else:
+        spacing = max(1, int(np.ceil(np.sqrt(horizon))))
+    # Backward pass: keep V_t for t = 0, k, 2k, ... and V_H.
+    checkpoints: dict[int, np.ndarray] = {horizon: c_term.copy()}
+    values = c_term.copy()
+    for t in range(horizon - 1, -1, -1):
+        values = backup(values)[0]
+        if t % spacing == 0:
+            checkpoints[t] = values
+
+    def recomputed():
+        for start in range(0, horizon, spacing):
+            stop = min(start + spacing, horizon)
+            # Values V_{start+1} .. V_{stop}: recompute from the checkpoint at `stop`.
+            segment = {stop: checkpoints[stop]}
+            for t in range(stop - 1, start, -1):
+                segment[t] = backup(segment[t + 1])[0]
+            for t in range(start, stop):
+                yield t, backup(segment[t + 1])[2]
+
+    return checkpoints[0], recomputed()
+
+
 # ---------------------------------------------------------------- fused large pass
 #: ``backend="auto"`` compiles (numba) only when ``n_states * n_actions * horizon`` reaches
 #: this, so small problems never pay the JIT start-up.
@@ -1014,38 +1071,11 @@ def expected_visitation(
         dist = next_dist
         weight *= gamma
 
-    if checkpoint_every is None and horizon * n_states * n_actions * 8 <= STORE_ALL_POLICIES_BYTES:
-        # Small problems: keep pi_0 .. pi_{H-1} from the backward pass (no recomputation).
-        policies: list[np.ndarray] = [np.empty(0)] * horizon
-        values0 = c_term.copy()
-        for t in range(horizon - 1, -1, -1):
-            values0, _, policies[t] = backup(values0)
-        for t in range(horizon):
-            forward(t, policies[t])
-            policies[t] = np.empty(0)  # free as we go
-    else:
-        if checkpoint_every is not None:
-            spacing = checkpoint_every
-        elif (horizon + 1) * n_states * 8 <= STORE_ALL_VALUES_BYTES:
-            spacing = 1
-        else:
-            spacing = max(1, int(np.ceil(np.sqrt(horizon))))
-        # Backward pass: keep V_t for t = 0, k, 2k, ... and V_H.
-        checkpoints: dict[int, np.ndarray] = {horizon: c_term.copy()}
-        values = c_term.copy()
-        for t in range(horizon - 1, -1, -1):
-            values = backup(values)[0]
-            if t % spacing == 0:
-                checkpoints[t] = values
-        values0 = checkpoints[0]
-        for start in range(0, horizon, spacing):
-            stop = min(start + spacing, horizon)
-            # Values V_{start+1} .. V_{stop}: recompute from the checkpoint at `stop`.
-            segment = {stop: checkpoints[stop]}
-            for t in range(stop - 1, start, -1):
-                segment[t] = backup(segment[t + 1])[0]
-            for t in range(start, stop):
-                forward(t, backup(segment[t + 1])[2])
+    values0, policies = _policies_forward(
+        backup, c_term, horizon, n_states, n_actions, checkpoint_every
+    )
+    for t, policy_t in policies:
+        forward(t, policy_t)
     total_s += weight * arrived
     return ExpectedVisitation(
         state_actions=readonly(total_sa),

@@ -8,18 +8,34 @@ the only Python loop is over time.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
-from ._validation import check_horizon, check_rng, check_scalar
-from .dp import SoftSolution, _check_initial, _check_mdp, _check_policy
+from ._validation import (
+    check_cost,
+    check_discount,
+    check_horizon,
+    check_rng,
+    check_scalar,
+    check_temperature,
+    check_terminal_cost,
+)
+from .dp import (
+    SoftSolution,
+    _backup,
+    _check_initial,
+    _check_mdp,
+    _check_policy,
+    _operators,
+    _policies_forward,
+)
 from .mdp import TabularMDP
 from .softmin import _log_policy_entries
 from .trajectories import Trajectory, _as_trajectory_list, check_trajectory, step_probabilities
 
-__all__ = ["sample_trajectories", "trajectory_log_likelihood"]
+__all__ = ["sample_from_cost", "sample_trajectories", "trajectory_log_likelihood"]
 
 
 def _sample_rows(probabilities: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
@@ -83,6 +99,23 @@ def sample_trajectories(
             raise TypeError("horizon is required to sample from a stationary policy.")
         steps = check_horizon(horizon)
 
+    if pol.ndim == 3:
+        policies = ((t, pol[t]) for t in range(steps))
+    else:
+        policies = ((t, pol) for t in range(steps))
+    return _sample(mdp, policies, steps, n, generator, dist0)
+
+
+def _sample(
+    mdp: TabularMDP,
+    policies: Iterable[tuple[int, np.ndarray]],
+    steps: int,
+    n: int,
+    generator: np.random.Generator,
+    dist0: np.ndarray,
+) -> list[Trajectory]:
+    """Ancestral sampling of ``n`` paths; ``policies`` yields ``(t, pi_t)`` in time order
+    (consumed only while some path is still running)."""
     states = np.empty((n, steps + 1), dtype=np.int64)
     actions = np.full((n, steps), -1, dtype=np.int64)
     lengths = np.full(n, steps, dtype=np.int64)
@@ -90,12 +123,11 @@ def sample_trajectories(
     states[:, 0] = current
     alive = ~mdp.terminal[current]
     lengths[~alive] = 0
-    for t in range(steps):
+    for t, pol_t in policies:
         if not alive.any():
             break
         idx = np.flatnonzero(alive)
         here = current[idx]
-        pol_t = pol[t] if pol.ndim == 3 else pol
         rows = pol_t[here]
         if (rows.sum(axis=1) <= 0).any():
             bad = int(here[np.argmax(rows.sum(axis=1) <= 0)])
@@ -113,6 +145,82 @@ def sample_trajectories(
         lengths[idx[ended]] = t + 1
         alive[idx[ended]] = False
     return [Trajectory(states[i, : lengths[i] + 1], actions[i, : lengths[i]]) for i in range(n)]
+
+
+def sample_from_cost(
+    mdp: TabularMDP,
+    cost: Any,
+    n: int,
+    rng: Any,
+    *,
+    horizon: int,
+    temperature: float = 1.0,
+    discount: float = 1.0,
+    terminal_cost: Any = None,
+    initial: Any = None,
+    checkpoint_every: int | None = None,
+) -> list[Trajectory]:
+    """Sample ``n`` paths of the soft-optimal (MaxEnt) model of ``cost``, in little memory.
+
+    The same paths, for the same ``rng``, as
+    ``sample_trajectories(mdp, soft_value_iteration(mdp, cost, horizon=..., ...), n, rng)``,
+    but without the ``(H, S, A)`` arrays of a full solution: the backward pass keeps values
+    at checkpoints and recomputes each stretch of policies just before the paths need it
+    (as :func:`~maxent_grid.expected_visitation` does), so a 512 x 512 map with horizon
+    1322 takes a few hundred MB instead of 20 GB, for one extra backup per step.
+
+    Parameters
+    ----------
+    mdp, cost, horizon, temperature, discount, terminal_cost
+        As in :func:`~maxent_grid.soft_value_iteration` (a finite horizon only).
+    n, rng, initial
+        As in :func:`sample_trajectories`.
+    checkpoint_every : int, optional
+        Spacing of the stored values (default: every step if they fit 256 MiB, else
+        ``ceil(sqrt(horizon))``).
+
+    Returns
+    -------
+    list of Trajectory
+
+    Examples
+    --------
+    >>> import maxent_grid as mg
+    >>> grid = mg.GridWorld.from_text("S.G")
+    >>> cost = grid.cost({"step_length": 1.0})
+    >>> a = mg.sample_from_cost(grid.mdp, cost, 3, rng=1, horizon=4, checkpoint_every=2)
+    >>> sol = mg.soft_value_iteration(grid.mdp, cost, horizon=4)
+    >>> a == mg.sample_trajectories(grid.mdp, sol, 3, rng=1)
+    True
+    """
+    mdp = _check_mdp(mdp)
+    steps = check_horizon(horizon)
+    tau = check_temperature(temperature)
+    gamma = check_discount(discount)
+    cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
+    c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    n = int(check_scalar(n, "n", kind=int, min_value=1))
+    generator = check_rng(rng)
+    dist0 = _check_initial(initial, mdp)
+    if checkpoint_every is not None:
+        checkpoint_every = int(
+            check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)
+        )
+    matrix, _, terminal_index = _operators(mdp)
+
+    def backup(next_values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _backup(matrix, cost_arr, next_values, tau, gamma, terminal_index, c_term)
+
+    values0, policies = _policies_forward(
+        backup, c_term, steps, mdp.n_states, mdp.n_actions, checkpoint_every
+    )
+    infeasible = (dist0 > 0) & np.isposinf(values0)
+    if infeasible.any():
+        raise ValueError(
+            f"initial puts mass on state(s) {np.flatnonzero(infeasible)[:5].tolist()}, from "
+            "which no path is feasible (V_0 = +inf): nothing to sample."
+        )
+    return _sample(mdp, policies, steps, n, generator, dist0)
 
 
 def _log_policy(solution: SoftSolution, xi: Trajectory) -> np.ndarray:

@@ -959,3 +959,33 @@ def test_gradient_diagnostics_hold_their_false_alarm_rate_with_few_demonstration
         alarms += bool(diag.significant.any())
     rate = alarms / runs
     assert rate <= 0.05 + 3.0 * np.sqrt(0.05 * 0.95 / runs)  # 0.077
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.0])
+def test_scores_read_only_the_steps_they_need_and_get_the_same_bits(temperature):
+    """score_demonstrations & co. keep Q, pi and V only at the demonstrations' own (t, s)
+    (a 512 x 512 map needed 20 GB of (H, S, A) arrays): the numbers are those of the full
+    solution, to the bit."""
+    from maxent_grid import anomaly
+
+    grid = mg.GridWorld.from_text("S..#\n.w..\n..wG", terrain_names={"w": "water"}, slip=0.2)
+    cost = grid.cost({"water": 2.0, "step_length": 1.0})
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=7)
+    demos = mg.sample_trajectories(grid.mdp, sol, 25, rng=3)
+    demos += [mg.Trajectory(xi.states[:2], xi.actions[:1]) for xi in demos[:3]]  # prefixes
+    steps = anomaly._steps(grid.mdp, demos, 7)
+    c_term = np.zeros(grid.n_states)
+    full = anomaly._solve(grid.mdp, cost, 7, temperature, c_term)
+    light = anomaly._solve(grid.mdp, cost, 7, temperature, c_term, steps)
+    t, s = steps.time, steps.states
+    np.testing.assert_array_equal(light.q_values[t, s], full.q_values[t, s])
+    np.testing.assert_array_equal(light.policy[t, s], full.policy[t, s])
+    ends = (steps.lengths, steps.last)
+    np.testing.assert_array_equal(light.values[ends], full.values[ends])
+    if temperature > 0:
+        np.testing.assert_array_equal(
+            light.log_partition[steps.first], full.log_partition[steps.first]
+        )
+        scores = mg.score_demonstrations(grid.mdp, cost, demos, horizon=7)
+        reference = mg.trajectory_log_likelihood(grid.mdp, sol, demos)  # (own summation)
+        np.testing.assert_allclose(scores.log_likelihood, reference, rtol=1e-14, atol=0)

@@ -328,3 +328,29 @@ def test_log_likelihood_stays_finite_where_the_policy_underflows():
     value = mg.trajectory_log_likelihood(grid.mdp, sol, detour)
     # cost 4 + terminal 10 = 14 against the optimum of 4 steps reaching the goal (cost 4)
     assert value == pytest.approx(-(14.0 - 4.0) / 1e-3, rel=1e-9)
+
+
+@pytest.mark.parametrize("checkpoint_every", [None, 1, 3, 50])
+@pytest.mark.parametrize(
+    ("temperature", "discount", "slip"), [(1.0, 1.0, 0.0), (0.3, 0.9, 0.2), (0.0, 1.0, 0.2)]
+)
+def test_sample_from_cost_draws_the_paths_of_the_full_solution(
+    checkpoint_every, temperature, discount, slip
+):
+    """Same rng, same paths as sampling the stored (H, S, A) policy: the recomputed
+    policies are the backward pass's to the bit."""
+    grid = mg.GridWorld.from_text("S..#\n.w..\n..wG", terrain_names={"w": "water"}, slip=slip)
+    cost = grid.cost({"water": 2.0, "step_length": 1.0})
+    goal = np.where(grid.mdp.terminal, 0.0, np.inf) if slip == 0.0 else None
+    kw = dict(horizon=9, temperature=temperature, discount=discount, terminal_cost=goal)
+    sol = mg.soft_value_iteration(grid.mdp, cost, **kw)
+    full = mg.sample_trajectories(grid.mdp, sol, 40, rng=5)
+    light = mg.sample_from_cost(grid.mdp, cost, 40, 5, checkpoint_every=checkpoint_every, **kw)
+    assert light == full
+
+
+def test_sample_from_cost_rejects_starts_with_no_feasible_path():
+    grid = mg.GridWorld.from_text("S.#G")
+    goal = np.where(grid.mdp.terminal, 0.0, np.inf)
+    with pytest.raises(ValueError, match=r"no path is feasible \(V_0 = \+inf\)"):
+        mg.sample_from_cost(grid.mdp, np.ones(grid.n_states), 3, 0, horizon=4, terminal_cost=goal)
