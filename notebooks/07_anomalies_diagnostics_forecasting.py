@@ -31,6 +31,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import maxent_grid as mg
+from maxent_grid.plot import plot_map
 from maxent_grid.plot_anomaly import (
     plot_anomaly_scores,
     plot_forecast,
@@ -142,8 +143,10 @@ fig
 #
 # The min-cost score is an *upper bound* of the exact one for deterministic dynamics: it
 # ignores that many near-optimal paths share the probability mass, by exactly
-# $\log Z(s_0) + \min \mathrm{cost}/\tau \ge 0$. From a single start state the two scores
-# rank paths the same way.
+# $\log Z(s_0) + \min \mathrm{cost}/\tau \ge 0$. From a single start state the two *total*
+# scores rank complete paths the same way, since they differ by that one constant. Their
+# per-step versions need not: the constant is divided by each path's own length, which is
+# why the exact and min-cost AUCs above differ for the paths that double back.
 #
 # ## Where a path surprises the model
 #
@@ -154,7 +157,8 @@ worst = int(np.argmin(scores.log_likelihood_per_step))
 surprise = mg.step_surprise(grid.mdp, cost, everything[worst], horizon=horizon,
                             temperature=tau, terminal_cost=terminal_cost)
 fig = Figure(figsize=(9, 5.5), layout="constrained")
-ax = plot_step_surprise(grid, everything[worst], surprise, fig.add_subplot(1, 1, 1))
+ax = plot_map(grid, fig.add_subplot(1, 1, 1), legend=False)  # the terrain under the path
+ax = plot_step_surprise(grid, everything[worst], surprise, ax)
 ax.set_title(f"per-step surprise of the least likely path ({kind_of[worst]})")
 fig
 
