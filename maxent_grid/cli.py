@@ -635,6 +635,8 @@ def run_render(args: argparse.Namespace) -> int:
             goal_note = "no goal"
         elif not grid.mdp.is_deterministic:
             goal_note = "goal not enforced (slip)"
+        elif np.isinf(distance):
+            goal_note = "goal not enforced (not reachable from the start)"
         else:
             goal_note = "goal not enforced (not reachable within the horizon)"
     try:
