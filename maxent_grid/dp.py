@@ -763,7 +763,7 @@ def forward_visitation(
         steps = check_horizon(horizon)
         policy_at = lambda t: pol  # noqa: E731
     else:
-        return _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_iter)
+        return _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter)
 
     states = np.empty((steps + 1, mdp.n_states))
     state_actions = np.empty((steps, mdp.n_states, mdp.n_actions))
@@ -789,7 +789,7 @@ def _reached_from(graph: sp.csr_array, sources: np.ndarray) -> np.ndarray:
     return reached[:n]
 
 
-def _occupancy(mdp, pol, transpose, terminal_index, dist0, discount, tol, max_iter) -> Visitation:
+def _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter) -> Visitation:
     """``d = p_0 + discount P_pi^T d`` solved exactly (sparse LU) on the reachable states.
 
     The fixed-point iteration this replaces stopped on the relative *change* per sweep,
@@ -1046,7 +1046,7 @@ def expected_visitation(
             tol=tol,
             max_iter=max_iter,
         )
-        occ = _occupancy(mdp, sol.policy, transpose, terminal_index, dist0, gamma, tol, max_iter)
+        occ = _occupancy(mdp, sol.policy, terminal_index, dist0, gamma, tol, max_iter)
         return ExpectedVisitation(occ.state_actions, occ.states, sol.values, tau, gamma, None)
 
     n_states, n_actions = mdp.n_states, mdp.n_actions
