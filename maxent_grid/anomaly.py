@@ -287,7 +287,10 @@ class _AtSteps:
     def __getitem__(self, index: tuple) -> np.ndarray:
         t, s = (np.asarray(i, dtype=np.int64) for i in index)
         key = t * self.n_states + s
-        return self.rows[np.searchsorted(self.keys, key)]
+        position = np.minimum(np.searchsorted(self.keys, key), self.keys.size - 1)
+        if not np.array_equal(self.keys[position], key):  # only the pairs kept can be read
+            raise KeyError("a (t, s) pair that the scored steps do not read")
+        return self.rows[position]
 
 
 @dataclass(frozen=True, eq=False)
