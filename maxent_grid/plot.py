@@ -48,7 +48,7 @@ from ._io import check_output_path, write_bytes_atomic
 from ._validation import as_float_array, check_scalar
 from .dp import SoftSolution
 from .grid import DEFAULT_PALETTE, GridWorld
-from .trajectories import _as_trajectory_list
+from .trajectories import _as_trajectory_list, check_trajectory
 
 __all__ = [
     "new_axes",
@@ -100,6 +100,12 @@ def _check_grid(grid: Any) -> GridWorld:
     if not isinstance(grid, GridWorld):
         raise TypeError(MSG_NOT_A_GRID.format(type=type(grid).__name__))
     return grid
+
+
+def _check_ax(ax: Any) -> None:
+    """``ax`` is None (a new figure) or a matplotlib Axes to draw into."""
+    if ax is not None and not isinstance(ax, Axes):
+        raise TypeError(f"ax must be a matplotlib Axes or None, got {type(ax).__name__}.")
 
 
 def _per_state(values: Any, grid: GridWorld, name: str) -> np.ndarray:
@@ -301,22 +307,40 @@ def _heatmap(
 def _visitation_norm(
     values: np.ndarray, log: bool, vmin: float | None, vmax: float | None
 ) -> mcolors.Normalize:
+    """The colour scale: from the data where ``vmin``/``vmax`` are None (widened when the
+    data are constant), exactly the caller's limits otherwise (checked, never replaced)."""
+    given = {"vmin": vmin, "vmax": vmax}
+    for name, value in given.items():
+        if value is not None:
+            given[name] = float(check_scalar(value, name))
+    vmin, vmax = given["vmin"], given["vmax"]
+    if vmin is not None and vmax is not None and vmin >= vmax:
+        raise ValueError(f"vmin == {vmin!r} and vmax == {vmax!r}: vmin must be below vmax.")
     positive = values[values > 0]
     top = float(positive.max()) if positive.size else 1.0
     if log:
-        bottom = float(positive.min()) if positive.size else top / 10
-        vmin = bottom if vmin is None else vmin
-        vmax = top if vmax is None else vmax
-        if vmin <= 0:
+        if vmin is not None and vmin <= 0:
             raise ValueError(f"vmin == {vmin!r}, must be > 0 with log=True.")
-        if vmin >= vmax:
-            vmin = vmax / 10
-        return mcolors.LogNorm(vmin=vmin, vmax=vmax)
-    vmin = 0.0 if vmin is None else vmin
-    vmax = top if vmax is None else vmax
-    if vmin >= vmax:
-        vmax = vmin + 1.0
-    return mcolors.Normalize(vmin=vmin, vmax=vmax)
+        if vmax is not None and vmax <= 0:
+            raise ValueError(f"vmax == {vmax!r}, must be > 0 with log=True.")
+        bottom = float(positive.min()) if positive.size else top / 10
+        low = bottom if vmin is None else vmin
+        high = top if vmax is None else vmax
+    else:
+        low = 0.0 if vmin is None else vmin
+        high = top if vmax is None else vmax
+    if low >= high:
+        if vmin is not None and vmax is None:
+            raise ValueError(
+                f"vmin == {vmin!r} is not below the largest value {high!r}; give vmax too."
+            )
+        if vmax is not None and vmin is None:
+            raise ValueError(
+                f"vmax == {vmax!r} is not above the smallest value {low!r}; give vmin too."
+            )
+        # constant data and no limits given: widen the scale around it
+        low, high = (high / 10, high) if log else (low, low + 1.0)
+    return mcolors.LogNorm(vmin=low, vmax=high) if log else mcolors.Normalize(vmin=low, vmax=high)
 
 
 # ------------------------------------------------------------------------------- maps
@@ -363,6 +387,7 @@ def plot_map(grid: GridWorld, ax: Axes | None = None, *, legend: bool = True) ->
     (7, 7, 3)
     """
     grid = _check_grid(grid)
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid)
     colours = np.array(_terrain_colours(grid))
@@ -463,6 +488,7 @@ def plot_cost(
         raise ValueError("cost contains NaN.")
     if np.isneginf(per_state).any():
         raise ValueError("cost contains -inf; costs must be > -inf.")
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid)
     finite = np.isfinite(per_state)
@@ -561,6 +587,7 @@ def plot_visitation(
     grid = _check_grid(grid)
     values = _per_state(visits, grid, "visits")
     _check_visits(values)
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid)
     norm = _visitation_norm(values, bool(log), vmin, vmax)
@@ -620,6 +647,7 @@ def plot_visitation_difference(
             limit = 1.0
     else:
         limit = float(check_scalar(limit, "limit", min_value=0.0, include_min=False))
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid)
     norm = mcolors.TwoSlopeNorm(vcenter=0.0, vmin=-limit, vmax=limit)
@@ -704,6 +732,14 @@ def plot_policy(
         )
     if np.isnan(array).any():
         raise ValueError("policy contains NaN.")
+    outside = ~np.isfinite(array) | (array < 0) | (array > 1 + 1e-9)
+    if outside.any():
+        s, a = (int(i) for i in np.argwhere(outside)[0])
+        raise ValueError(
+            f"policy[{s}, {a}] == {float(array[s, a])!r}: policy entries are probabilities "
+            "in [0, 1]."
+        )
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid, figsize=_map_figsize(grid, extra=(1.0, 1.4)))
         _draw_walls(ax, grid)
@@ -788,8 +824,10 @@ def plot_trajectories(
                 f"trajectories[{i}] visits state {int(item.states.max())}, but the grid has "
                 f"{grid.n_states} states."
             )
+        check_trajectory(grid.mdp, item, name=f"trajectories[{i}]")  # no jumps drawn
     if alpha is None:
         alpha = min(1.0, max(0.1, 3.0 / math.sqrt(len(items))))
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid, figsize=_map_figsize(grid, extra=(1.0, 1.4)))
         _draw_walls(ax, grid)
@@ -818,6 +856,8 @@ def _curve(values: Any, name: str) -> np.ndarray:
     array = as_float_array(values, name)
     if array.ndim != 1 or array.size == 0:
         raise ValueError(f"{name} has shape {array.shape}, expected a non-empty 1-D sequence.")
+    if np.isnan(array).any():
+        raise ValueError(f"{name} contains NaN (first at index {int(np.argmax(np.isnan(array)))}).")
     return array
 
 
@@ -867,6 +907,7 @@ def plot_learning_curve(
                     f"{where} has values <= 0, which a log scale cannot show; use log=False "
                     "(or plot the gap to the best value)."
                 )
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(figsize=(6.0, 4.0))
     for name, values in curves.items():
@@ -949,6 +990,11 @@ def plot_small_multiples(
     n_panels = len(panels)
     if n_panels == 0:
         raise ValueError("arrays is empty; need at least one panel.")
+    for i, values in enumerate(panels):
+        try:
+            _check_visits(values)  # as plot_visitation: one inf broke every panel's scale
+        except ValueError as error:
+            raise ValueError(f"arrays[{i}]: {error}") from None
     if titles is None:
         titles = [str(i) for i in range(n_panels)]
     titles = list(titles)
@@ -1040,8 +1086,22 @@ def figure_bytes(figure: Figure | Axes, fmt: str, *, dpi: float | None = None) -
     if dpi is not None:
         dpi = check_scalar(dpi, "dpi", min_value=1)
     buffer = io.BytesIO()
-    with matplotlib.rc_context({"svg.hashsalt": SVG_HASH_SALT}):
-        figure.savefig(
-            buffer, format=fmt, dpi="figure" if dpi is None else dpi, metadata=SAVE_FORMATS[fmt]
-        )
+    # The "compressed" layout starts from the axes' current positions, so every draw moved
+    # them a little and a second save gave other bytes.  Saving leaves them as they were.
+    positions = [
+        (ax, ax.get_position(original=True).frozen(), ax.get_position().frozen())
+        for ax in figure.axes
+    ]
+    try:
+        with matplotlib.rc_context({"svg.hashsalt": SVG_HASH_SALT}):
+            figure.savefig(
+                buffer,
+                format=fmt,
+                dpi="figure" if dpi is None else dpi,
+                metadata=SAVE_FORMATS[fmt],
+            )
+    finally:
+        for ax, original, active in positions:
+            ax._set_position(original, which="original")
+            ax._set_position(active, which="active")
     return buffer.getvalue()

@@ -41,6 +41,7 @@ from .anomaly import AxisDeviations, GoalForecast, GradientDiagnostics
 from .grid import GridWorld
 from .plot import (
     BACKGROUND_COLOR,
+    _check_ax,
     _draw_walls,
     _map_figsize,
     _setup_map_axes,
@@ -141,6 +142,7 @@ def plot_anomaly_scores(
             offset = None  # every score is above a threshold of -inf: nothing to draw
         else:
             offset = float(check_scalar(offset, "offset"))
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(figsize=(7.0, 4.0))
     order = np.argsort(values, kind="stable")
@@ -173,7 +175,8 @@ def plot_anomaly_scores(
         handles.append(Line2D([], [], color="black", linestyle="--", label="threshold"))
     if not np.isfinite(ranked).all():
         handles.append(Patch(facecolor="white", edgecolor="0.3", hatch="//", label="-inf"))
-    ax.set_ylim(min(bottom, offset if offset is not None else bottom), max(high, 0.0) + 0.05 * span)
+    reach = [bottom, max(high, 0.0)] + ([] if offset is None else [offset])  # the line too
+    ax.set_ylim(min(reach), max(reach) + 0.05 * span)
     ax.set_xlim(-0.6, ranked.size - 0.4)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("rank (most anomalous first)")
@@ -262,6 +265,7 @@ def plot_step_surprise(
         top = float(check_scalar(vmax, "vmax", min_value=0.0, include_min=False))
     norm = mcolors.Normalize(vmin=0.0, vmax=max(top, 1e-12))
     shown = np.where(np.isfinite(values), values, top)
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(grid, figsize=_map_figsize(grid, extra=(2.0, 1.4)))
         ax.set_facecolor(BACKGROUND_COLOR)
@@ -347,6 +351,7 @@ def plot_axis_deviations(
     _check_type(deviations, AxisDeviations, "deviations")
     z = deviations.for_trajectory(trajectory)
     k = float(check_scalar(k, "k", min_value=0.0, include_min=False))
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(figsize=(7.0, 3.6))
     t = np.arange(z.shape[0])
@@ -432,6 +437,7 @@ def plot_gradient_diagnostics(
     """
     _check_type(diagnostics, GradientDiagnostics, "diagnostics")
     d = len(diagnostics.feature_names)
+    _check_ax(ax)
     if ax is None:
         ax = new_axes(figsize=(7.0, 1.2 + 0.45 * d))
     critical = float(stats.norm.isf(diagnostics.alpha / (2 * d)))

@@ -441,6 +441,21 @@ def test_save_figure_is_reproducible_and_atomic(tmp_path, suffix):
     assert sorted(p.name for p in tmp_path.iterdir()) == [first.name, second.name]
 
 
+@pytest.mark.parametrize("suffix", ["png", "svg"])
+def test_the_same_figure_saved_again_gives_the_same_bytes(suffix):
+    """The compressed layout moved the axes at every draw: the second save of one figure
+    differed from the first (26617 pixels of a plot_visitation)."""
+    visits = visits_of(CLASSROOM)
+    figures = [
+        plot.plot_visitation(CLASSROOM, visits).figure,
+        plot.plot_map(CLASSROOM).figure,
+        plot.plot_small_multiples(CLASSROOM, [visits, 2 * visits]),
+    ]
+    for figure in figures:
+        saves = [plot.figure_bytes(figure, suffix) for _ in range(3)]
+        assert saves[0] == saves[1] == saves[2]
+
+
 def test_save_figure_png_pixel_size_and_dpi(tmp_path):
     from PIL import Image
 
@@ -521,3 +536,45 @@ def test_log_learning_curve_rejects_values_it_cannot_show():
     with pytest.raises(ValueError, match=r"history\['gap'\] has values <= 0, which a log"):
         plot.plot_learning_curve({"gap": [3.0, 1.0, -1.0]}, log=True)
     assert plot.plot_learning_curve([3.0, 1.0, 0.5], log=True).get_yscale() == "log"
+
+
+def test_colour_limits_are_the_callers_or_an_error():
+    """vmin=0.8, vmax=0.2 used to be drawn on 0.8..1.8, and NaN or inf limits broke it."""
+    visits = visits_of(CLASSROOM)
+    ax = plot.plot_visitation(CLASSROOM, visits, vmin=0.1, vmax=0.5)
+    norm = image(ax, "visitation").norm
+    assert (norm.vmin, norm.vmax) == (0.1, 0.5)
+    for kwargs, match in [
+        (dict(vmin=0.8, vmax=0.2), "vmin must be below vmax"),
+        (dict(vmin=np.nan), "vmin == nan, must be finite"),
+        (dict(vmax=np.inf), "vmax == inf, must be finite"),
+        (dict(vmin=10 * visits.max()), "is not below the largest value"),
+        (dict(vmax=-1.0, log=True), "vmax == -1.0, must be > 0 with log=True"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            plot.plot_visitation(CLASSROOM, visits, **kwargs)
+
+
+def test_small_multiples_check_their_panels_like_plot_visitation():
+    visits = visits_of(CLASSROOM)
+    bad = visits.copy()
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match=r"arrays\[1\]: visits is infinite at state\(s\) \[3\]"):
+        plot.plot_small_multiples(CLASSROOM, [visits, bad])
+    with pytest.raises(ValueError, match=r"arrays\[0\]: visits is negative"):
+        plot.plot_small_multiples(CLASSROOM, [-visits, visits])
+
+
+def test_plots_reject_impossible_paths_bad_policies_nan_curves_and_non_axes():
+    grid = mg.GridWorld.from_text("S..\n...\n..G")
+    jump = mg.Trajectory([0, 1, 2, 3], [1, 1, 1])  # (0, 2) -> (1, 0) is no move
+    with pytest.raises(ValueError, match=r"trajectories\[0\]: step 2 moves from state 2 to 3"):
+        plot.plot_trajectories(grid, [jump])
+    policy = np.full((grid.n_states, 4), 0.25)
+    policy[0] = [-0.25, 0.5, 0.5, 0.25]
+    with pytest.raises(ValueError, match=r"policy\[0, 0\] == -0\.25: policy entries are"):
+        plot.plot_policy(grid, policy)
+    with pytest.raises(ValueError, match=r"contains NaN \(first at index 1\)"):
+        plot.plot_learning_curve([1.0, np.nan, 0.5])
+    with pytest.raises(TypeError, match="ax must be a matplotlib Axes or None, got str"):
+        plot.plot_map(grid, ax="x")

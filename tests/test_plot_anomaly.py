@@ -281,3 +281,11 @@ def test_forecast_prefix_has_a_dark_edge():
     ax = pa.plot_forecast(GRID, fc, prefix=prefix)
     edged = [line for line in ax.lines if line.get_path_effects()]
     assert edged and all(line.get_color() == "white" for line in edged)
+
+
+def test_the_threshold_line_is_always_inside_the_plot():
+    """With positive scores below it, the dashed line was drawn outside the y-limits."""
+    ax = pa.plot_anomaly_scores([2.0, 9.0, 3.0], offset=12.0)
+    low, high = ax.get_ylim()
+    line = [line for line in ax.lines if line.get_linestyle() == "--"][0]
+    assert low < line.get_ydata()[0] == 12.0 < high
