@@ -153,14 +153,29 @@ def check_no_nan(array: np.ndarray, name: str) -> None:
         raise ValueError(f"{name} contains NaN (first at index {index}).")
 
 
+def _refuse_booleans(value: Any, name: str) -> None:
+    """A boolean array (or list of booleans) is a mask, not a cost."""
+    if isinstance(value, np.ndarray):
+        boolean = value.dtype == np.bool_
+    elif isinstance(value, list | tuple):
+        try:
+            items = np.asarray(value, dtype=object).ravel()
+        except ValueError:  # ragged: as_float_array names it
+            return
+        boolean = any(isinstance(v, bool | np.bool_) for v in items)
+    else:
+        boolean = isinstance(value, bool | np.bool_)
+    if boolean:
+        raise TypeError(f"{name} holds booleans; a cost is a number (give cost * mask).")
+
+
 def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> np.ndarray:
     """A cost of shape ``(S,)`` (state cost) or ``(S, A)``, broadcast to ``(S, A)``.
 
     ``+inf`` means "forbidden"; NaN and ``-inf`` are errors, and so is a boolean array
     (a mask is not a cost: say what a True costs).
     """
-    if np.issubdtype(getattr(cost, "dtype", np.float64), np.bool_):
-        raise TypeError(f"{name} has dtype bool; a cost is a number (give cost * mask).")
+    _refuse_booleans(cost, name)
     array = as_float_array(cost, name)
     if array.ndim == 1:
         check_shape(array, (n_states,), name, "n_states,) or (n_states, n_actions")
@@ -209,6 +224,7 @@ def check_terminal_cost(terminal_cost: Any, n_states: int) -> np.ndarray:
     """Terminal cost ``c_T`` of shape ``(S,)``; ``None`` means zero; ``+inf`` forbids a state."""
     if terminal_cost is None:
         return np.zeros(n_states)
+    _refuse_booleans(terminal_cost, "terminal_cost")
     array = as_float_array(terminal_cost, "terminal_cost")
     check_shape(array, (n_states,), "terminal_cost", "n_states,")
     check_no_nan(array, "terminal_cost")

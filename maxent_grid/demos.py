@@ -37,7 +37,7 @@ import numpy as np
 
 from .grid import GridWorld
 from .mdp import TabularMDP
-from .trajectories import Trajectory, check_trajectory
+from .trajectories import Trajectory, _as_index_array, check_trajectory
 
 __all__ = [
     "DemonstrationSet",
@@ -99,7 +99,7 @@ def infer_actions(
     Raises ``ValueError`` naming the step when no action, or more than one action, moves
     from ``states[t]`` to ``states[t + 1]`` with non-zero probability.
     """
-    states = np.asarray(states, dtype=np.int64)
+    states = _as_index_array(states, "states")
     if states.size < 2:
         return np.zeros(0, dtype=np.int64)
     here, there = states[:-1], states[1:]
@@ -306,6 +306,8 @@ def _load_csv(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) ->
             f"{where!r} is not a demonstration set: the CSV header needs 'demo' and either "
             "'row','col' or 'state' (and optionally 't', 'action')."
         )
+    if by_cells and "state" in fields:
+        raise ValueError(f"{where!r} has both 'row','col' and 'state' columns; give one of them.")
     if by_cells and grid is None:
         raise ValueError(f"{where!r} gives grid cells, which need a GridWorld to load.")
     groups: dict[str, list[dict]] = {}

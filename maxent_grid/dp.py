@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.lib.mixins import NDArrayOperatorsMixin
 from scipy.sparse.csgraph import breadth_first_order
-from scipy.sparse.linalg import spsolve
+from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -228,9 +228,17 @@ class ExpectedVisitation(NDArrayOperatorsMixin):
             raise ValueError("converting ExpectedVisitation to another dtype needs a copy.")
         return self.state_actions.astype(dtype)
 
+    # a result object all the same: equality is identity and it hashes, as every result
+    __eq__ = object.__eq__
+    __ne__ = object.__ne__
+    __hash__ = object.__hash__
+
     def __array_ufunc__(self, ufunc: Any, method: str, *inputs: Any, **kwargs: Any) -> Any:
         if any(isinstance(o, ExpectedVisitation) for o in kwargs.get("out", ())):
-            return NotImplemented  # a frozen result is not written into
+            raise TypeError(
+                "an ExpectedVisitation is frozen and is not written into (ev += 1); compute "
+                "a new array instead: ev.state_actions + 1."
+            )
         plain = [x.state_actions if isinstance(x, ExpectedVisitation) else x for x in inputs]
         return getattr(ufunc, method)(*plain, **kwargs)
 
@@ -249,6 +257,9 @@ class ExpectedVisitation(NDArrayOperatorsMixin):
 
     def __iter__(self) -> Any:
         return iter(self.state_actions)
+
+    def __contains__(self, value: Any) -> bool:
+        return value in self.state_actions
 
 
 # ------------------------------------------------------------------- sparse operators
@@ -718,10 +729,13 @@ def forward_visitation(
         Start distribution; defaults to ``mdp.initial``.
     tol, max_iter : float, int
         Occupancy only: ``d = p_0 + discount P_pi^T d`` is solved exactly (sparse LU on the
-        states reachable from the start), then refined until its relative residual is at
-        most ``tol`` (at most ``min(max_iter, 10)`` refinements; a ConvergenceWarning if
-        that fails).  With ``discount == 1`` every state the policy reaches must reach a
-        terminal state, or the visits are infinite and a ValueError says so.
+        states reachable from the start), then refined until its normwise backward error
+        is at most ``tol`` (at most ``min(max_iter, 10)`` refinements).  With
+        ``discount == 1`` every state the policy reaches must reach a terminal state, or
+        the visits are infinite and a ValueError says so; and the arrivals at terminal
+        states must add up to the start mass: off by more than ``OCCUPANCY_WARNING``
+        (1e-9, relative) gives a ConvergenceWarning, by more than ``OCCUPANCY_ACCURACY``
+        (1e-6) a ValueError (paths that take ~1e12 steps or more to exit defeat float64).
 
     Returns
     -------
@@ -831,19 +845,50 @@ def _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter) -> Visi
     index = np.flatnonzero(reached)
     system = sp.eye_array(index.size, format="csc") - gamma * sp.csc_array(p_pi[index][:, index].T)
     rhs = dist0[index]
-    solution = np.atleast_1d(spsolve(system, rhs))
-    residual = np.inf
-    for _ in range(min(max_iter, 10) + 1):
-        error = rhs - system @ solution
-        residual = float(np.abs(error).max()) / max(float(np.abs(solution).max()), 1e-300)
-        if residual <= tol:
-            break
-        solution = solution + np.atleast_1d(spsolve(system, error))
-    else:
+    scale = float(abs(system).sum(axis=1).max())  # ||A||_inf (columns of P_pi^T: <= 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MatrixRankWarning)
+        try:
+            solution = np.atleast_1d(spsolve(system, rhs))
+            backward = np.inf
+            for _ in range(min(max_iter, 10) + 1):
+                error = rhs - system @ solution
+                # normwise backward error: once it is tiny the solve is as good as the
+                # conditioning of the chain allows (checked below)
+                backward = float(np.abs(error).max()) / (
+                    scale * float(np.abs(solution).max()) + float(np.abs(rhs).max())
+                )
+                if backward <= tol:
+                    break
+                solution = solution + np.atleast_1d(spsolve(system, error))
+        except MatrixRankWarning:
+            solution = np.full(index.size, np.nan)
+            backward = np.inf
+    # Forward checks: visits are >= 0, and at discount 1 every path ends once, in a terminal
+    # state or a dead end, so the arrivals there add up to the start mass.  A chain whose
+    # paths take ~1e16 steps to leave defeats float64 (its matrix is that ill-conditioned).
+    mass = float(rhs.sum())
+    ends = (mdp.terminal | dead_end)[index]
+    exits = float(solution[ends].sum()) if gamma == 1.0 else mass
+    lost = abs(exits - mass) / mass if np.isfinite(exits) else np.inf
+    biggest = float(np.abs(solution).max()) if np.isfinite(solution).all() else np.inf
+    negative = not np.isfinite(biggest) or bool((solution < -1e-9 * max(1.0, biggest)).any())
+    if negative or lost > OCCUPANCY_ACCURACY:
+        how_long = (
+            f"take about {biggest:.3g} steps or more to reach a terminal state"
+            if np.isfinite(biggest)
+            else "leave with a probability below float64 resolution"
+        )
+        raise ValueError(
+            "the stationary occupancy cannot be computed to float64 accuracy: under this "
+            f"policy paths {how_long} (the linear system is that ill-conditioned). Use a "
+            "discount < 1, a finite horizon, or a policy that exits sooner."
+        )
+    if backward > tol or lost > OCCUPANCY_WARNING:
         warnings.warn(
-            f"forward_visitation (occupancy): relative residual {residual:.3g} > tol={tol:g} "
-            "after iterative refinement; the chain is close to never reaching a terminal "
-            "state. Use a discount < 1 or a finite horizon.",
+            f"forward_visitation (occupancy): accurate only to about {max(backward, lost):.3g} "
+            f"(> tol={tol:g}): the chain takes long to reach a terminal state. Use a "
+            "discount < 1 or a finite horizon for more accuracy.",
             ConvergenceWarning,
             stacklevel=3,
         )
@@ -917,6 +962,12 @@ def _policies_forward(
 
 
 # ---------------------------------------------------------------- fused large pass
+#: Relative error of the stationary occupancy's mass balance (the arrivals at terminal
+#: states against the start mass, at discount 1) beyond which a ConvergenceWarning says
+#: so, and beyond which the occupancy is not returned at all (a ValueError).
+OCCUPANCY_WARNING = 1e-9
+OCCUPANCY_ACCURACY = 1e-6
+
 #: ``backend="auto"`` compiles (numba) only when ``n_states * n_actions * horizon`` reaches
 #: this, so small problems never pay the JIT start-up.
 NUMBA_MIN_WORK = 2**25

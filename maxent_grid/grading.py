@@ -147,7 +147,7 @@ MSG_EXITED = (
     "not end the program."
 )
 MSG_TIMED_OUT = (
-    "{function} ran for more than {seconds:g} s on this case and was stopped (an endless "
+    "{function} ran for more than {seconds:.2g} s on this case and was stopped (an endless "
     "loop, or a loop over every path?)."
 )
 MSG_BUDGET_SPENT = (
@@ -1205,7 +1205,7 @@ def _softmin_properties(case: _Case, got: tuple) -> list[str]:
         live = np.isfinite(q).any(axis=-1)
         if np.any(np.abs(sums[live] - 1.0) > 1e-6):
             # columns that sum to 1 where rows should: normalised over the wrong axis
-            by_column = q.shape[0] == q.shape[1] and np.allclose(policy.sum(axis=0), 1.0)
+            by_column = np.allclose(policy.sum(axis=0), 1.0)
             keys.append("wrong_axis" if by_column else "policy_not_normalised")
     return keys
 

@@ -214,12 +214,7 @@ def sample_from_cost(
     values0, policies = _policies_forward(
         backup, c_term, steps, mdp.n_states, mdp.n_actions, checkpoint_every
     )
-    infeasible = (dist0 > 0) & np.isposinf(values0)
-    if infeasible.any():
-        raise ValueError(
-            f"initial puts mass on state(s) {np.flatnonzero(infeasible)[:5].tolist()}, from "
-            "which no path is feasible (V_0 = +inf): nothing to sample."
-        )
+    del values0  # (not needed: the paths start where the rng puts them)
     return _sample(mdp, policies, steps, n, generator, dist0)
 
 

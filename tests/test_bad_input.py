@@ -344,8 +344,17 @@ def test_minus_inf_cost_is_rejected(name):
 @pytest.mark.parametrize("name", list(cost_consumers(COST)))
 def test_boolean_cost_is_rejected(name):
     """A mask is not a cost; it used to be read as costs 0 and 1."""
-    with raises(TypeError, r"cost has dtype bool; a cost is a number"):
+    with raises(TypeError, r"cost holds booleans; a cost is a number"):
         cost_consumers(np.ones(COST.shape, dtype=bool))[name]()
+
+
+def test_boolean_terminal_costs_cost_lists_and_inferred_states_are_rejected():
+    with raises(TypeError, r"terminal_cost holds booleans"):
+        mg.soft_value_iteration(MDP, COST, horizon=2, terminal_cost=np.ones(S, dtype=bool))
+    with raises(TypeError, r"cost holds booleans"):
+        mg.soft_value_iteration(MDP, [True] + [0.0] * (S - 1), horizon=2)
+    with raises(TypeError, r"states must hold integers, got a boolean"):
+        mg.infer_actions(MDP, [True, False])
 
 
 @pytest.mark.parametrize(

@@ -255,3 +255,11 @@ def test_unreadable_files_and_directories_are_named(tmp_path, grid, demos, monke
     monkeypatch.setattr(type(path), "read_text", refuse)
     with pytest.raises(ValueError, match=r"cannot read demonstration file .*d\.json.*denied"):
         mg.load_demonstrations(path, grid)
+
+
+def test_a_csv_with_cells_and_states_is_refused(tmp_path, grid):
+    """JSON refuses an entry with both; the CSV used the cells and ignored the states."""
+    path = tmp_path / "d.csv"
+    path.write_text("demo,t,row,col,state\n0,0,0,0,5\n0,1,0,1,6\n")
+    with pytest.raises(ValueError, match="has both 'row','col' and 'state' columns"):
+        mg.load_demonstrations(path, grid)

@@ -379,6 +379,11 @@ def test_expected_visitation_is_the_summed_visitation_array():
         ev[0, 0] = 1.0  # frozen, as every result
     with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
         _ = ev.nonsense
+    # and still a result object: identity equality, a hash, containment as an array's
+    assert ev == ev and ev in ["another result", ev]
+    assert {ev: 1}[ev] == 1 and (rho_sum[0, 0] in ev)
+    with pytest.raises(TypeError, match="frozen and is not written into"):
+        ev += 1.0
 
 
 @pytest.mark.parametrize(
@@ -887,3 +892,32 @@ def test_first_exit_values_that_climb_at_a_constant_rate_are_not_diverging(tempe
     assert sol.converged
     np.testing.assert_allclose(sol.values[start], finite.values[0, start], rtol=1e-9)
     assert sol.values[start] > 1e4
+
+
+def corridor(n_cells):
+    """States 0 .. n-1 in a row, the last terminal; action 0 steps left, 1 right."""
+    P = np.zeros((n_cells, 2, n_cells))
+    for s in range(n_cells - 1):
+        P[s, 0, max(s - 1, 0)] = 1.0
+        P[s, 1, s + 1] = 1.0
+    P[-1, :, -1] = 1.0
+    terminal = np.zeros(n_cells, bool)
+    terminal[-1] = True
+    policy = np.tile([0.9, 0.1], (n_cells, 1))
+    policy[-1] = 0.0
+    return mg.TabularMDP.from_dense(P, np.eye(n_cells)[0], terminal), policy
+
+
+@pytest.mark.parametrize("n_cells", [20, 40])
+def test_an_occupancy_beyond_float64_is_an_error_not_garbage(n_cells):
+    """A corridor walked 0.9 left, 0.1 right: ~9^n visits.  The LU solve returned negative
+    occupancies (-4e16) and 0.02 arrivals at the goal, silently; at 40 cells it was NaN
+    with a dozen MatrixRankWarnings."""
+    mdp, policy = corridor(n_cells)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # and no MatrixRankWarning on the way
+        with pytest.raises(ValueError, match="cannot be computed to float64 accuracy"):
+            mg.forward_visitation(mdp, policy, horizon=None)
+    short, policy = corridor(6)
+    occupancy = mg.forward_visitation(short, policy, horizon=None).states
+    assert occupancy[-1] == pytest.approx(1.0, rel=1e-9)  # every path arrives once

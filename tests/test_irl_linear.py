@@ -400,3 +400,22 @@ def test_causal_nll_stays_finite_at_low_temperature(temperature):
     )
     assert np.isfinite(loss) and np.isfinite(grad).all()
     assert loss == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("slip", [0.0, 0.2])
+def test_first_exit_fits_start_where_the_model_exists(slip):
+    """At zero costs the first-exit partition function is infinite: from the old default
+    start (zeros) the fit raised "never reach a terminal state" or stopped after 0
+    iterations on a garbage gradient.  It starts from ones, and trial steps into diverging
+    weights are rejected by the line search."""
+    grid = mg.GridWorld.from_text("S..#....\n.w.#.ww.\n.w...w..\n..g#...G", slip=slip)
+    cost = grid.cost({"step_length": 2.5, "terrain:water": 2.0, "terrain:grass": 0.5})
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=None)
+    demos = mg.sample_trajectories(grid.mdp, sol, 40, rng=1, horizon=60)
+    demos = [xi for xi in demos if grid.mdp.terminal[xi.states[-1]]]
+    fit = mg.fit_maxent_linear(grid.mdp, grid.features, demos, horizon=None)
+    assert fit.converged and fit.n_iterations > 0
+    with pytest.raises(ValueError, match="the first-exit model .* diverges at these weights"):
+        mg.maxent_loss_and_gradient(grid.mdp, grid.features, demos, np.zeros(4), horizon=None)
+    with pytest.raises(ValueError, match="initial_weights: the first-exit model"):
+        mg.fit_maxent_linear(grid.mdp, grid.features, demos, horizon=None, initial_weights=[0] * 4)

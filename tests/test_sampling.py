@@ -349,8 +349,26 @@ def test_sample_from_cost_draws_the_paths_of_the_full_solution(
     assert light == full
 
 
-def test_sample_from_cost_rejects_starts_with_no_feasible_path():
+def test_sample_from_cost_fails_as_sample_trajectories_at_a_start_with_no_path():
     grid = mg.GridWorld.from_text("S.#G")
     goal = np.where(grid.mdp.terminal, 0.0, np.inf)
-    with pytest.raises(ValueError, match=r"no path is feasible \(V_0 = \+inf\)"):
-        mg.sample_from_cost(grid.mdp, np.ones(grid.n_states), 3, 0, horizon=4, terminal_cost=goal)
+    cost = np.ones(grid.n_states)
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=4, terminal_cost=goal)
+    message = r"sampling reached state 0 at time 0, where the policy row is all zeros"
+    with pytest.raises(ValueError, match=message):
+        mg.sample_trajectories(grid.mdp, sol, 3, rng=0)
+    with pytest.raises(ValueError, match=message):
+        mg.sample_from_cost(grid.mdp, cost, 3, 0, horizon=4, terminal_cost=goal)
+
+
+def test_sample_from_cost_fails_only_where_sample_trajectories_does():
+    """A start of infinite value that the rng never draws is no error for either."""
+    grid = mg.GridWorld.from_text("S.#G\n....")
+    goal = np.where(grid.mdp.terminal, 0.0, np.inf)
+    initial = np.zeros(grid.n_states)
+    initial[[0, grid.state_of(0, 3)]] = [1.0 - 1e-12, 1e-12]  # the goal: V_0 = 0 there
+    cost = np.ones(grid.n_states)
+    kw = dict(horizon=5, terminal_cost=goal, initial=initial)
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=5, terminal_cost=goal)
+    full = mg.sample_trajectories(grid.mdp, sol, 5, rng=0, initial=initial)
+    assert mg.sample_from_cost(grid.mdp, cost, 5, 0, **kw) == full

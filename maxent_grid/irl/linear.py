@@ -240,6 +240,46 @@ def _as_problems(
     return out
 
 
+class FirstExitDiverges(ValueError):
+    """The first-exit MaxEnt model of these weights has no finite partition function."""
+
+
+MSG_FIRST_EXIT_DIVERGES = (
+    "the first-exit model (horizon=None, discount=1) diverges at these weights: its soft "
+    "values go to -inf, because some cycle costs less per step than temperature * "
+    "log(n_actions), so infinitely many paths share the mass ({detail}). Use weights that "
+    "make every step cost more (fit_maxent_linear starts from initial_weights, default 1 "
+    "for this form), a discount < 1, or a finite horizon."
+)
+
+
+def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
+    """``expected_visitation`` of the first-exit form, or :class:`FirstExitDiverges`
+    where the soft values diverge (it used to hand the learner a garbage gradient)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConvergenceWarning)
+        try:
+            ev = expected_visitation(
+                mdp,
+                cost,
+                horizon=None,
+                temperature=tau,
+                terminal_cost=terminal_cost,
+                initial=start_dist,
+            )
+        except ValueError as error:
+            # a diverging value iteration hands on a policy that (all but) never exits
+            diverged = any(issubclass(w.category, ConvergenceWarning) for w in caught)
+            if not diverged and "never do" not in str(error):
+                raise
+            raise FirstExitDiverges(MSG_FIRST_EXIT_DIVERGES.format(detail=error)) from None
+    for warning in caught:
+        if issubclass(warning.category, ConvergenceWarning):
+            raise FirstExitDiverges(MSG_FIRST_EXIT_DIVERGES.format(detail=warning.message))
+        warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+    return ev
+
+
 def _problem_loss_and_gradient(
     problem: Problem, weights: np.ndarray, horizon: int | None, tau: float, gamma: float
 ) -> tuple[float, np.ndarray, float]:
@@ -250,15 +290,18 @@ def _problem_loss_and_gradient(
     counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
     starts = np.array([xi.states[0] for xi in demos])
     start_dist = np.bincount(starts, minlength=mdp.n_states) / len(demos)
-    ev = expected_visitation(
-        mdp,
-        cost,
-        horizon=horizon,
-        temperature=tau,
-        discount=gamma,
-        terminal_cost=problem.terminal_cost,
-        initial=start_dist,
-    )
+    if horizon is None and gamma == 1.0:
+        ev = _first_exit_visitation(mdp, cost, tau, problem.terminal_cost, start_dist)
+    else:
+        ev = expected_visitation(
+            mdp,
+            cost,
+            horizon=horizon,
+            temperature=tau,
+            discount=gamma,
+            terminal_cost=problem.terminal_cost,
+            initial=start_dist,
+        )
     demo_costs = counts @ weights + np.array(
         [gamma ** len(xi) * problem.terminal_cost[xi.states[-1]] for xi in demos]
     )
@@ -515,7 +558,10 @@ def fit_maxent_linear(
         ``theta <- theta * exp(-step_size * grad)``, which keeps every weight positive (and
         so costs positive for non-negative features); starts from ``initial_weights`` or 1.
     initial_weights : array_like, shape (n_features,), optional
-        Defaults to zeros (L-BFGS) or ones (exponentiated).
+        Defaults to zeros (L-BFGS) or ones (exponentiated, and any first-exit fit:
+        ``horizon=None`` with ``discount=1``, whose partition function is infinite at zero
+        costs).  A first-exit model that diverges at the initial weights is a ValueError;
+        a trial step of the line search into such weights counts as an infinite loss.
     tol : float, default 1e-6
         L-BFGS: stop when the max-norm of the (regularised) gradient is below ``tol``.
         Exponentiated: stop when the KKT conditions of the positive orthant hold to ``tol``
@@ -554,7 +600,9 @@ def fit_maxent_linear(
     check_scalar(step_size, "step_size", min_value=0.0, include_min=False)
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     d = problems[0].n_features
-    default = np.zeros(d) if method == "lbfgs" else np.ones(d)
+    # zero costs make the first-exit partition function infinite (every cycle is free)
+    first_exit = horizon is None and gamma == 1.0
+    default = np.zeros(d) if method == "lbfgs" and not first_exit else np.ones(d)
     theta0 = (
         default
         if initial_weights is None
@@ -567,8 +615,19 @@ def fit_maxent_linear(
             raise TypeError("callback must be callable as callback(evaluation, loss).")
         record["callback"] = callback
 
+    if first_exit:
+        try:
+            _total_loss_and_gradient(problems, theta0, horizon, tau, gamma)
+        except FirstExitDiverges as error:
+            raise FirstExitDiverges(f"initial_weights: {error}") from None
+
     def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+        try:
+            loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+        except FirstExitDiverges:
+            # a trial step of the line search into weights whose model diverges: +inf
+            # makes it step back (never the start, which was checked above)
+            return np.inf, np.zeros_like(theta), None
         gap = grad * tau
         loss += 0.5 * l2 * float(theta @ theta) + l1 * float(np.abs(theta).sum())
         grad = grad + l2 * theta
@@ -637,7 +696,8 @@ def _fit_lbfgs(objective, theta0, l1, tol, max_iter, record):
         loss, grad, gap = fun(z)
         step = 0.0 if last["theta"] is None else float(np.linalg.norm(z - last["theta"]))
         last["theta"] = z.copy()
-        _record(record, loss, gap, step)
+        if gap is not None:  # (None: a diverging trial step, rejected by the line search)
+            _record(record, loss, gap, step)
         return loss, grad
 
     result = optimize.minimize(
