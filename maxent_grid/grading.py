@@ -173,6 +173,7 @@ CASE_TIME_LIMIT = 5.0
 CHECK_TIME_LIMIT = 20.0
 MSG_LIKELY = "Likely mistake ({key}): {explanation}"
 MSG_ALSO = "Also consistent with ({key}): {explanation}"
+MSG_WEAK = "In {k} of {n} wrong cases only, consistent with ({key}): {explanation}"
 MSG_NO_DIAGNOSIS = (
     "No common mistake matches your output; compare your code, line by line, with the "
     "equations of the exercise and run it on the failing case by hand."
@@ -262,8 +263,9 @@ DIAG_WRONG_START = (
     "demonstrations' own start states (their empirical distribution)."
 )
 DIAG_HORIZON = (
-    "horizon off by one: the horizon counts actions; a horizon-H path takes H actions "
-    "(t = 0 .. H-1) and visits H+1 states."
+    "wrong horizon (off by one, or taken from the demonstrations): the horizon counts "
+    "actions, a horizon-H path takes H actions (t = 0 .. H-1) and visits H+1 states, and "
+    "the model runs for the horizon given, however early the demonstrations stop."
 )
 DIAG_GAP_SIGN = (
     "sign: the gap of Eq. 7.2.3 is E_p[f] - E_q[f], the first distribution minus the second."
@@ -785,13 +787,24 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
         feedback.append(MSG_NOT_IMPLEMENTED.format(function=spec.function))
     else:
         feedback.extend(r.message for r in failed)
-        if ranked:
-            feedback.append(MSG_LIKELY.format(key=ranked[0], explanation=DIAGNOSES[ranked[0]]))
+        # A variant can match one case by coincidence (a case where that mistake happens to
+        # give the same numbers): only one that explains at least half of the wrong outputs
+        # is named the likely mistake.
+        wrong = sum(r.error_type is None for r in failed)
+        strong = [key for key in ranked if 2 * counts[key] >= wrong]
+        weak = [key for key in ranked if key not in strong]
+        if strong:
+            feedback.append(MSG_LIKELY.format(key=strong[0], explanation=DIAGNOSES[strong[0]]))
             feedback.extend(
-                MSG_ALSO.format(key=key, explanation=DIAGNOSES[key]) for key in ranked[1:3]
+                MSG_ALSO.format(key=key, explanation=DIAGNOSES[key]) for key in strong[1:3]
             )
-        elif any(r.error_type is None for r in failed):
+        elif wrong:
             feedback.append(MSG_NO_DIAGNOSIS)
+        feedback.extend(
+            MSG_WEAK.format(key=key, k=counts[key], n=wrong, explanation=DIAGNOSES[key])
+            for key in weak[: max(0, 3 - len(strong))]
+        )
+        ranked = tuple(strong + weak)
     written = stderr.getvalue().strip()
     if written:
         feedback.append(MSG_STDERR.format(text=written.splitlines()[0][:80]))
@@ -1079,6 +1092,11 @@ def _v_sum_all(F, w, observed):
     return float(costs.sum() + n * log_z), n * (phis.mean(axis=0) - expected)
 
 
+def _v_log_z_sign(F, w, observed):
+    costs, phis, log_z, expected = _likelihood_parts(F, w, observed)
+    return float(costs.mean() - log_z), phis.mean(axis=0) + expected  # d/dw of that loss
+
+
 def _v_no_log_z(F, w, observed):
     costs, phis, _, _ = _likelihood_parts(F, w, observed)
     return float(costs.mean()), phis.mean(axis=0)
@@ -1120,6 +1138,7 @@ _LIKELIHOOD_SPEC = _Spec(
         ("sum_not_mean", _v_sum),
         ("sum_not_mean", _v_sum_all),
         ("forgot_log_z", _v_no_log_z),
+        ("log_z_sign", _v_log_z_sign),
         ("uniform_expectation", _v_uniform),
     ),
 )
@@ -1143,7 +1162,7 @@ def check_likelihood_gradient(nll_and_gradient: Callable, *, cases: Any = None) 
 
     Battery: four outcomes; one observation; data matching the model (gradient 0); all data
     on one outcome; large costs.  Diagnoses: ``gradient_sign``, ``sum_not_mean``,
-    ``forgot_log_z``, ``uniform_expectation``, ``overflow``.
+    ``forgot_log_z``, ``log_z_sign``, ``uniform_expectation``, ``overflow``.
 
     Parameters
     ----------
@@ -1183,6 +1202,17 @@ def _v_soft_unnormalised(q, temperature):
         return None
     values = softmin_policy(q, temperature)[0]
     return values, np.exp(-q / temperature)
+
+
+def _v_soft_argmin(q, temperature):
+    """tau = 0 with a one-hot argmin: ties not split."""
+    if temperature != 0:
+        return None
+    values, _ = softmin_policy(q, 0.0)
+    policy = np.zeros_like(q, dtype=np.float64)
+    live = np.isfinite(values)
+    policy[np.flatnonzero(live), np.argmin(q[live], axis=1)] = 1.0
+    return values, policy
 
 
 def _v_soft_wrong_axis(q, temperature):
@@ -1264,6 +1294,7 @@ _SOFTMIN_SPEC = _Spec(
         ("temperature_ignored", _v_soft_unit_temperature),
         ("policy_not_normalised", _v_soft_unnormalised),
         ("wrong_axis", _v_soft_wrong_axis),
+        ("temperature_zero", _v_soft_argmin),
     ),
     properties=_softmin_properties,
 )
@@ -1321,10 +1352,15 @@ def _with_terminal(values, q_values, policy, terminal, next_values):
     return values, q_values, policy
 
 
-def _backup_variant(q_of, reduce=softmin_policy, keep_terminal=True):
+def _backup_variant(q_of, reduce=softmin_policy, keep_terminal=True, terminal_value=None):
     def variant(P, cost, next_values, temperature, terminal):
         q = q_of(P, cost, next_values)
         values, policy = reduce(q, temperature)
+        if terminal_value is not None:  # e.g. V(g) = 0 in place of V_{t+1}(g)
+            if not np.any(terminal) or np.all(next_values[terminal] == terminal_value):
+                return None
+            kept = np.where(terminal, terminal_value, next_values)
+            return _with_terminal(values, q, policy, terminal, kept)
         if keep_terminal:
             return _with_terminal(values, q, policy, terminal, next_values)
         return values, q, policy
@@ -1431,6 +1467,7 @@ _SOFT_BACKUP_SPEC = _Spec(
     variants=(
         ("hard_min", _backup_variant(_q_right, _reduce_hard)),
         ("forgot_terminal", _backup_variant(_q_right, keep_terminal=False)),
+        ("forgot_terminal", _backup_variant(_q_right, terminal_value=0.0)),
         ("transposed_P", _backup_variant(_q_transposed)),
         ("forgot_cost", _backup_variant(_q_no_cost)),
         ("max_instead_of_min", _backup_variant(_q_right, _reduce_max)),
@@ -1650,9 +1687,13 @@ def _gradient_variant(kind: str):
                 return None
             no_terminal = np.zeros_like(np.asarray(terminal))
             return (empirical - _model_counts(P, features, weights, horizon, start, no_terminal),)
-        if kind in ("horizon_plus", "horizon_minus"):
-            h = horizon + 1 if kind == "horizon_plus" else horizon - 1
-            if h < 1:
+        if kind in ("horizon_plus", "horizon_minus", "horizon_longest"):
+            h = {
+                "horizon_plus": horizon + 1,
+                "horizon_minus": horizon - 1,
+                "horizon_longest": max(len(xi) for xi in demos),  # not the model's own
+            }[kind]
+            if h < 1 or h == horizon:
                 return None
             return (empirical - _model_counts(P, features, weights, h, start, terminal),)
         raise AssertionError(kind)
@@ -1694,6 +1735,17 @@ def _gradient_battery() -> tuple[_Case, ...]:
                 grid_demos,
                 np.array([0.2, 1.0, 0.5]),
                 4,
+                np.array(grid.mdp.terminal),
+            ),
+        ),
+        _Case(
+            "paths end at the goal well before the horizon",
+            _frozen(
+                grid.mdp.to_dense(),
+                grid.features,
+                grid_demos,
+                np.array([0.2, 1.0, 0.5]),
+                7,
                 np.array(grid.mdp.terminal),
             ),
         ),
@@ -1743,6 +1795,7 @@ _GRADIENT_SPEC = _Spec(
         ("forgot_terminal", _gradient_variant("forgot_terminal")),
         ("horizon", _gradient_variant("horizon_plus")),
         ("horizon", _gradient_variant("horizon_minus")),
+        ("horizon", _gradient_variant("horizon_longest")),
     ),
 )
 
@@ -1772,9 +1825,11 @@ def check_maxent_gradient(maxent_gradient: Callable, *, cases: Any = None) -> Ch
     :func:`maxent_grid.maxent_loss_and_gradient`.
 
     Battery: one demonstration on a chain with a goal; a grid with two start states and
-    paths ending at the goal; a slippery grid; an MDP where every step has the same
-    features (gradient 0); horizon 1.  Diagnoses: ``gradient_sign`` (empirical and expected
-    swapped), ``sum_not_mean``, ``wrong_start``, ``forgot_terminal``, ``horizon``.
+    paths ending at the goal, at their own horizon and at a longer one (the model runs the
+    horizon given, not the demonstrations' length); a slippery grid; an MDP where every
+    step has the same features (gradient 0); horizon 1.  Diagnoses: ``gradient_sign``
+    (empirical and expected swapped), ``sum_not_mean``, ``wrong_start``,
+    ``forgot_terminal``, ``horizon``.
 
     Parameters
     ----------
@@ -1989,12 +2044,13 @@ def check_learch_round(learch_round: Callable, *, cases: Any = None) -> CheckRes
       ``predict(X)`` (:class:`~maxent_grid.irl.regressors.LinearLeastSquares` or
       :class:`~maxent_grid.irl.regressors.RegressionTree`); use it, once;
 
-    and perform the four steps of the pseudo-code at temperature 1, with the exact expected
-    visits in place of samples: (a) the MaxEnt policy of ``cost`` and its expected visits
-    per trajectory ``model[s] = sum_t sum_a rho_t(s, a)``, started from the demonstrations'
-    start distribution; (b) the teacher's visits ``demo[s] = (1/N) sum_i #{t < L_i :
-    s_t^i = s}`` and the data set of rows ``(f(s), +1)`` weighted ``model[s]`` and
-    ``(f(s), -1)`` weighted ``demo[s]`` (rows of weight 0 may be dropped); (c)
+    and perform the four steps of the pseudo-code at temperature 1 and terminal cost 0,
+    with the exact expected visits in place of samples: (a) the MaxEnt policy of ``cost``
+    and its expected visits per trajectory ``model[s] = sum_t sum_a rho_t(s, a)``, started
+    from the demonstrations' start distribution; (b) the teacher's visits
+    ``demo[s] = (1/N) sum_i #{t < L_i : s_t^i = s}`` and the data set of rows
+    ``(f(s), +1)`` weighted ``model[s]`` and ``(f(s), -1)`` weighted ``demo[s]`` (rows of
+    weight 0 may be dropped); (c)
     ``h = regressor.fit(X, y, sample_weight=w)``; (d) return
     ``cost + step_size * h.predict(features)``, ndarray ``(n_states,)``.
 

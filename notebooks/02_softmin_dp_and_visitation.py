@@ -76,8 +76,9 @@ ax.figure
 # $\log Z(s) = -V_0(s)/\tau$.
 #
 # (Try a step cost of 1: with four moves per cell there are so many long, dawdling paths
-# that their number outweighs their cost at $\tau = 1$, and the soft value turns
-# negative. The temperature trades cost against entropy.)
+# that their number outweighs their cost at $\tau = 1$, and the soft value of the cells
+# near the goal turns negative, below any single path's cost. The temperature trades cost
+# against entropy.)
 
 # %%
 grid = mg.load_map("classroom")

@@ -156,7 +156,10 @@ fig
 # %% [markdown]
 # ## After 40 rounds
 #
-# The visitation gap, the moment gap of Eq. 7.2.1 on state indicators, keeps shrinking.
+# The visitation gap, the moment gap of Eq. 7.2.1 on state indicators, keeps shrinking,
+# and so does the loss: after 40 rounds it still falls by about 0.01 a round (printed
+# below the curve), so this fit has not converged; with a decaying step LEARCH gets there
+# slowly, and more rounds would lower both.
 # The learned price of each terrain is on the learner's scale: the teacher ran at
 # $\tau = 0.3$ and the learner at $\tau = 1$, so a learner that could pin every price
 # down would find about true cost / 0.3. These demonstrations cannot: they never step on
@@ -166,15 +169,14 @@ fig
 
 # %%
 ax = plot_learning_curve(
-    {
-        "MaxEnt loss": fit.history.loss - fit.history.loss.min() + 1e-3,
-        "max |gap|": fit.history.gap_max,
-    },
+    {"MaxEnt loss": fit.history.loss, "max |gap|": fit.history.gap_max},
     xlabel="round",
-    ylabel="loss gap and moment gap (log scale)",
+    ylabel="loss and moment gap (log scale)",
     log=True,
 )
 ax.set_title("MaxEnt-LEARCH, 40 rounds")
+drop = fit.history.loss[-2] - fit.history.loss[-1]
+print(f"loss after 40 rounds {fit.history.loss[-1]:.3f}, still falling by {drop:.4f} a round")
 ax.figure
 
 # %%

@@ -329,6 +329,35 @@ def ll_log_z_undivided(P, cost, trajectory, horizon, temperature, terminal):
     return float(-path_cost / temperature + values[trajectory.states[0]])
 
 
+def softmin_ties_not_split(q_values, temperature):
+    if temperature != 0:
+        return softmin_backup(q_values, temperature)
+    values, _ = softmin_backup(q_values, 0.0)
+    q = np.asarray(q_values, dtype=float)
+    policy = np.zeros_like(q)
+    live = np.isfinite(values)
+    policy[np.flatnonzero(live), np.argmin(q[live], axis=1)] = 1.0
+    return values, policy
+
+
+def nll_log_z_added(outcome_features, weights, observed):
+    nll, gradient = nll_and_gradient(outcome_features, weights, observed)
+    costs = (outcome_features @ weights)[observed]
+    log_z = nll - costs.mean()
+    return costs.mean() - log_z, gradient
+
+
+def backup_terminal_value_zero(P, cost, next_values, temperature, terminal):
+    values, q_values, policy = soft_backup(P, cost, next_values, temperature, terminal)
+    values = np.where(terminal, 0.0, values)
+    return values, q_values, policy
+
+
+def gradient_horizon_of_the_demonstrations(P, features, demonstrations, weights, _, terminal):
+    horizon = max(len(xi) for xi in demonstrations)
+    return maxent_gradient(P, features, demonstrations, weights, horizon, terminal)
+
+
 EXERCISES = {
     "combination_gap": (
         grading.check_combination_gap,
@@ -358,6 +387,7 @@ EXERCISES = {
             (softmin_naive, "overflow"),
             (softmin_unnormalised_policy, "policy_not_normalised"),
             (softmin_transposed_policy, "wrong_axis"),
+            (softmin_ties_not_split, "temperature_zero"),
         ],
     ),
     "soft_backup": (
@@ -367,6 +397,7 @@ EXERCISES = {
             (backup_hard_min, "hard_min"),
             (backup_without_terminal, "forgot_terminal"),
             (backup_naive_expectation, "zero_times_inf"),
+            (backup_terminal_value_zero, "forgot_terminal"),
         ],
     ),
     "forward_step": (
@@ -388,6 +419,7 @@ EXERCISES = {
             (gradient_uniform_start, "wrong_start"),
             (gradient_n_times, "sum_not_mean"),
             (gradient_uniform_over_all_states, "wrong_start"),
+            (gradient_horizon_of_the_demonstrations, "horizon"),
         ],
     ),
     "learch_round": (
@@ -820,3 +852,10 @@ def test_a_float32_answer_is_told_to_use_float64():
     failed = [case for case in result.cases if not case.passed]
     assert failed and result.score > 0
     assert all("came back as float32, which keeps about 7" in case.message for case in failed)
+
+
+def test_adding_log_z_in_the_likelihood_is_diagnosed():
+    """Wrong in every case (no partial credit), but named: it used to get "No common
+    mistake matches", though log_z_sign has its explanation."""
+    result = grading.check_likelihood_gradient(nll_log_z_added)
+    assert result.score == 0 and result.diagnoses[0] == "log_z_sign"

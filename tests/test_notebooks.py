@@ -346,3 +346,16 @@ def test_nbgrader_generates_and_autogrades_the_assignment(tmp_path):
         for row in rows[1:]
     }
     assert scores["right"] == 6.0 and 0 < scores["wrong"] < 6.0 and scores["blank"] == 0.0
+
+
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.stem)
+def test_otter_test_cells_cover_every_case_of_each_check_once(path):
+    """ex5's Otter tests left out the case that catches an ignored regressor: an answer
+    the check gives 5 of 6 got 5.000/5.000 from Otter."""
+    text = path.read_text()
+    tested = re.findall(r"grading\.(check_\w+)\(\s*\w+,\s*cases=\"([^\"]+)\"", text)
+    checks = {check for check, _ in tested}
+    assert checks, "no Otter test cells"
+    for check in checks:
+        cases = [case for name, case in tested if name == check]
+        assert sorted(cases) == sorted(grading.case_names(check)), check

@@ -40,7 +40,8 @@ from maxent_grid import grading
 #
 # * `P` shape `(n_states, n_actions, n_states)`; `features` shape
 #   `(n_states, n_actions, n_features)`; `weights` ($\theta$) shape `(n_features,)`;
-#   `horizon` the number of actions; `terminal` a boolean mask.
+#   `horizon` the number of actions; `terminal` a boolean mask; terminal cost 0 (no
+#   `must_reach_goal` here: a model path need not reach the goal within the horizon).
 # * `demonstrations` is a list of `maxent_grid.Trajectory`: `xi.states` has one more entry
 #   than `xi.actions`, and a path that reaches a terminal state ends there early.
 # * The model's expectation starts from the demonstrations' own start states (their

@@ -41,8 +41,9 @@ from maxent_grid import grading
 #   of shape `(n_states,)`, paid by every action taken in a state (pass it as it is to
 #   `mg.soft_value_iteration` / `mg.expected_visitation`, which accept a state cost).
 # * (a) the model's expected visits per trajectory,
-#   $\text{model}(s) = \sum_t \sum_a \rho_t(s, a)$, at temperature 1, started from the
-#   demonstrations' start distribution. `mg.expected_visitation(mdp, cost,
+#   $\text{model}(s) = \sum_t \sum_a \rho_t(s, a)$, at temperature 1 with terminal cost 0
+#   (no `must_reach_goal`: a model path need not reach the goal within the horizon),
+#   started from the demonstrations' start distribution. `mg.expected_visitation(mdp, cost,
 #   horizon=..., initial=...)` returns its `state_actions` summed over time.
 # * (b) the teacher's visits per trajectory,
 #   $\text{demo}(s) = \frac1N \sum_i \#\{t < L_i : s^i_t = s\}$ (states where an action is
