@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import maxent_grid as mg
+from maxent_grid.irl.parametric import LinearCost
 
 MAP = """
 #######
@@ -66,10 +67,14 @@ CASES = [
 def test_gradient_matches_central_differences(slip, horizon, discount):
     grid = make_grid(slip=slip)
     truth = np.array([0.5, 2.0, 0.5])
-    h = 10 if horizon is None else horizon
-    demos = sample_demos(grid, truth, h, 30, seed=1)
-    if horizon is None:  # stationary: demonstrations must be complete first-exit paths or not
-        demos = [d for d in demos if grid.mdp.terminal[d.states[-1]]] or demos
+    if horizon is None and discount == 1.0:  # first exit: complete paths of its own model
+        # (steps must cost more than log 4 per step, or the first-exit model diverges)
+        sol = mg.soft_value_iteration(grid.mdp, grid.features @ (2 * truth), horizon=None)
+        demos = mg.sample_trajectories(grid.mdp, sol, 30, rng=1, horizon=400)
+        demos = [d for d in demos if grid.mdp.terminal[d.states[-1]]]
+        assert len(demos) >= 20
+    else:
+        demos = sample_demos(grid, truth, 10 if horizon is None else horizon, 30, seed=1)
     w = np.array([0.7, 1.3, 0.9])
 
     def loss(theta):
@@ -419,3 +424,59 @@ def test_first_exit_fits_start_where_the_model_exists(slip):
         mg.maxent_loss_and_gradient(grid.mdp, grid.features, demos, np.zeros(4), horizon=None)
     with pytest.raises(ValueError, match="initial_weights: the first-exit model"):
         mg.fit_maxent_linear(grid.mdp, grid.features, demos, horizon=None, initial_weights=[0] * 4)
+
+
+@pytest.fixture(scope="module")
+def classroom_first_exit():
+    grid = mg.load_map("classroom")
+    sol = mg.soft_value_iteration(grid.mdp, grid.features @ [0.5, 3.5, 1.5], horizon=None)
+    demos = mg.sample_trajectories(grid.mdp, sol, 120, rng=1, horizon=400)
+    return grid, [xi for xi in demos if grid.mdp.terminal[xi.states[-1]]]
+
+
+def test_first_exit_lbfgs_steps_back_from_diverging_trial_steps(classroom_first_exit):
+    """Its first trial step diverges; treated as +inf it ended L-BFGS-B at the start
+    (weights [1, 1, 1], converged=False, advice about tol)."""
+    grid, demos = classroom_first_exit
+    fit = mg.fit_maxent_linear(grid, demos, horizon=None)
+    assert fit.converged and fit.history.gap_max[-1] < 1e-6
+    assert not np.allclose(fit.weights, 1.0)
+    assert np.isfinite(fit.history.loss).all()  # the rejected trial steps are not recorded
+
+
+def test_first_exit_learners_refuse_incomplete_demonstrations(classroom_first_exit):
+    """A prefix scored as a complete first-exit path gave a loss of -6.56 (a negative NLL)
+    and weights that ran off to 4e24."""
+    grid, demos = classroom_first_exit
+    prefixes = [mg.Trajectory(xi.states[:4], xi.actions[:3]) for xi in demos if len(xi) > 3]
+    message = r"ends in non-terminal state \d+ after 3 steps; the first-exit form"
+    with pytest.raises(ValueError, match=message):
+        mg.maxent_loss_and_gradient(grid, prefixes, [0.5, 3.5, 1.5], horizon=None)
+    for fit in (mg.fit_maxent_linear, mg.fit_maxent_learch, mg.fit_maxent_parametric):
+        with pytest.raises(ValueError, match=message):
+            fit(grid, prefixes, horizon=None)
+    # a discounted model takes them: prefixes of endless paths
+    mg.maxent_loss_and_gradient(grid, prefixes, [0.5, 3.5, 1.5], horizon=None, discount=0.9)
+
+
+def test_first_exit_parametric_fits_start_where_the_model_exists(classroom_first_exit):
+    """The default MLP started at about 0.69 per step, below log 4: its first evaluation
+    diverged, and any diverging trial step crashed the fit."""
+    grid, demos = classroom_first_exit
+    model = LinearCost(3)
+    fit = mg.fit_maxent_parametric(
+        grid, demos, horizon=None, model=model, l2=0.0, initial_params=[0.5, 3.5, 1.5]
+    )
+    assert fit.converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)  # (max_iter; not the point)
+        mlp = mg.fit_maxent_parametric(grid, demos, horizon=None, max_iter=30)
+    assert np.isfinite(mlp.history.loss).all()
+
+
+def test_learch_says_what_to_change_when_the_stationary_model_fails(classroom_first_exit):
+    grid, demos = classroom_first_exit
+    with pytest.raises(ValueError, match=r"after round \d+ .* Lower step_size"):
+        mg.fit_maxent_learch(grid, demos, horizon=None, regressor="gradient", base_cost=3.0)
+    with pytest.raises(ValueError, match=r"at the starting cost .* Raise base_cost"):
+        mg.fit_maxent_learch(grid, demos, horizon=None, base_cost=0.5)

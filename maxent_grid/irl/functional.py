@@ -43,7 +43,7 @@ from .._validation import (
 from ..dp import expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
 from ..sampling import sample_trajectories
-from .linear import FitHistory, Problem, _as_problems
+from .linear import FitHistory, Problem, _as_problems, _require_complete
 from .regressors import make_regressor
 
 __all__ = [
@@ -249,23 +249,40 @@ def _step(schedule: Callable[[int], float], t: int, l2: float) -> float:
     return alpha
 
 
-def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng):
+def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng, round_index=0):
     """:func:`_model_counts_unchecked`, with a stationary (``horizon=None``) solve that does
-    not converge turned into a ``ValueError``: its occupancy is not a gradient to step on."""
+    not converge turned into a ``ValueError``: its occupancy is not a gradient to step on.
+    The message names what to change: the start (``base_cost``) in round 0, the steps
+    (``step_size``) that drove the cost down later; a discounted model needs a smaller
+    discount (its value iteration ran out of iterations)."""
     if horizon is not None:
         return _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ConvergenceWarning)
         try:
             return _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng)
-        except ConvergenceWarning as warning:
+        except (ConvergenceWarning, ValueError) as problem:
+            if isinstance(problem, ValueError) and "never do" not in str(problem):
+                if "cannot be computed to float64 accuracy" not in str(problem):
+                    raise
             low = float(np.min(cost)) - margin
+            where = "at the starting cost" if round_index == 0 else f"after round {round_index}"
+            state = (
+                f"{where} (smallest cost {low:.3g} per step"
+                f"{' after the margin' if margin else ''}, temperature {tau:g})"
+            )
+            if gamma < 1.0:
+                raise ValueError(
+                    f"the discounted (horizon=None, discount={gamma:g}) model did not converge "
+                    f"{state}: {problem} Use a smaller discount or a finite horizon."
+                ) from None
+            if round_index == 0:
+                fix = "Raise base_cost" + (" or lower margin" if margin else "")
+            else:
+                fix = "Lower step_size (the steps drove the cost down), raise base_cost"
             raise ValueError(
-                "the first-exit (horizon=None) model did not converge for the current cost "
-                f"(smallest cost {low:.3g} per step{' after the margin' if margin else ''}, "
-                f"temperature {tau:g}): {warning} Raise base_cost"
-                + (" or lower margin" if margin else "")
-                + ", or use a discount < 1 or a finite horizon."
+                f"the first-exit (horizon=None) model did not converge {state}: {problem} "
+                f"{fix}, or use a discount < 1 or a finite horizon."
             ) from None
 
 
@@ -357,6 +374,11 @@ def _functional_fit(
         samples = int(check_scalar(samples, "samples", kind=int, min_value=1))
     generator = check_rng(rng) if samples is not None else None
     schedule = _schedule(step_size)
+    for k, problem in enumerate(problems):
+        try:
+            _require_complete(problem, horizon, gamma)
+        except ValueError as error:
+            raise ValueError(f"problem {k}: {error}" if len(problems) > 1 else str(error)) from None
     prepared = [_prepare(p, gamma) for p in problems]
     n_total = sum(len(p.demonstrations) for p in problems)
     shares = [len(p.demonstrations) / n_total for p in problems]
@@ -374,7 +396,7 @@ def _functional_fit(
         for prep, share in zip(prepared, shares, strict=True):
             cost = cost_function(prep.rows)[prep.inverse].reshape(prep.cost_shape)
             model, value_sum = _model_counts(
-                prep, cost, tau, gamma, horizon, margin, samples, generator
+                prep, cost, tau, gamma, horizon, margin, samples, generator, round_index=t
             )
             flat_features = prep.problem.features.reshape(-1, d)
             demo_cost = float(prep.demo_counts @ cost.ravel()) + _terminal_part(prep, gamma)

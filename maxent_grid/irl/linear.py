@@ -240,6 +240,11 @@ def _as_problems(
     return out
 
 
+#: How far above the last good loss a trial step into a diverging first-exit model is
+#: put (relative), so that the line search steps back from it.
+DIVERGED_LOSS_WALL = 1e3
+
+
 class FirstExitDiverges(ValueError):
     """The first-exit MaxEnt model of these weights has no finite partition function."""
 
@@ -251,6 +256,22 @@ MSG_FIRST_EXIT_DIVERGES = (
     "make every step cost more (fit_maxent_linear starts from initial_weights, default 1 "
     "for this form), a discount < 1, or a finite horizon."
 )
+
+
+def _require_complete(problem: Problem, horizon: int | None, gamma: float) -> None:
+    """The first-exit form models complete paths: every demonstration must end in a
+    terminal state (a prefix scored as a complete path gave a negative NLL)."""
+    if horizon is not None or gamma != 1.0:
+        return
+    terminal = problem.mdp.terminal
+    for i, xi in enumerate(problem.demonstrations):
+        if not terminal[xi.states[-1]]:
+            raise ValueError(
+                f"demonstration {i} ends in non-terminal state {int(xi.states[-1])} after "
+                f"{len(xi)} steps; the first-exit form (horizon=None, discount=1) models "
+                "complete paths, which end in a terminal state. Pass complete "
+                "demonstrations, a discount < 1, or a finite horizon."
+            )
 
 
 def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
@@ -284,6 +305,7 @@ def _problem_loss_and_gradient(
     problem: Problem, weights: np.ndarray, horizon: int | None, tau: float, gamma: float
 ) -> tuple[float, np.ndarray, float]:
     """Sum (not mean) over the problem's demonstrations of the loss terms, and the gradient."""
+    _require_complete(problem, horizon, gamma)
     mdp, phi = problem.mdp, problem.features
     cost = linear_cost(phi, weights)
     demos = problem.demonstrations
@@ -621,16 +643,22 @@ def fit_maxent_linear(
         except FirstExitDiverges as error:
             raise FirstExitDiverges(f"initial_weights: {error}") from None
 
+    last_good: dict[str, Any] = {}
+
     def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
         try:
             loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
         except FirstExitDiverges:
-            # a trial step of the line search into weights whose model diverges: +inf
-            # makes it step back (never the start, which was checked above)
-            return np.inf, np.zeros_like(theta), None
+            # A trial step of the line search into weights whose model diverges (never
+            # the start, checked above).  +inf would end L-BFGS-B at once (its relative
+            # reduction test); a finite wall above the last good loss, with that point's
+            # gradient, makes its line search step back.
+            loss, grad = last_good["loss"], last_good["grad"]
+            return loss + DIVERGED_LOSS_WALL * (1.0 + abs(loss)), grad, None
         gap = grad * tau
         loss += 0.5 * l2 * float(theta @ theta) + l1 * float(np.abs(theta).sum())
         grad = grad + l2 * theta
+        last_good.update(loss=loss, grad=grad)
         return loss, grad, gap
 
     if method == "lbfgs":

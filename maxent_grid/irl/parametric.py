@@ -17,6 +17,7 @@ is a small numpy MLP with hand-written backpropagation.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -35,7 +36,17 @@ from .._validation import (
 )
 from ..dp import expected_visitation
 from ..exceptions import ConvergenceWarning
-from .linear import MSG_TEMPERATURE_ZERO, FitHistory, _advice, _as_problems, _tol_met
+from .linear import (
+    DIVERGED_LOSS_WALL,
+    MSG_TEMPERATURE_ZERO,
+    FirstExitDiverges,
+    FitHistory,
+    _advice,
+    _as_problems,
+    _first_exit_visitation,
+    _require_complete,
+    _tol_met,
+)
 
 __all__ = [
     "MLPCost",
@@ -127,13 +138,24 @@ class MLPCost:
             layers.append((w, b))
         return layers
 
-    def init_params(self, rng: Any = 0) -> np.ndarray:
+    def init_params(self, rng: Any = 0, *, output: float | None = None) -> np.ndarray:
+        """Random weights (scale ``init_scale / sqrt(fan_in)``) and zero biases; with
+        ``output``, the output bias puts the initial cost near that level (> 0 when
+        ``positive``), e.g. above ``tau * log(n_actions)`` for a first-exit model."""
         generator = check_rng(rng)
         parts = []
         for fan_in, fan_out in self._shapes():
             parts.append(generator.normal(0.0, self.init_scale / np.sqrt(fan_in), fan_in * fan_out))
             parts.append(np.zeros(fan_out))
-        return np.concatenate(parts)
+        params = np.concatenate(parts)
+        if output is not None:
+            level = float(check_scalar(output, "output"))
+            if self.positive:
+                if level <= 0:
+                    raise ValueError(f"output == {level!r}: a positive MLPCost's cost is > 0.")
+                level = float(level + np.log(-np.expm1(-level)))  # softplus^-1
+            params[-1] = level
+        return params
 
     def _forward(self, params: np.ndarray, X: np.ndarray):
         activations = [X]
@@ -194,20 +216,24 @@ def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
     loss, grad = 0.0, np.zeros_like(params)
     gap_parts = []
     for problem, (rows, inverse, shape) in zip(problems, prepared, strict=True):
+        _require_complete(problem, horizon, gamma)
         mdp = problem.mdp
         cost = np.asarray(model.value(params, rows), dtype=np.float64)[inverse].reshape(shape)
         demos = problem.demonstrations
         starts = np.array([xi.states[0] for xi in demos])
         start_dist = np.bincount(starts, minlength=mdp.n_states) / len(demos)
-        ev = expected_visitation(
-            mdp,
-            cost,
-            horizon=horizon,
-            temperature=tau,
-            discount=gamma,
-            terminal_cost=problem.terminal_cost,
-            initial=start_dist,
-        )
+        if horizon is None and gamma == 1.0:
+            ev = _first_exit_visitation(mdp, cost, tau, problem.terminal_cost, start_dist)
+        else:
+            ev = expected_visitation(
+                mdp,
+                cost,
+                horizon=horizon,
+                temperature=tau,
+                discount=gamma,
+                terminal_cost=problem.terminal_cost,
+                initial=start_dist,
+            )
         counts = np.zeros(inverse.size)
         demo_cost = 0.0
         for xi in demos:
@@ -337,16 +363,39 @@ def fit_maxent_parametric(
     _check_model(model, d)
     lr = float(check_scalar(learning_rate, "learning_rate", min_value=0.0, include_min=False))
     prepared = [_rows(p) for p in problems]
-    params = (
-        model.init_params(rng)
-        if initial_params is None
-        else _check_params(initial_params, model, "initial_params")
-    )
+    # zero or small costs make the first-exit partition function infinite: the default
+    # MLP starts at a cost above tau * log(n_actions) per step there
+    first_exit = horizon is None and gamma == 1.0
+    if initial_params is not None:
+        params = _check_params(initial_params, model, "initial_params")
+    elif first_exit and isinstance(model, MLPCost) and model.positive:
+        level = 1.0 + tau * math.log(max(p.mdp.n_actions for p in problems))
+        params = model.init_params(rng, output=level)
+    else:
+        params = model.init_params(rng)
+    if first_exit:
+        try:
+            _loss_grad(problems, prepared, model, params, horizon, tau, gamma)
+        except FirstExitDiverges as error:
+            raise FirstExitDiverges(f"initial_params: {error}") from None
     record = {"loss": [], "gap_norm": [], "gap_max": [], "step": []}
 
+    last_good: dict[str, Any] = {}
+
     def objective(theta):
-        loss, grad, gap = _loss_grad(problems, prepared, model, theta, horizon, tau, gamma)
+        try:
+            loss, grad, gap = _loss_grad(problems, prepared, model, theta, horizon, tau, gamma)
+        except FirstExitDiverges as error:
+            if method != "lbfgs":
+                raise FirstExitDiverges(
+                    f"a step of learning_rate={lr:g} reached parameters where {error} "
+                    "Lower learning_rate."
+                ) from None
+            # a line-search trial step: a wall above the last good loss (see linear.py)
+            loss, grad = last_good["loss"], last_good["grad"]
+            return loss + DIVERGED_LOSS_WALL * (1.0 + abs(loss)), grad, None
         loss += 0.5 * l2 * float(theta @ theta)
+        last_good.update(loss=loss, grad=grad + l2 * theta)
         return loss, grad + l2 * theta, gap
 
     converged, message, n_iter = False, f"max_iter={max_iter} reached", max_iter
@@ -354,6 +403,8 @@ def fit_maxent_parametric(
 
         def fun(theta):
             loss, grad, gap = objective(theta)
+            if gap is None:  # a rejected trial step
+                return loss, grad
             record["loss"].append(loss)
             record["gap_norm"].append(float(np.linalg.norm(gap)))
             record["gap_max"].append(float(np.abs(gap).max()))
