@@ -343,6 +343,10 @@ def test_temperature_sweep_compares_from_the_held_out_starts_and_checks_its_inpu
         mg.temperature_sweep(
             mdp, grid.features, train, 1.0, horizon=6, held_out=test, terminal_cost=goal
         )
+    with pytest.raises(TypeError, match="horizon must be an integer >= 1, got None"):
+        mg.temperature_sweep(  # a finite-horizon comparison (None was half accepted)
+            mdp, grid.features, train, [1.0], horizon=None, held_out=test, terminal_cost=goal
+        )
 
 
 def test_gradient_estimate_pairs_must_share_their_start_and_mmd_bandwidth_its_square():

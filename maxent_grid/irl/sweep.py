@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_temperature, readonly
+from .._validation import check_horizon, check_temperature, readonly
 from ..dp import expected_visitation, soft_value_iteration
 from ..sampling import trajectory_log_likelihood
 from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory
@@ -71,7 +71,12 @@ def temperature_sweep(
     Shows the chapter's claim (Sec. 7.3, "MaxEnt Relation to Maximum Margin Planning"): with
     sub-optimal demonstrations the ``temperature -> 0`` limit collapses the cost and explains
     held-out behaviour poorly, while MaxEnt stays well fitted.
+
+    ``horizon`` is a finite number of actions: the sweep compares the forms on one
+    finite-horizon problem (the stationary forms have their own failure modes at
+    temperature 0, e.g. zero-cost cycles of max-margin's collapsed cost).
     """
+    horizon = check_horizon(horizon)
     if np.ndim(temperatures) != 1:
         raise TypeError(
             f"temperatures must be a sequence of temperatures, got {temperatures!r}; "
