@@ -299,3 +299,22 @@ def test_max_margin_stops_at_a_zero_subgradient():
     fit = mg.fit_max_margin(grid, demos, horizon=14, n_rounds=60)
     assert fit.converged and fit.n_rounds < 60
     assert fit.history.gap_max[-1] <= mg.irl.functional.MAX_MARGIN_TOL
+
+
+def test_sampled_stationary_models_keep_their_discounted_mass():
+    """LEARCH's samples= cut stationary paths at 4 * n_states steps: at discount 0.99 on a
+    21-state map that dropped 43% of the discounted visits (mass 57 against 100)."""
+    from maxent_grid.irl import functional
+    from maxent_grid.irl.linear import _as_problems
+
+    grid = mg.GridWorld.from_text(mg.load_map("classroom").text.replace("G", "."))
+    phi, gamma = grid.features[:, 0, :], 0.99
+    cost = phi @ np.array([0.5, 3.5, 1.5])
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=None, discount=gamma)
+    demos = mg.sample_trajectories(grid.mdp, sol, 20, rng=0, horizon=50)
+    prep = functional._prepare(_as_problems(grid.mdp, phi, demos, None, None)[0], gamma)
+    args = (prep, cost, 1.0, gamma, None, 0.0)
+    exact, _ = functional._model_counts_unchecked(*args, None, None)
+    sampled, _ = functional._model_counts_unchecked(*args, 20, np.random.default_rng(0))
+    assert exact.sum() == pytest.approx(1 / (1 - gamma), rel=1e-6)
+    assert sampled.sum() == pytest.approx(exact.sum(), rel=1e-5)

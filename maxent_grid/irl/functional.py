@@ -323,12 +323,7 @@ def _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rn
         n = int(samples) * len(problem.demonstrations)
         policy = sol if horizon is not None else sol.policy
         paths = sample_trajectories(
-            mdp,
-            policy,
-            n,
-            rng,
-            initial=prep.starts,
-            horizon=horizon if horizon is not None else 4 * mdp.n_states,
+            mdp, policy, n, rng, initial=prep.starts, horizon=_sample_length(mdp, horizon, gamma)
         )
         state_actions = np.zeros((mdp.n_states, mdp.n_actions))
         for xi in paths:
@@ -338,6 +333,21 @@ def _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rn
         value_sum = float(prep.starts @ np.where(prep.starts > 0, v0, 0.0))
     flat = state_actions.sum(axis=1) if cost.ndim == 1 else state_actions.ravel()
     return flat, value_sum
+
+
+#: Stationary models are sampled until the discount has shrunk what is left below this.
+SAMPLE_DISCOUNT_TAIL = 1e-6
+
+
+def _sample_length(mdp, horizon, gamma) -> int:
+    """Steps to sample: the horizon; for a discounted model until ``gamma**L`` is below
+    :data:`SAMPLE_DISCOUNT_TAIL`; for first exit ``100 * n_states`` (paths that have not
+    reached a terminal state by then are cut, a small bias where exits take that long)."""
+    if horizon is not None:
+        return horizon
+    if gamma < 1.0:
+        return int(np.ceil(np.log(SAMPLE_DISCOUNT_TAIL) / np.log(gamma)))
+    return 100 * mdp.n_states
 
 
 def _functional_fit(
@@ -516,7 +526,9 @@ def fit_maxent_learch(
         The initial constant cost ``s_0``.
     samples : int, optional
         Model trajectories sampled per demonstration each round (the chapter's sampler);
-        ``None`` (default) uses the exact expected visitation instead.
+        ``None`` (default) uses the exact expected visitation instead.  A stationary model
+        is sampled until ``discount**t`` falls below 1e-6 (first exit: for at most
+        ``100 * n_states`` steps).
     rng : int or Generator, optional
         Required with ``samples``.
     tol : float, default 1e-3
