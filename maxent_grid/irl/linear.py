@@ -583,7 +583,8 @@ def fit_maxent_linear(
         Defaults to zeros (L-BFGS) or ones (exponentiated, and any first-exit fit:
         ``horizon=None`` with ``discount=1``, whose partition function is infinite at zero
         costs).  A first-exit model that diverges at the initial weights is a ValueError;
-        a trial step of the line search into such weights counts as an infinite loss.
+        a trial step into such weights is rejected (the line search sees a loss far above
+        the last good one and steps back).
     tol : float, default 1e-6
         L-BFGS: stop when the max-norm of the (regularised) gradient is below ``tol``.
         Exponentiated: stop when the KKT conditions of the positive orthant hold to ``tol``
