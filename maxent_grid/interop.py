@@ -70,7 +70,6 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -84,6 +83,7 @@ from ._validation import (
     readonly,
     sum_tolerance,
 )
+from .dp import _reached_from
 from .mdp import TabularMDP
 
 __all__ = [
@@ -287,16 +287,12 @@ def _reach(
     n_states: int, sources: np.ndarray, targets: np.ndarray, start: np.ndarray
 ) -> np.ndarray:
     """States reachable from ``start`` along the edges ``sources -> targets`` (start included)."""
-    virtual = n_states  # one extra node with an edge to every start state
-    rows = np.concatenate([sources, np.full(start.size, virtual)])
-    cols = np.concatenate([targets, start])
     graph = sp.csr_array(
-        (np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n_states + 1, n_states + 1)
+        (np.ones(sources.size, dtype=np.int8), (sources, targets)), shape=(n_states, n_states)
     )
-    order = csgraph.breadth_first_order(graph, virtual, directed=True, return_predecessors=False)
-    reached = np.zeros(n_states + 1, dtype=bool)
-    reached[order] = True
-    return reached[:n_states]
+    starts = np.zeros(n_states, dtype=bool)
+    starts[start] = True
+    return _reached_from(graph, starts)
 
 
 # -------------------------------------------------------------------- Gymnasium in
