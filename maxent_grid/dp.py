@@ -503,7 +503,6 @@ def _exit_support(
     n_actions = allowed.size // n_states
     row_of_entry = np.repeat(np.arange(n_states * n_actions), np.diff(matrix.indptr))
     state_of_entry = row_of_entry // n_actions
-    goals = np.flatnonzero(goal)
     support = goal | ~terminal
     while True:
         outside = np.zeros(n_states * n_actions, dtype=bool)
@@ -513,19 +512,13 @@ def _exit_support(
             keep = allowed[row_of_entry] & ~leaves[state_of_entry]
         else:
             keep = (allowed & ~outside)[row_of_entry]  # entries of allowed actions
-        # Edges from each successor back to its state, and from an extra node
-        # (``n_states``) to every goal; a breadth-first search from that node finds the
-        # states that reach a goal through kept actions.
-        sources = np.concatenate([matrix.indices[keep], np.full(goals.size, n_states)])
-        targets = np.concatenate([state_of_entry[keep], goals])
-        edges = sp.csr_array(
-            (np.ones(sources.size, dtype=np.int8), (sources, targets)),
-            shape=(n_states + 1, n_states + 1),
+        # Edges from each successor back to its state: the states found from the goals
+        # along them are those that reach a goal through kept actions.
+        back = sp.csr_array(
+            (np.ones(int(keep.sum()), dtype=np.int8), (matrix.indices[keep], state_of_entry[keep])),
+            shape=(n_states, n_states),
         )
-        order = breadth_first_order(edges, n_states, directed=True, return_predecessors=False)
-        reached = np.zeros(n_states + 1, dtype=bool)
-        reached[order] = True
-        reached = reached[:n_states]
+        reached = _reached_from(back, goal)
         if np.array_equal(reached, support):
             return reached
         support = reached
