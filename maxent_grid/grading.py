@@ -173,6 +173,11 @@ CASE_TIME_LIMIT = 5.0
 CHECK_TIME_LIMIT = 20.0
 MSG_LIKELY = "Likely mistake ({key}): {explanation}"
 MSG_ALSO = "Also consistent with ({key}): {explanation}"
+MSG_NO_SINGLE_DIAGNOSIS = (
+    "No single common mistake explains most of the wrong cases (two mistakes at once?); "
+    "compare your code, line by line, with the equations of the exercise and run it on the "
+    "failing case by hand."
+)
 MSG_WEAK = "In {k} of {n} wrong cases only, consistent with ({key}): {explanation}"
 MSG_NO_DIAGNOSIS = (
     "No common mistake matches your output; compare your code, line by line, with the "
@@ -799,7 +804,7 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
                 MSG_ALSO.format(key=key, explanation=DIAGNOSES[key]) for key in strong[1:3]
             )
         elif wrong:
-            feedback.append(MSG_NO_DIAGNOSIS)
+            feedback.append(MSG_NO_SINGLE_DIAGNOSIS if weak else MSG_NO_DIAGNOSIS)
         feedback.extend(
             MSG_WEAK.format(key=key, k=counts[key], n=wrong, explanation=DIAGNOSES[key])
             for key in weak[: max(0, 3 - len(strong))]
@@ -2110,9 +2115,13 @@ def _ll_variant(kind: str):
             return (-path_cost / tau - unit.log_partition[s0],)
         if kind == "log_z_undivided":  # log Z taken as -V_0, not -V_0 / tau
             return (-path_cost / tau + sol.values[0][s0],) if tau != 1.0 else None
-        if kind in ("horizon_plus", "horizon_minus"):
-            h = horizon + 1 if kind == "horizon_plus" else horizon - 1
-            if h < max(1, len(trajectory)):
+        if kind in ("horizon_plus", "horizon_minus", "horizon_own"):
+            h = {
+                "horizon_plus": horizon + 1,
+                "horizon_minus": horizon - 1,
+                "horizon_own": len(trajectory),  # the path's length, not the model's horizon
+            }[kind]
+            if h == horizon or h < max(1, len(trajectory)):
                 return None
             other = soft_value_iteration(mdp, cost, horizon=h, temperature=tau)
             return (-path_cost / tau - other.log_partition[s0],)
@@ -2176,6 +2185,7 @@ _LL_SPEC = _Spec(
         ("temperature_one_term", _ll_variant("log_z_undivided")),
         ("horizon", _ll_variant("horizon_plus")),
         ("horizon", _ll_variant("horizon_minus")),
+        ("horizon", _ll_variant("horizon_own")),
         ("wrong_start_state", _ll_variant("state_zero")),
     ),
 )

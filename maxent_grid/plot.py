@@ -1038,7 +1038,8 @@ def save_figure(
 ) -> Path:
     """Save a figure as PNG, SVG or PDF, atomically and byte-reproducibly.
 
-    The same figure saved twice gives identical bytes: the PNG carries no ``Software``
+    The same figure saved twice gives identical bytes (saving leaves the axes where they
+    were; a figure with subfigures, from its second save on): the PNG carries no ``Software``
     entry, the SVG no date and fixed ids (``rcParams["svg.hashsalt"]``), the PDF no
     creation date.  The file is written to a temporary name in the same directory and
     renamed, so a failure leaves no partial file.

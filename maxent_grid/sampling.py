@@ -116,8 +116,11 @@ def _sample(
 ) -> list[Trajectory]:
     """Ancestral sampling of ``n`` paths; ``policies`` yields ``(t, pi_t)`` in time order
     (consumed only while some path is still running)."""
-    states = np.empty((n, steps + 1), dtype=np.int64)
-    actions = np.full((n, steps), -1, dtype=np.int64)
+    # Columns are added as the paths go (doubling): memory follows the longest path drawn,
+    # not ``steps``, which for a first-exit model is only a cap.
+    width = min(steps, 64)
+    states = np.empty((n, width + 1), dtype=np.int64)
+    actions = np.full((n, width), -1, dtype=np.int64)
     lengths = np.full(n, steps, dtype=np.int64)
     current = _sample_rows(np.broadcast_to(dist0, (n, mdp.n_states)), generator.random(n))
     states[:, 0] = current
@@ -126,6 +129,11 @@ def _sample(
     for t, pol_t in policies:
         if not alive.any():
             break
+        if t == width:
+            extra = min(width, steps - width)
+            states = np.concatenate([states, np.empty((n, extra), dtype=np.int64)], axis=1)
+            actions = np.concatenate([actions, np.full((n, extra), -1, dtype=np.int64)], axis=1)
+            width += extra
         idx = np.flatnonzero(alive)
         here = current[idx]
         rows = pol_t[here]

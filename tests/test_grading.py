@@ -358,6 +358,10 @@ def gradient_horizon_of_the_demonstrations(P, features, demonstrations, weights,
     return maxent_gradient(P, features, demonstrations, weights, horizon, terminal)
 
 
+def ll_horizon_of_the_path(P, cost, trajectory, horizon, temperature, terminal):
+    return log_likelihood(P, cost, trajectory, len(trajectory.actions), temperature, terminal)
+
+
 EXERCISES = {
     "combination_gap": (
         grading.check_combination_gap,
@@ -440,6 +444,7 @@ EXERCISES = {
             (ll_unit_temperature, "temperature_ignored"),
             (ll_log_z_of_state_zero, "wrong_start_state"),
             (ll_horizon_plus_one, "horizon"),
+            (ll_horizon_of_the_path, "horizon"),
             (ll_cost_not_tempered, "temperature_one_term"),
             (ll_log_z_undivided, "temperature_one_term"),
         ],

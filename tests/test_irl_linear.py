@@ -480,3 +480,17 @@ def test_learch_says_what_to_change_when_the_stationary_model_fails(classroom_fi
         mg.fit_maxent_learch(grid, demos, horizon=None, regressor="gradient", base_cost=3.0)
     with pytest.raises(ValueError, match=r"at the starting cost .* Raise base_cost"):
         mg.fit_maxent_learch(grid, demos, horizon=None, base_cost=0.5)
+
+
+def test_first_exit_default_start_follows_the_temperature(classroom_first_exit):
+    """At temperature 2 the default start of ones diverges (2 log 4 > 3 per step): the fit
+    blamed initial_weights, which the caller never passed; it now starts from 2 * ones."""
+    grid, demos = classroom_first_exit
+    fit = mg.fit_maxent_linear(grid, demos, horizon=None, temperature=2.0)
+    assert fit.converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)
+        linear = mg.fit_maxent_parametric(
+            grid, demos, horizon=None, temperature=2.0, model=LinearCost(3), max_iter=50
+        )
+    assert np.isfinite(linear.history.loss).all()

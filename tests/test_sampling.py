@@ -372,3 +372,15 @@ def test_sample_from_cost_fails_only_where_sample_trajectories_does():
     sol = mg.soft_value_iteration(grid.mdp, cost, horizon=5, terminal_cost=goal)
     full = mg.sample_trajectories(grid.mdp, sol, 5, rng=0, initial=initial)
     assert mg.sample_from_cost(grid.mdp, cost, 5, 0, **kw) == full
+
+
+def test_memory_follows_the_paths_drawn_not_the_horizon_cap():
+    """(n, horizon) arrays were allocated up front: a first-exit cap of 1e8 steps needed
+    80 GB although every path ends within a few steps."""
+    grid = mg.GridWorld.from_text("S.G")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 3.0}), horizon=None)
+    paths = mg.sample_trajectories(grid.mdp, sol.policy, 50, rng=0, horizon=10**8)
+    assert all(grid.mdp.terminal[xi.states[-1]] for xi in paths)
+    no_goal = mg.GridWorld.from_text("S..").mdp  # (the arrays grow past their first width)
+    long = mg.sample_trajectories(no_goal, np.full((3, 4), 0.25), 3, rng=0, horizon=300)
+    assert [len(xi) for xi in long] == [300] * 3

@@ -253,8 +253,8 @@ MSG_FIRST_EXIT_DIVERGES = (
     "the first-exit model (horizon=None, discount=1) diverges at these weights: its soft "
     "values go to -inf, because some cycle costs less per step than temperature * "
     "log(n_actions), so infinitely many paths share the mass ({detail}). Use weights that "
-    "make every step cost more (fit_maxent_linear starts from initial_weights, default 1 "
-    "for this form), a discount < 1, or a finite horizon."
+    "make every step cost more (initial_weights, or initial_params of a parametric fit), "
+    "a discount < 1, or a finite horizon."
 )
 
 
@@ -272,6 +272,27 @@ def _require_complete(problem: Problem, horizon: int | None, gamma: float) -> No
                 "complete paths, which end in a terminal state. Pass complete "
                 "demonstrations, a discount < 1, or a finite horizon."
             )
+
+
+#: The default first-exit start tries weights ``k * ones`` for these ``k`` in turn.
+FIRST_EXIT_START_SCALES = tuple(2.0**k for k in range(11))
+
+
+def _first_exit_start(evaluate: Any, n_weights: int) -> np.ndarray:
+    """The default start of a first-exit fit: the first of ``k * ones`` (k = 1, 2, 4, ...,
+    1024) at which the model exists (its soft values do not diverge); a higher
+    temperature needs a higher cost per step."""
+    for scale in FIRST_EXIT_START_SCALES:
+        theta = np.full(n_weights, scale)
+        try:
+            evaluate(theta)
+        except FirstExitDiverges:
+            continue
+        return theta
+    largest = FIRST_EXIT_START_SCALES[-1]
+    raise FirstExitDiverges(
+        MSG_FIRST_EXIT_DIVERGES.format(detail=f"at every default start k * ones, k <= {largest:g}")
+    )
 
 
 def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
@@ -580,9 +601,10 @@ def fit_maxent_linear(
         ``theta <- theta * exp(-step_size * grad)``, which keeps every weight positive (and
         so costs positive for non-negative features); starts from ``initial_weights`` or 1.
     initial_weights : array_like, shape (n_features,), optional
-        Defaults to zeros (L-BFGS) or ones (exponentiated, and any first-exit fit:
-        ``horizon=None`` with ``discount=1``, whose partition function is infinite at zero
-        costs).  A first-exit model that diverges at the initial weights is a ValueError;
+        Defaults to zeros (L-BFGS) or ones (exponentiated).  A first-exit fit
+        (``horizon=None`` with ``discount=1``, whose partition function is infinite at zero
+        costs) starts from the first of ``k * ones``, ``k = 1, 2, 4, ..., 1024``, at which
+        its model exists.  A first-exit model that diverges at the initial weights is a ValueError;
         a trial step into such weights is rejected (the line search sees a loss far above
         the last good one and steps back).
     tol : float, default 1e-6
@@ -639,10 +661,15 @@ def fit_maxent_linear(
         record["callback"] = callback
 
     if first_exit:
-        try:
-            _total_loss_and_gradient(problems, theta0, horizon, tau, gamma)
-        except FirstExitDiverges as error:
-            raise FirstExitDiverges(f"initial_weights: {error}") from None
+        if initial_weights is None:
+            theta0 = _first_exit_start(
+                lambda theta: _total_loss_and_gradient(problems, theta, horizon, tau, gamma), d
+            )
+        else:
+            try:
+                _total_loss_and_gradient(problems, theta0, horizon, tau, gamma)
+            except FirstExitDiverges as error:
+                raise FirstExitDiverges(f"initial_weights: {error}") from None
 
     last_good: dict[str, Any] = {}
 

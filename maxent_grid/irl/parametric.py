@@ -43,6 +43,7 @@ from .linear import (
     FitHistory,
     _advice,
     _as_problems,
+    _first_exit_start,
     _first_exit_visitation,
     _require_complete,
     _tol_met,
@@ -371,6 +372,11 @@ def fit_maxent_parametric(
     elif first_exit and isinstance(model, MLPCost) and model.positive:
         level = 1.0 + tau * math.log(max(p.mdp.n_actions for p in problems))
         params = model.init_params(rng, output=level)
+    elif first_exit and isinstance(model, LinearCost):
+        params = _first_exit_start(
+            lambda theta: _loss_grad(problems, prepared, model, theta, horizon, tau, gamma),
+            model.init_params().size,
+        )
     else:
         params = model.init_params(rng)
     if first_exit:
