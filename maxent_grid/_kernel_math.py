@@ -13,6 +13,7 @@ of ``_fused`` give the same bits, and their ``Q`` is the numpy path's.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from llvmlite import ir
@@ -20,9 +21,37 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+
+def _probe() -> int:  # pragma: no cover - compiled only to ask numba for a cache locator
+    return 0
+
+
+def _cache_available() -> bool:
+    """Whether numba can cache compiled kernels for this file: it needs a writable
+    ``__pycache__`` beside the package, a writable user cache or ``NUMBA_CACHE_DIR``.
+    (A read-only install with a read-only home made every ``cache=True`` decoration raise
+    "cannot cache function ...: no locator available".)"""
+    try:
+        njit(cache=True)(_probe)
+    except RuntimeError:
+        return False
+    return True
+
+
+#: Whether the kernels are cached on disk; without a cache each process compiles them
+#: again (about 30 s on first use), which a warning says once.
+CACHE = _cache_available()
+if not CACHE:
+    warnings.warn(
+        "numba finds no writable cache directory for maxent_grid's kernels, so each process "
+        "compiles them again (about 30 s); set NUMBA_CACHE_DIR to a writable directory.",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+
 #: Compile options of kernels whose arithmetic must be exactly as written (no fast-math
 #: flag at all: every fused multiply-add is an explicit :func:`fma`).
-EXACT_JIT = dict(cache=True, nogil=True, error_model="numpy")
+EXACT_JIT = dict(cache=CACHE, nogil=True, error_model="numpy")
 
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01

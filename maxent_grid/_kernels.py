@@ -166,7 +166,7 @@ def _gather(neighbours_t, v_next, s0, n, workspace, stride):
     return n_infinite > 0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")  # no fast-math at all: see below
+@njit(**EXACT_JIT)  # no fast-math at all: see below
 def _q_block(
     cost_t, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, discount, b, s0, n, vl, q,

@@ -1064,7 +1064,7 @@ def expected_visitation(
         except ImportError as error:
             raise ImportError(
                 "expected_visitation(backend='numba') needs numba: pip install numba "
-                "(or pip install maxent_grid[fast])."
+                "(or pip install 'maxent_grid[fast]')."
             ) from error
         total_sa, total_s, values0 = _kernels.expected_visitation(
             mdp, cost_arr, c_term, dist0, horizon, tau, gamma, checkpoint_every=checkpoint_every
