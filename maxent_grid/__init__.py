@@ -44,7 +44,7 @@ from .dp import (
     forward_visitation,
     soft_value_iteration,
 )
-from .exceptions import ConvergenceWarning
+from .exceptions import ConvergenceWarning, StuckMassError
 from .grid import ACTIONS_4, ACTIONS_8, GridWorld, make_random_map
 from .interop import (
     ImportedMDP,
@@ -104,6 +104,7 @@ __all__ = [
     "ACTIONS_8",
     "DEFAULT_MAP",
     "ConvergenceWarning",
+    "StuckMassError",
     "ImportedMDP",
     "TabularModel",
     "from_gymnasium",

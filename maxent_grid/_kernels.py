@@ -100,6 +100,7 @@ from numba import njit, prange
 from . import _fused
 from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, load_input, softmin_value, store_output
 from .dp import LOST_MASS_TOLERANCE, MSG_DEAD_END
+from .exceptions import StuckMassError
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -1140,10 +1141,6 @@ def fused_weights(local: LocalTransitions, kind: int) -> np.ndarray:
     dense = np.zeros((n_patterns, width, n_actions))
     dense[:, :n_nb, :] = local.dense
     return dense
-
-
-class StuckMassError(ValueError):
-    """Probability mass reached a non-terminal state with no allowed action."""
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:

@@ -47,7 +47,7 @@ from ._validation import (
     readonly,
     sum_tolerance,
 )
-from .exceptions import ConvergenceWarning
+from .exceptions import ConvergenceWarning, StuckMassError
 from .mdp import TabularMDP
 from .softmin import _softmin_rows
 
@@ -684,7 +684,7 @@ def _forward_step(
     if expected - live_mass > LOST_MASS_TOLERANCE:
         stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0))
         stuck = stuck[~np.isin(stuck, terminal_index)]
-        raise ValueError(
+        raise StuckMassError(
             MSG_DEAD_END.format(
                 mass=expected - live_mass, states=stuck[:5].tolist(), when=f"at time {t}"
             )
@@ -890,7 +890,7 @@ def _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter) -> Visi
     if occupancy[dead_end].sum() > LOST_MASS_TOLERANCE:
         states = np.flatnonzero(dead_end & (occupancy > 0))[:5].tolist()
         when = "in the stationary occupancy"
-        raise ValueError(
+        raise StuckMassError(
             MSG_DEAD_END.format(mass=occupancy[dead_end].sum(), states=states, when=when)
         )
     state_actions = occupancy[:, None] * live_policy

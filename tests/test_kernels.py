@@ -586,12 +586,13 @@ def test_goal_out_of_reach_raises_like_numpy(block_size):
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
     cost = grid.cost({"step_length": 1.0})
     start = grid.state_of(0, 0)
-    with pytest.raises(ValueError, match="no allowed action") as reference:
+    # one exception type from both backends (numpy raised a plain ValueError)
+    with pytest.raises(mg.StuckMassError, match="no allowed action") as reference:
         mg.expected_visitation(
             grid.mdp, cost, horizon=5, terminal_cost=terminal_cost, backend="numpy"
         )
     for tau in (0.0, 1.0):
-        with pytest.raises(ValueError, match="no allowed action") as info:
+        with pytest.raises(mg.StuckMassError, match="no allowed action") as info:
             _kernels.expected_visitation(
                 grid.mdp, np.asarray(cost), terminal_cost, grid.mdp.initial, 5, tau, 1.0,
                 block_size=block_size,
