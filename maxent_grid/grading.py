@@ -1724,6 +1724,13 @@ def _gradient_battery() -> tuple[_Case, ...]:
     slip_sol = soft_value_iteration(slippery.mdp, true_cost, horizon=3)
     slip_demos = sample_trajectories(slippery.mdp, slip_sol, 5, rng=12)
 
+    def on_grid(horizon: int) -> tuple:
+        """The grid's demonstrations (horizon-4 paths to the goal) at ``horizon``."""
+        dense, terminal = grid.mdp.to_dense(), np.array(grid.mdp.terminal)
+        return _frozen(
+            dense, grid.features, grid_demos, np.array([0.2, 1.0, 0.5]), horizon, terminal
+        )
+
     P_flat, no_terminal = _chain(3, terminal_last=False)
     flat = np.broadcast_to(np.array([1.0, 0.5]), (3, 2, 2)).copy()
     flat_demos = [Trajectory([0, 1, 2], [1, 1]), Trajectory([1, 0, 0], [0, 0])]
@@ -1732,28 +1739,8 @@ def _gradient_battery() -> tuple[_Case, ...]:
             "one demonstration on a chain",
             _frozen(P_chain, chain_features, chain_demo, np.array([1.0, 0.5]), 3, goal),
         ),
-        _Case(
-            "grid, two start states, paths end at the goal",
-            _frozen(
-                grid.mdp.to_dense(),
-                grid.features,
-                grid_demos,
-                np.array([0.2, 1.0, 0.5]),
-                4,
-                np.array(grid.mdp.terminal),
-            ),
-        ),
-        _Case(
-            "paths end at the goal well before the horizon",
-            _frozen(
-                grid.mdp.to_dense(),
-                grid.features,
-                grid_demos,
-                np.array([0.2, 1.0, 0.5]),
-                7,
-                np.array(grid.mdp.terminal),
-            ),
-        ),
+        _Case("grid, two start states, paths end at the goal", on_grid(4)),
+        _Case("paths end at the goal well before the horizon", on_grid(7)),
         _Case(
             "slippery grid (stochastic dynamics)",
             _frozen(

@@ -322,15 +322,13 @@ def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
     return ev
 
 
-def _problem_loss_and_gradient(
-    problem: Problem, weights: np.ndarray, horizon: int | None, tau: float, gamma: float
-) -> tuple[float, np.ndarray, float]:
-    """Sum (not mean) over the problem's demonstrations of the loss terms, and the gradient."""
-    _require_complete(problem, horizon, gamma)
-    mdp, phi = problem.mdp, problem.features
-    cost = linear_cost(phi, weights)
-    demos = problem.demonstrations
-    counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
+def _model_visitation(
+    problem: Problem, cost: np.ndarray, horizon: int | None, tau: float, gamma: float
+) -> tuple[Any, np.ndarray]:
+    """The model's expected visitation of ``cost``, started from the demonstrations' own
+    start states (and those states): the model side of every MaxEnt gradient here.  The
+    first-exit form raises :class:`FirstExitDiverges` where its values diverge."""
+    mdp, demos = problem.mdp, problem.demonstrations
     starts = np.array([xi.states[0] for xi in demos])
     start_dist = np.bincount(starts, minlength=mdp.n_states) / len(demos)
     if horizon is None and gamma == 1.0:
@@ -345,6 +343,19 @@ def _problem_loss_and_gradient(
             terminal_cost=problem.terminal_cost,
             initial=start_dist,
         )
+    return ev, starts
+
+
+def _problem_loss_and_gradient(
+    problem: Problem, weights: np.ndarray, horizon: int | None, tau: float, gamma: float
+) -> tuple[float, np.ndarray, float]:
+    """Sum (not mean) over the problem's demonstrations of the loss terms, and the gradient."""
+    _require_complete(problem, horizon, gamma)
+    phi = problem.features
+    cost = linear_cost(phi, weights)
+    demos = problem.demonstrations
+    counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
+    ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
     demo_costs = counts @ weights + np.array(
         [gamma ** len(xi) * problem.terminal_cost[xi.states[-1]] for xi in demos]
     )

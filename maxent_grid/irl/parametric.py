@@ -34,7 +34,6 @@ from .._validation import (
     check_temperature,
     readonly,
 )
-from ..dp import expected_visitation
 from ..exceptions import ConvergenceWarning
 from .linear import (
     DIVERGED_LOSS_WALL,
@@ -44,7 +43,7 @@ from .linear import (
     _advice,
     _as_problems,
     _first_exit_start,
-    _first_exit_visitation,
+    _model_visitation,
     _require_complete,
     _tol_met,
 )
@@ -221,20 +220,7 @@ def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
         mdp = problem.mdp
         cost = np.asarray(model.value(params, rows), dtype=np.float64)[inverse].reshape(shape)
         demos = problem.demonstrations
-        starts = np.array([xi.states[0] for xi in demos])
-        start_dist = np.bincount(starts, minlength=mdp.n_states) / len(demos)
-        if horizon is None and gamma == 1.0:
-            ev = _first_exit_visitation(mdp, cost, tau, problem.terminal_cost, start_dist)
-        else:
-            ev = expected_visitation(
-                mdp,
-                cost,
-                horizon=horizon,
-                temperature=tau,
-                discount=gamma,
-                terminal_cost=problem.terminal_cost,
-                initial=start_dist,
-            )
+        ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
         counts = np.zeros(inverse.size)
         demo_cost = 0.0
         for xi in demos:
