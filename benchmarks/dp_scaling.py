@@ -94,23 +94,29 @@ def child_maxent_grid(n: int, backend: str) -> dict:
 
     if backend == "numba":  # load (or compile) every kernel outside the timing
         tiny = mg.GridWorld.from_text("S..\n...", connectivity=8, slip=SLIP)
-        mg.expected_visitation(
-            tiny.mdp, np.ones(tiny.n_states), horizon=8, checkpoint_every=2, backend="numba"
-        )
+        for spacing in (2, None):  # the blocked pass, then the single call
+            mg.expected_visitation(
+                tiny.mdp, np.ones(tiny.n_states), horizon=8, checkpoint_every=spacing,
+                backend="numba",
+            )  # fmt: skip
     t0 = time.perf_counter()
     grid, cost, _ = build_problem(n)
     build = time.perf_counter() - t0
     rss_build = _maxrss_self()
     horizon = 2 * n
-    t0 = time.perf_counter()
-    ev = mg.expected_visitation(grid.mdp, cost, horizon=horizon, backend=backend)
-    counts = np.tensordot(ev.state_actions, grid.features, 2)
-    gradient = time.perf_counter() - t0
+
+    def gradient():
+        ev = mg.expected_visitation(grid.mdp, cost, horizon=horizon, backend=backend)
+        return np.tensordot(ev.state_actions, grid.features, 2)
+
+    counts, first, best, repeats = _best_time(gradient)
     out = dict(
         n_states=grid.n_states,
         horizon=horizon,
         build=build,
-        gradient=gradient,
+        first=first,
+        gradient=best,
+        repeats=repeats,
         rss_build=rss_build,
         checksum=float(counts.sum()),
     )
@@ -140,12 +146,14 @@ def child_imitation(n: int) -> dict:
     )
     build = time.perf_counter() - t0
     rss_build = _maxrss_self()
-    t0 = time.perf_counter()
-    values, _, policy = mce_partition_fh(env)
-    visits, _ = mce_occupancy_measures(env, pi=policy)
-    state_actions = np.einsum("ts,tsa->sa", visits[:-1], policy)
-    counts = np.tensordot(state_actions, grid.features, 2)
-    gradient = time.perf_counter() - t0
+
+    def gradient():
+        values, _, policy = mce_partition_fh(env)
+        visits, _ = mce_occupancy_measures(env, pi=policy)
+        state_actions = np.einsum("ts,tsa->sa", visits[:-1], policy)
+        return values, state_actions, np.tensordot(state_actions, grid.features, 2)
+
+    (values, state_actions, counts), first, best, repeats = _best_time(gradient)
     ref = mg.expected_visitation(grid.mdp, cost, horizon=horizon, backend="numpy")
     gap_sa = _rel_gap(state_actions, ref.state_actions)
     gap_v = _rel_gap(-values[0], ref.values)
@@ -153,7 +161,9 @@ def child_imitation(n: int) -> dict:
         n_states=grid.n_states,
         horizon=horizon,
         build=build,
-        gradient=gradient,
+        first=first,
+        gradient=best,
+        repeats=repeats,
         rss_build=rss_build,
         checksum=float(counts.sum()),
         note=f"vs maxent_grid: rho {gap_sa:.1e}, V_0 {gap_v:.1e}",
@@ -169,19 +179,23 @@ def child_irl_maxent(n: int) -> dict:
     p_transition = dense_transitions(grid.mdp).transpose(0, 2, 1)  # [from, to, action]
     build = time.perf_counter() - t0
     rss_build = _maxrss_self()
-    t0 = time.perf_counter()
-    with np.errstate(all="ignore"):
-        svf = maxent.compute_expected_svf(
-            p_transition, np.array(grid.mdp.initial), list(goals), -cost, eps=1e-5
-        )
-        counts = grid.features[:, 0, :].T @ svf  # state features
-    gradient = time.perf_counter() - t0
+
+    def gradient():
+        with np.errstate(all="ignore"):
+            svf = maxent.compute_expected_svf(
+                p_transition, np.array(grid.mdp.initial), list(goals), -cost, eps=1e-5
+            )
+            return svf, grid.features[:, 0, :].T @ svf  # state features
+
+    (svf, counts), first, best, repeats = _best_time(gradient)
     finite = bool(np.isfinite(svf).all())
     return dict(
         n_states=grid.n_states,
         horizon=None,  # 2 S fixed backward sweeps, then a forward pass to convergence
         build=build,
-        gradient=gradient,
+        first=first,
+        gradient=best,
+        repeats=repeats,
         rss_build=rss_build,
         checksum=float(np.nan_to_num(counts).sum()),
         note="result finite" if finite else "result NaN (exp(reward) underflow)",
@@ -212,6 +226,28 @@ def child_bandwidth() -> dict:
     t = min(_timed(lambda: copy(dst, src)) for _ in range(10))
     best[f"numba ({numba.get_num_threads()} threads)"] = 2 * src.nbytes / t
     return best
+
+
+#: Short evaluations are repeated (as ``timeit`` does) until this many seconds have been
+#: spent or ``MAX_REPEATS`` calls made, and the best call is reported, for every runner
+#: alike; an evaluation that takes longer runs once.
+REPEAT_BUDGET = 1.0
+MAX_REPEATS = 20
+
+
+def _best_time(fn):
+    """``(result, first, best, repeats)``: the first call's time (it builds the caches
+    a first evaluation builds: operators, layouts) and the best of the repeated calls."""
+    t0 = time.perf_counter()
+    result = fn()
+    first = best = spent = time.perf_counter() - t0
+    repeats = 1
+    while spent + best < REPEAT_BUDGET and repeats < MAX_REPEATS:
+        t0 = time.perf_counter()
+        fn()
+        took = time.perf_counter() - t0
+        best, spent, repeats = min(best, took), spent + took, repeats + 1
+    return result, first, best, repeats
 
 
 def _timed(fn) -> float:
@@ -286,7 +322,8 @@ COLUMNS = (
     ("S", 8),
     ("runner", 18),
     ("build s", 8),
-    ("grad s", 8),
+    ("first s", 8),
+    ("grad s", 9),
     ("ms/step", 9),
     ("RSS GiB", 8),
     ("MB/step", 8),
@@ -360,12 +397,17 @@ def main(argv: list[str] | None = None) -> int:
     print("# bound = bytes the compiled kernels stream per step / the best bandwidth so far")
     print("# ratio = measured ms/step / bound; load = 1-minute load average before the run")
     print("# (the last line repeats the ratios against the best bandwidth of the whole run)")
+    print(
+        f"# first s = the first evaluation; grad s = the best of repeated ones (* : repeated "
+        f"within {REPEAT_BUDGET:g} s, at most {MAX_REPEATS} calls), also for the peers"
+    )
     print_row([name for name, _ in COLUMNS])
 
     runners = [(f"maxent_grid/{b}", sys.executable, ["maxent_grid", b]) for b in backends]
     peer_modules = {"imitation": "imitation.algorithms.mce_irl", "irl-maxent": "irl_maxent"}
     stopped: dict[str, str] = {}
     compiled: list[tuple[int, float, float]] = []  # (N, s per step, bytes per step)
+    best_times: dict[int, dict[str, float]] = {}  # N -> runner -> best gradient time
     for peer in peers:
         if peer not in peer_modules:
             print(f"# {peer}: unknown peer, skipped")
@@ -407,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
                 bound = f"{bound_s * 1e3:.3f}"
                 ratio = f"{per_step / bound_s:.2f}"
                 compiled.append((n, per_step, stream))
+            best_times.setdefault(n, {})[name] = res["gradient"]
             note = res.get("note", "")
             if "segment" in res:
                 note = f"segment {res['segment']}; cpu {res['cpu']:.0f} s"
@@ -416,8 +459,9 @@ def main(argv: list[str] | None = None) -> int:
                     res["n_states"],
                     name,
                     f"{res['build']:.2f}",
-                    f"{res['gradient']:.2f}",
-                    "" if per_step is None else f"{per_step * 1e3:.2f}",
+                    f"{res['first']:.4f}",
+                    f"{res['gradient']:.4f}" + ("" if res["repeats"] == 1 else "*"),
+                    "" if per_step is None else f"{per_step * 1e3:.3g}",
                     f"{res['rss_peak']:.2f}",
                     mb,
                     "" if now is None else f"{now / 1e9:.0f}",
@@ -429,6 +473,16 @@ def main(argv: list[str] | None = None) -> int:
             )
     for name, why in stopped.items():
         print(f"# {name}: {why}")
+    for n, times in best_times.items():
+        ours = {k: v for k, v in times.items() if k.startswith("maxent_grid")}
+        theirs = {k: v for k, v in times.items() if k not in ours}
+        if ours and theirs:
+            text = ", ".join(
+                f"{name.split('/')[1]} {theirs[peer] / ours[name]:.1f}x faster than {peer}"
+                for peer in theirs
+                for name in ours
+            )
+            print(f"# N={n} (best times): {text}")
     if compiled:
         text = ", ".join(f"N={n} {t / (b / best_seen):.2f}" for n, t, b in compiled)
         print(

@@ -153,6 +153,16 @@ load_accumulator = _tagged_load("kernel accumulator")
 store_accumulator = _tagged_store("kernel accumulator")
 
 
+def tagged_access(tag: str):
+    """``(load, store)`` intrinsics for one more kind of kernel memory, ``tag``.
+
+    Sound only when every tagged access of a kernel to a given array uses one kind (or
+    is untagged, which LLVM treats as possibly aliasing anything), and arrays of different
+    kinds never overlap: TBAA lets LLVM reorder accesses of different kinds freely.
+    """
+    return _tagged_load(tag), _tagged_store(tag)
+
+
 #: Smallest exponent ``n`` of ``exp(x) = p 2**n`` (``p`` in ``[0.707, 1.415]``) for which
 #: the result is computed: ``p 2**-1021`` is a normal number.  Smaller ones give 0.
 _MIN_NORMAL_EXPONENT = -1021.0

@@ -60,6 +60,18 @@ would be NaN) and ``tau = 0`` stay on the general path.  The forward step from a
 float64 policy likewise computes ``rho``, ``total_sa`` and the flow of a state in one
 generated loop (17-21% less per step), before the same scatter.
 
+Small problems: one call
+------------------------
+Below ``SINGLE_CALL_MAX_WORK`` state-action-steps (and unless a layout or storage option
+is given), :func:`single_call_pass` runs the whole pass in one compiled call on one thread:
+the backward pass stores every ``pi_t`` (at most 64 MiB), the forward pass reads them.  It
+works on the numpy path's own sparse operators, re-laid action-major and padded to a fixed
+row width (:func:`_single_call_operators`), so ``Q`` and ``D_{t+1}`` are summed in the
+numpy path's order, and it shares :func:`_softmin_block`, so ``V_0`` is the blocked
+pass's to the bit.  On the benchmark's 10 x 10 to 80 x 80 grids it takes 0.1-29 ms per
+gradient evaluation against 0.7-52 ms for the blocked pass, whose Python loop launches
+parallel kernels at every step.
+
 Checkpointing
 -------------
 :func:`plan_segments` chooses the segment length ``k`` from ``VALUE_MEMORY_BUDGET_BYTES``.
@@ -98,7 +110,15 @@ import numpy as np
 from numba import njit, prange
 
 from . import _fused
-from ._kernel_math import EXACT_JIT, exp_nonpositive, fma, load_input, softmin_value, store_output
+from ._kernel_math import (
+    EXACT_JIT,
+    exp_nonpositive,
+    fma,
+    load_input,
+    softmin_value,
+    store_output,
+    tagged_access,
+)
 from .dp import LOST_MASS_TOLERANCE, MSG_DEAD_END
 from .exceptions import StuckMassError
 from .mdp import TabularMDP
@@ -1184,6 +1204,7 @@ def expected_visitation(
     scatter: str = "auto",
     fused: bool = True,
     stats: dict | None = None,
+    single_call: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(sum_t discount**t rho_t, visits, V_0)`` of a finite-horizon problem (trusted input).
 
@@ -1201,12 +1222,29 @@ def expected_visitation(
     kernels of :func:`fused_kind` give the same bits; this is for testing that).
     A ``stats`` dict receives counters: states computed by each kind of kernel call, the
     bytes they stream (:func:`streamed_bytes`), the segment length and the storage mode.
+
+    Small problems (:func:`single_call_fits`) run in one compiled call instead
+    (:func:`single_call_pass`), unless a layout or storage option is given or
+    ``single_call=False``; ``single_call=True`` insists on it.
     """
     if store not in (None, "policy", "values"):
         raise ValueError(f"store == {store!r}, must be None, 'policy' or 'values'.")
+    n_states, n_actions = cost.shape
+    if single_call is None:
+        tuned = (checkpoint_every, store, budget_bytes, n_chunks, block_size, stats)
+        single_call = (
+            all(option is None for option in tuned)
+            and scatter == "auto"
+            and fused
+            and np.dtype(policy_dtype) == np.float64
+            and single_call_fits(mdp, horizon)
+        )
+    if single_call:
+        return _single_call_expected_visitation(
+            mdp, cost, terminal_cost, initial, horizon, temperature, discount
+        )
     local = local_transitions(mdp)
     lay = layout_of(mdp, n_chunks=n_chunks, block_size=block_size, scatter=scatter)
-    n_states, n_actions = cost.shape
     if store is None:
         all_values = checkpoint_every is None or int(checkpoint_every) >= horizon
         fits = plan_segments(horizon, n_states, 8 * n_states, budget_bytes) >= horizon
@@ -1382,3 +1420,239 @@ def _raise_stuck(local, lay, cost, gamma, v_next, policy, dist, lost, t):
     raise StuckMassError(
         MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
     )
+
+
+# ------------------------------------------------------- the single-call pass (small)
+#: ``expected_visitation`` runs small problems in one compiled call, on one thread, when
+#: ``n_states * n_actions * horizon`` is at most this (its stored policies then take at most
+#: 64 MiB).  Below it the per-step costs of the blocked pass (a Python loop launching
+#: parallel kernels, about 25 us a step, and the layout's renumbering) outweigh its two
+#: threads; see ``benchmarks/README.md`` for the crossover.
+SINGLE_CALL_MAX_WORK = 2**23
+#: The padded operators of the single call may hold at most this many times the entries
+#: of ``P`` (plus one per row): a state that very many pairs reach (a "reset" state) would
+#: otherwise pad every row of ``P^T`` to its in-degree.
+SINGLE_CALL_MAX_PADDING = 4
+
+
+def _padded_rows(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, order, pad: int):
+    """CSR rows ``order`` as ``(K, len(order))`` index and weight arrays, ``K`` the longest
+    row, entries in the CSR's own order, padded with weight 0 at index ``pad``."""
+    lengths = np.diff(indptr)[order]
+    width = int(lengths.max(initial=0))
+    index = np.full((width, order.size), pad, dtype=np.int64)
+    weight = np.zeros((width, order.size))
+    k = np.arange(width)[:, None]
+    live = k < lengths[None, :]
+    where = indptr[order][None, :] + k
+    index[live] = indices[where[live]]
+    weight[live] = data[where[live]]
+    return _readonly(index), _readonly(weight)
+
+
+def _single_call_operators(mdp: TabularMDP) -> tuple[np.ndarray, ...] | None:
+    """``P`` and ``P^T`` of the numpy path, action-major and padded, cached on the MDP;
+    ``None`` when padding would take more than ``SINGLE_CALL_MAX_PADDING`` times the
+    entries of ``P``.
+
+    Row ``a * S + s`` of the first pair holds ``P(. | s, a)`` (successors in the numpy
+    CSR's order, then weight-0 entries pointing at the extra zero value ``V[S]``); row
+    ``s'`` of the second pair the arrivals at ``s'`` (in the order of the numpy path's
+    transpose), by the action-major index ``a * S + s`` of the pair they come from, padded
+    to the extra zero ``rho[S A]``.  The fixed row width takes the branches out of the inner
+    loops (24 against 11.5 ns per state for ``Q`` on an 8-connected grid); the padding adds
+    exact zeros, so the sums keep the numpy path's bits.
+    """
+    cached = mdp.__dict__.get("_single_call_operators")
+    if cached is False:
+        return None
+    if cached is None:
+        from .dp import _operators
+
+        forward, transpose, _ = _operators(mdp)
+        n_states, n_actions = mdp.n_states, mdp.n_actions
+        n_pairs = n_states * n_actions
+        padded = (
+            np.diff(forward.indptr).max(initial=0) * n_pairs
+            + np.diff(transpose.indptr).max(initial=0) * n_states
+        )
+        if padded > SINGLE_CALL_MAX_PADDING * 2 * forward.nnz + n_pairs + n_states:
+            mdp.__dict__["_single_call_operators"] = False
+            return None
+        rows = (np.arange(n_actions)[:, None] + n_actions * np.arange(n_states)[None, :]).ravel()
+        q_index, q_weight = _padded_rows(
+            forward.indptr, forward.indices, forward.data, rows, n_states
+        )
+        # numpy's column s * A + a of the transpose is our pair a * S + s
+        column = transpose.indices.astype(np.int64)
+        column = (column % n_actions) * n_states + column // n_actions
+        d_index, d_weight = _padded_rows(
+            transpose.indptr, column, transpose.data, np.arange(n_states), n_states * n_actions
+        )
+        terminal = _readonly(np.flatnonzero(mdp.terminal).astype(np.int64))
+        cached = (q_index, q_weight, d_index, d_weight, terminal)
+        mdp.__dict__["_single_call_operators"] = cached
+    return cached
+
+
+# The single-call pass's kinds of memory (see tagged_access): each array keeps one kind in
+# every tagged access, the buffers that swap roles (V_t and V_{t+1}; D_t and D_{t+1}) share
+# theirs, and what the pass never writes (operators, costs) is kernel input.
+_load_pairs, _store_pairs = tagged_access("single call: Q and pi_t")
+_load_values, _ = tagged_access("single call: V")
+_load_dist, _store_dist = tagged_access("single call: D")
+_load_rho, _store_rho = tagged_access("single call: rho")
+_load_totals, _store_totals = tagged_access("single call: total_sa")
+
+
+@njit(**EXACT_JIT)
+def single_call_pass(
+    q_index, q_weight, d_index, d_weight, terminal_index, cost_t, terminal_cost, initial,
+    discount, temperature, policy, total_sa_t, total_s, values0, dist_out,
+):  # fmt: skip
+    """The whole finite-horizon pass in one call (trusted input, the numpy path's sums).
+
+    ``q_index, q_weight`` and ``d_index, d_weight`` are the padded action-major ``P`` and
+    ``P^T`` of :func:`_single_call_operators`; ``cost_t`` is ``(A, S)``.  ``Q`` and
+    ``D_{t+1}`` are summed in the order of the numpy path's sparse products (no fused
+    multiply-adds); the softmin is :func:`_softmin_block`'s.  ``policy`` ``(H, A, S)``
+    receives every ``pi_t``; ``total_sa_t`` ``(A, S)``, ``total_s`` and ``values0`` (zeroed
+    by the caller) the results.  Returns ``-1``, or the first time ``t`` at which more
+    than ``LOST_MASS_TOLERANCE`` of the mass sat on non-terminal states with no allowed
+    action (then ``dist_out`` holds ``D_t``).  The loops' memory accesses are tagged
+    (:func:`maxent_grid._kernel_math.tagged_access`) so that they vectorise: ``Q`` took
+    7.5 against 11.6 ns per state on an 8-connected grid.
+    """
+    horizon, n_actions, n_states = policy.shape
+    n_pairs = n_actions * n_states
+    cost = cost_t.reshape(n_pairs)
+    row_min = np.empty(n_states)
+    shift = np.empty(n_states)
+    total = np.empty(n_states)
+    v_now = np.zeros(n_states + 1)  # entry S: the padding's zero
+    v_next = np.zeros(n_states + 1)
+    v_next[:n_states] = terminal_cost
+    is_terminal = np.zeros(n_states, dtype=np.bool_)
+    is_terminal[terminal_index] = True
+    dead_rows = np.zeros(horizon, dtype=np.bool_)  # a non-terminal state with no action
+    for t in range(horizon - 1, -1, -1):
+        q = policy[t]  # Q, then pi_t in place
+        acc = q.reshape(n_pairs)
+        for r in range(n_pairs):
+            _store_pairs(acc, r, 0.0)
+        for k in range(q_index.shape[0]):
+            index, weight = q_index[k], q_weight[k]
+            for r in range(n_pairs):
+                term = load_input(weight, r) * _load_values(v_next, load_input(index, r))
+                _store_pairs(acc, r, _load_pairs(acc, r) + term)
+        if discount != 1.0:
+            for r in range(n_pairs):
+                _store_pairs(acc, r, _load_pairs(acc, r) * discount)
+        for r in range(n_pairs):
+            _store_pairs(acc, r, _load_pairs(acc, r) + load_input(cost, r))
+        _softmin_block(q, n_states, temperature, row_min, shift, total, v_now, True)
+        for s in range(n_states):
+            if row_min[s] == np.inf and not is_terminal[s]:
+                dead_rows[t] = True
+        for g in terminal_index:
+            v_now[g] = terminal_cost[g]
+            for a in range(n_actions):
+                q[a, g] = 0.0
+        v_now, v_next = v_next, v_now
+    values0[:] = v_next[:n_states]
+
+    dist = initial.copy()
+    arrived = initial.copy()
+    nxt = np.empty(n_states)
+    rho = np.zeros(n_pairs + 1)  # entry S A: the padding's zero
+    weight_t = 1.0
+    for t in range(horizon):
+        pi = policy[t]
+        if dead_rows[t]:
+            lost = 0.0
+            for s in range(n_states):
+                if not is_terminal[s]:
+                    row = 0.0
+                    for a in range(n_actions):
+                        row += pi[a, s]
+                    lost += dist[s] if row == 0.0 else 0.0
+            if lost > LOST_MASS_TOLERANCE:
+                dist_out[:] = dist
+                return t
+        for a in range(n_actions):  # terminal rows of pi_t are 0: rho is 0 there
+            pa = pi[a]
+            ta = total_sa_t[a]
+            base = a * n_states
+            for s in range(n_states):
+                r = _load_dist(dist, s) * _load_pairs(pa, s)
+                _store_rho(rho, base + s, r)
+                _store_totals(ta, s, _load_totals(ta, s) + weight_t * r)
+        for s in range(n_states):
+            _store_dist(nxt, s, 0.0)
+        for k in range(d_index.shape[0]):
+            index, weight = d_index[k], d_weight[k]
+            for s in range(n_states):
+                term = load_input(weight, s) * _load_rho(rho, load_input(index, s))
+                _store_dist(nxt, s, _load_dist(nxt, s) + term)
+        for s in range(n_states):
+            total_s[s] += weight_t * arrived[s]
+            arrived[s] = nxt[s]
+        for g in terminal_index:
+            nxt[g] += dist[g]
+            arrived[g] = nxt[g] - dist[g]
+        dist, nxt = nxt, dist
+        weight_t *= discount
+    for s in range(n_states):
+        total_s[s] += weight_t * arrived[s]
+    return -1
+
+
+def single_call_fits(mdp: TabularMDP, horizon: int) -> bool:
+    """Whether :func:`expected_visitation` runs :func:`single_call_pass` (see
+    ``SINGLE_CALL_MAX_WORK`` and ``SINGLE_CALL_MAX_PADDING``)."""
+    work = mdp.n_states * mdp.n_actions * horizon
+    return work <= SINGLE_CALL_MAX_WORK and _single_call_operators(mdp) is not None
+
+
+def _single_call_expected_visitation(mdp, cost, terminal_cost, initial, horizon, tau, gamma):
+    """:func:`expected_visitation` of a small problem by :func:`single_call_pass`."""
+    n_states, n_actions = cost.shape
+    operators = _single_call_operators(mdp)
+    if operators is None:
+        raise ValueError("single_call=True: this MDP's padded operators would be too large.")
+    policy = np.empty((horizon, n_actions, n_states))
+    total_sa_t = np.zeros((n_actions, n_states))
+    total_s = np.zeros(n_states)
+    values0 = np.zeros(n_states)
+    dist = np.zeros(n_states)
+    failed = single_call_pass(
+        *operators, np.ascontiguousarray(cost.T, dtype=np.float64),
+        np.ascontiguousarray(terminal_cost, dtype=np.float64),
+        np.ascontiguousarray(initial, dtype=np.float64), gamma, tau,
+        policy, total_sa_t, total_s, values0, dist,
+    )  # fmt: skip
+    if failed >= 0:
+        policy_t = policy[failed].T
+        stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0) & ~mdp.terminal)
+        lost = dist[~mdp.terminal].sum() - (dist[:, None] * policy_t).sum()
+        raise StuckMassError(
+            MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {failed}")
+        )
+    counts = {"backup": 0, "backup_policy": n_states * horizon, "forward": 0}
+    counts.update(forward_stored=n_states * horizon, steps=horizon)
+    LAST_RUN.clear()
+    LAST_RUN.update(counts, segment=horizon, store="single call")
+    LAST_RUN["bytes"] = single_call_bytes(operators, n_states, n_actions, horizon)
+    return np.ascontiguousarray(total_sa_t.T), total_s, values0
+
+
+def single_call_bytes(operators, n_states: int, n_actions: int, horizon: int) -> int:
+    """Bytes :func:`single_call_pass` reads and writes, by the model of
+    :func:`streamed_bytes`: per step, the backward half reads the padded ``P`` (16 bytes
+    per entry), the costs and ``V_{t+1}`` and writes ``pi_t`` and ``V_t``; the forward half
+    reads ``pi_t``, the padded ``P^T`` and ``D_t``, writes ``rho`` and updates
+    ``total_sa``, ``D_{t+1}`` and the visits.  Small problems run in cache, so this is
+    traffic, not main-memory bytes."""
+    entries = operators[0].size + operators[2].size
+    pairs = n_states * n_actions
+    return int(horizon * (16 * entries + 8 * pairs * 5 + 8 * n_states * 6))

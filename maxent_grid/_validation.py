@@ -179,9 +179,13 @@ def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> 
     array = as_float_array(cost, name)
     if array.ndim == 1:
         check_shape(array, (n_states,), name, "n_states,) or (n_states, n_actions")
-        array = np.broadcast_to(array[:, None], (n_states, n_actions))
+        checked, array = array, np.broadcast_to(array[:, None], (n_states, n_actions))
     else:
         check_shape(array, (n_states, n_actions), name, "n_states, n_actions")
+        checked = array
+    with np.errstate(invalid="ignore"):
+        if np.abs(checked).max(initial=0.0) <= MAX_ABS_COST:  # the common case, in one pass
+            return array
     check_no_nan(array, name)
     if np.isneginf(array).any():
         index = tuple(int(i) for i in np.argwhere(np.isneginf(array))[0])

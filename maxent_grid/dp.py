@@ -1005,7 +1005,9 @@ def expected_visitation(
     backend : {"auto", "numpy", "numba"}, default "auto"
         ``"numba"`` runs the finite-horizon pass in compiled, multi-threaded kernels (needs
         the optional ``numba``, ``pip install maxent_grid[fast]``; the results agree with
-        ``"numpy"`` to rounding).  ``"auto"`` uses them only when numba is installed and
+        ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps) runs
+        in a single compiled call instead, 4-8x faster than ``"numpy"`` from 10 x 10 to
+        80 x 80 grids.  ``"auto"`` uses them only when numba is installed and
         ``n_states * n_actions * horizon >= NUMBA_MIN_WORK``.  ``horizon=None`` always runs
         the numpy solver.
 
@@ -1040,13 +1042,14 @@ def expected_visitation(
     dist0 = _check_initial(initial, mdp)
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
-    forbidden_start = (dist0 > 0) & mdp.terminal & np.isposinf(c_term)
-    if forbidden_start.any():
-        raise ValueError(
-            f"initial puts probability mass {float(dist0[forbidden_start].sum()):.3g} on "
-            f"terminal state(s) {np.flatnonzero(forbidden_start)[:5].tolist()} whose "
-            "terminal_cost is +inf: those starts have no feasible trajectory (infinite value)."
-        )
+    if terminal_cost is not None:  # the default c_T = 0 forbids no start
+        forbidden_start = (dist0 > 0) & mdp.terminal & np.isposinf(c_term)
+        if forbidden_start.any():
+            raise ValueError(
+                f"initial puts probability mass {float(dist0[forbidden_start].sum()):.3g} on "
+                f"terminal state(s) {np.flatnonzero(forbidden_start)[:5].tolist()} whose "
+                "terminal_cost is +inf: those starts have no feasible trajectory (infinite value)."
+            )
     if checkpoint_every is not None:  # checked even where unused (horizon=None)
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)

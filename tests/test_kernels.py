@@ -30,9 +30,26 @@ def assert_close(actual, desired, rtol=RTOL):
 
 
 def both(mdp, cost, **kwargs):
+    """``(numpy, numba)`` results; the blocked compiled pass is checked against numpy here
+    too, where the numba result came from the single call of small problems."""
     ref = mg.expected_visitation(mdp, cost, backend="numpy", **kwargs)
     fast = mg.expected_visitation(mdp, cost, backend="numba", **kwargs)
+    if _kernels.LAST_RUN["store"] == "single call":
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(_kernels, "SINGLE_CALL_MAX_WORK", -1)
+            blocked = mg.expected_visitation(mdp, cost, backend="numba", **kwargs)
+        assert _kernels.LAST_RUN["store"] != "single call"
+        assert_same(ref, blocked)
     return ref, fast
+
+
+@pytest.fixture(params=["single call", "blocked"])
+def compiled_pass(request, monkeypatch):
+    """Run a test on each compiled pass: the single call that small problems take, and
+    the blocked pass of large ones (forced by an empty single-call limit)."""
+    if request.param == "blocked":
+        monkeypatch.setattr(_kernels, "SINGLE_CALL_MAX_WORK", -1)
+    return request.param
 
 
 def assert_same(ref, fast, rtol=RTOL):
@@ -519,6 +536,90 @@ def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     assert_close(fused[0], ref.state_actions)
 
 
+# ---------------------------------------------------------- the single-call pass
+def test_single_call_is_taken_by_small_problems_only():
+    grid = mg.GridWorld.from_text(GRID, connectivity=8, slip=0.1)
+    cost = grid.cost({"step_length": 1.0})
+    assert _kernels.single_call_fits(grid.mdp, 20)
+    mg.expected_visitation(grid.mdp, cost, horizon=20, backend="numba")
+    assert _kernels.LAST_RUN["store"] == "single call"
+    assert _kernels.LAST_RUN["segment"] == 20 and _kernels.LAST_RUN["bytes"] > 0
+    longest = _kernels.SINGLE_CALL_MAX_WORK // (grid.n_states * grid.n_actions)
+    assert _kernels.single_call_fits(grid.mdp, longest)
+    assert not _kernels.single_call_fits(grid.mdp, longest + 1)
+    # any layout or storage option asks for the blocked pass
+    _kernels.expected_visitation(
+        grid.mdp, np.asarray(cost), np.zeros(grid.n_states), grid.mdp.initial, 20, 1.0, 1.0,
+        block_size=16,
+    )  # fmt: skip
+    assert _kernels.LAST_RUN["store"] != "single call"
+
+
+def test_single_call_operators_are_the_transition_tensor():
+    """The padded action-major ``P`` and ``P^T`` hold exactly the dense tensor's entries,
+    also for an MDP whose rows have very different numbers of successors."""
+    rng = np.random.default_rng(3)
+    mdp = random_mdp(rng, 12, 3, max_successors=3, n_terminal=2)
+    dense = mdp.to_dense()
+    dense[5, 1] = rng.dirichlet(np.ones(12))  # one row with every state as successor
+    mdp = mg.TabularMDP.from_dense(dense, mdp.initial, mdp.terminal)
+    assert _kernels.single_call_fits(mdp, 9)
+    q_index, q_weight, d_index, d_weight, terminal = _kernels._single_call_operators(mdp)
+    n_states, n_actions = mdp.n_states, mdp.n_actions
+    assert q_index.shape[0] == 12 and (q_index == n_states).any()  # padded to the zero slot
+    rebuilt = np.zeros((n_actions * n_states, n_states + 1))
+    rows = np.broadcast_to(np.arange(n_actions * n_states), q_index.shape)
+    np.add.at(rebuilt, (rows, q_index), q_weight)
+    np.testing.assert_array_equal(rebuilt[:, n_states], 0.0)
+    forward = rebuilt[:, :n_states].reshape(n_actions, n_states, n_states).transpose(1, 0, 2)
+    np.testing.assert_allclose(forward, dense, rtol=0, atol=1e-16)
+    arrivals = np.zeros((n_states, n_actions * n_states + 1))
+    cols = np.broadcast_to(np.arange(n_states), d_index.shape)
+    np.add.at(arrivals, (cols, d_index), d_weight)
+    np.testing.assert_array_equal(arrivals[:, -1], 0.0)
+    by_pair = arrivals[:, :-1].reshape(n_states, n_actions, n_states)  # [s', a, s]
+    np.testing.assert_allclose(by_pair.transpose(2, 1, 0), dense, rtol=0, atol=1e-16)
+    np.testing.assert_array_equal(terminal, np.flatnonzero(mdp.terminal))
+    cost = feasible_inf_cost(rng, n_states, n_actions)
+    for temperature in (0.0, 0.4):
+        ref, fast = both(mdp, cost, horizon=9, temperature=temperature, discount=0.95)
+        assert_same(ref, fast)
+
+
+def test_single_call_refuses_operators_that_padding_would_blow_up():
+    """A "reset" state that every pair can reach pads each row of ``P^T`` to its in-degree:
+    such an MDP takes the blocked pass, with the same results."""
+    n_states, n_actions = 60, 4
+    dense = np.zeros((n_states, n_actions, n_states))
+    for s in range(n_states):
+        dense[s, :, (s + 1) % n_states] = 0.9
+        dense[s, :, 0] += 0.1
+    mdp = mg.TabularMDP.from_dense(dense, np.eye(n_states)[3])
+    assert not _kernels.single_call_fits(mdp, 10)
+    cost = np.linspace(1.0, 2.0, n_states * n_actions).reshape(n_states, n_actions)
+    ref, fast = both(mdp, cost, horizon=10)
+    assert _kernels.LAST_RUN["store"] != "single call"
+    assert_same(ref, fast)
+    with pytest.raises(ValueError, match="too large"):
+        _kernels.expected_visitation(
+            mdp, cost, np.zeros(n_states), mdp.initial, 10, 1.0, 1.0, single_call=True
+        )
+
+
+@pytest.mark.parametrize("temperature", [1e-6, 1.0])
+def test_single_call_values_are_the_blocked_pass_values_bit_for_bit(temperature):
+    """Both compiled passes sum ``Q`` as the numpy path does and share the softmin, so
+    ``V_0`` agrees to the bit; the visitation agrees to rounding (other summation orders)."""
+    grid = mg.make_random_map((12, 15), rng=2, connectivity=8, slip=0.1)
+    cost = grid.cost(np.linspace(0.5, 2.0, len(grid.feature_names)))
+    args = (grid.mdp, np.asarray(cost), np.zeros(grid.n_states), grid.mdp.initial, 40)
+    single = _kernels.expected_visitation(*args, temperature, 0.97, single_call=True)
+    blocked = _kernels.expected_visitation(*args, temperature, 0.97, single_call=False)
+    np.testing.assert_array_equal(single[2], blocked[2])
+    assert_close(single[0], blocked[0], rtol=1e-12)
+    assert_close(single[1], blocked[1], rtol=1e-12)
+
+
 def test_plan_segments():
     assert _kernels.plan_segments(50, 10, 80, budget_bytes=1 << 30) == 50  # everything fits
     k = _kernels.plan_segments(2000, 10**6, 8 * 10**6 * 8, budget_bytes=1 << 30)
@@ -578,10 +679,10 @@ def test_exp_and_log_primitives_are_accurate():
 
 
 # ------------------------------------------------------------------- errors
-@pytest.mark.parametrize("block_size", [2, 64])
+@pytest.mark.parametrize("block_size", [2, 64, None])
 def test_goal_out_of_reach_raises_like_numpy(block_size):
     """A start too far from an enforced goal: the skipped (filled) blocks give the same
-    error as the numpy path, naming the start."""
+    error as the numpy path, naming the start (``block_size=None``: the single call)."""
     grid = mg.GridWorld.from_text("S......G", connectivity=4)
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf)
     cost = grid.cost({"step_length": 1.0})
@@ -600,7 +701,7 @@ def test_goal_out_of_reach_raises_like_numpy(block_size):
         assert f"[{start}]" in str(info.value) and f"[{start}]" in str(reference.value)
 
 
-def test_stuck_mass_raises_like_numpy():
+def test_stuck_mass_raises_like_numpy(compiled_pass):
     grid = mg.GridWorld.from_text("S.#\n..G", connectivity=4)
     cost = grid.cost({"step_length": 1.0})
     cost[grid.state_of(0, 0)] = np.inf  # no allowed action at the start
@@ -612,7 +713,7 @@ def test_stuck_mass_raises_like_numpy():
     assert messages[0] == messages[1]
 
 
-def test_lost_mass_tolerance_is_the_same_in_both_backends():
+def test_lost_mass_tolerance_is_the_same_in_both_backends(compiled_pass):
     """Mass between 1e-9 and 1e-8 at a dead end used to raise in one backend only."""
     P = np.zeros((2, 1, 2))
     P[0, 0, 0] = P[1, 0, 1] = 1.0
@@ -646,7 +747,7 @@ def _lottery_mdp(n_actions):
 
 
 @pytest.mark.parametrize("n_actions", [2, 4, 8])
-def test_compiled_q_rounds_like_numpy_in_a_whole_pass(n_actions):
+def test_compiled_q_rounds_like_numpy_in_a_whole_pass(n_actions, compiled_pass):
     """At temperature 1e-6 one ulp of ``Q`` (3e-11 here) moves the policy by 7e-6.  The
     compiled pass must sum ``Q`` as the numpy path does, through the public entry point
     (read-only arrays, parallel drivers), not only when a kernel is called on its own:
@@ -665,7 +766,7 @@ def test_compiled_q_rounds_like_numpy_in_a_whole_pass(n_actions):
         np.testing.assert_array_equal(ev.state_actions[0], want)
 
 
-def test_compiled_pass_matches_numpy_at_tiny_temperature_on_random_mdps():
+def test_compiled_pass_matches_numpy_at_tiny_temperature_on_random_mdps(compiled_pass):
     """Thirds and fifths as probabilities, costs of order 1e5, temperature 1e-6: the
     policy magnifies any rounding difference in ``Q`` by 1e6 (a fused ``Q`` gave gaps up to
     3e-5 in ``state_actions``)."""
