@@ -14,6 +14,8 @@ import textwrap
 import numba  # noqa: E402  (numba is in the dev extra: required here)
 import numpy as np
 import pytest
+from conftest import PROPERTY_SETTINGS, tiny_problems
+from hypothesis import given
 
 import maxent_grid as mg
 from maxent_grid import _kernel_math, _kernels  # noqa: E402
@@ -604,6 +606,23 @@ def test_single_call_refuses_operators_that_padding_would_blow_up():
         _kernels.expected_visitation(
             mdp, cost, np.zeros(n_states), mdp.initial, 10, 1.0, 1.0, single_call=True
         )
+
+
+@PROPERTY_SETTINGS
+@given(tiny_problems())
+def test_both_compiled_passes_match_numpy_on_random_tiny_problems(problem):
+    """Random tiny MDPs with terminal states, ``+inf`` costs and terminal costs, at the
+    drawn temperature and at 0, undiscounted and discounted."""
+    mdp = mg.TabularMDP.from_dense(problem.P, problem.initial, problem.terminal)
+    for temperature in (problem.temperature, 0.0):
+        for discount in (1.0, 0.8):
+            kwargs = dict(
+                horizon=problem.horizon, temperature=temperature, discount=discount,
+                terminal_cost=problem.terminal_cost,
+            )  # fmt: skip
+            ref, fast = both(mdp, problem.cost, **kwargs)
+            assert _kernels.LAST_RUN["store"] != "single call"  # both() ran it last
+            assert_same(ref, fast)
 
 
 @pytest.mark.parametrize("temperature", [1e-6, 1.0])
