@@ -62,10 +62,12 @@ rng = np.random.default_rng(0)
 
 def cheapest(cost_of, origin, steps):
     """One cheapest path from ``origin`` to the goal in at most ``steps`` moves."""
-    plan = mg.soft_value_iteration(grid.mdp, cost_of, horizon=steps, temperature=0.0,
-                                   terminal_cost=terminal_cost)
-    return mg.sample_trajectories(grid.mdp, plan, 1, rng=rng,
-                                  initial=np.eye(grid.n_states)[origin])[0]
+    plan = mg.soft_value_iteration(
+        grid.mdp, cost_of, horizon=steps, temperature=0.0, terminal_cost=terminal_cost
+    )
+    return mg.sample_trajectories(
+        grid.mdp, plan, 1, rng=rng, initial=np.eye(grid.n_states)[origin]
+    )[0]
 
 
 def detour(n_random=10):
@@ -88,14 +90,17 @@ def doubled_back(xi, repeats=4):
 
 
 # paths of the model with 8 steps to spare, so that doubling back still ends in time
-model_short = mg.soft_value_iteration(grid.mdp, cost, horizon=horizon - 8, temperature=tau,
-                                      terminal_cost=terminal_cost)
+model_short = mg.soft_value_iteration(
+    grid.mdp, cost, horizon=horizon - 8, temperature=tau, terminal_cost=terminal_cost
+)
 kinds = {
     "detour": [detour() for _ in range(5)],
-    "wade": [cheapest(grid.cost({**weights, "terrain:water": -1.0}), start, horizon)
-             for _ in range(5)],
-    "doubled back": [doubled_back(xi)
-                     for xi in mg.sample_trajectories(grid.mdp, model_short, 5, rng=rng)],
+    "wade": [
+        cheapest(grid.cost({**weights, "terrain:water": -1.0}), start, horizon) for _ in range(5)
+    ],
+    "doubled back": [
+        doubled_back(xi) for xi in mg.sample_trajectories(grid.mdp, model_short, 5, rng=rng)
+    ],
 }
 anomalies = [xi for paths in kinds.values() for xi in paths]
 everything = normal + anomalies
@@ -110,21 +115,25 @@ is_anomaly = np.r_[np.zeros(len(normal), bool), np.ones(len(anomalies), bool)]
 # perfectly, 0.5 is a coin toss).
 
 # %%
-scores = mg.score_demonstrations(grid.mdp, cost, everything, horizon=horizon,
-                                 temperature=tau, terminal_cost=terminal_cost)
+scores = mg.score_demonstrations(
+    grid.mdp, cost, everything, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+)
 kind_of = np.r_[np.full(len(normal), "normal"), np.repeat(list(kinds), 5)]
 for kind in kinds:
     pick = (kind_of == "normal") | (kind_of == kind)
-    aucs = [mg.anomaly_roc_auc(values[pick], is_anomaly[pick])
-            for values in (scores.log_likelihood_per_step, scores.min_cost_score_per_step)]
+    aucs = [
+        mg.anomaly_roc_auc(values[pick], is_anomaly[pick])
+        for values in (scores.log_likelihood_per_step, scores.min_cost_score_per_step)
+    ]
     print(f"{kind:13s} ROC AUC: exact {aucs[0]:.2f}, min-cost {aucs[1]:.2f}")
 gap = scores.approximation_error
 print(f"the approximation errs towards 'normal' by {gap.min():.2f} .. {gap.max():.2f} nats")
 
 fig = Figure(figsize=(10, 3.5), layout="constrained")
 ax = fig.add_subplot(1, 1, 1)
-plot_anomaly_scores(scores.log_likelihood_per_step, ax, is_anomaly=is_anomaly,
-                    label="log-likelihood per step")
+plot_anomaly_scores(
+    scores.log_likelihood_per_step, ax, is_anomaly=is_anomaly, label="log-likelihood per step"
+)
 ax.set_title("60 normal paths, then 5 detours, 5 wades and 5 paths that double back")
 fig
 
@@ -154,8 +163,9 @@ fig
 
 # %%
 worst = int(np.argmin(scores.log_likelihood_per_step))
-surprise = mg.step_surprise(grid.mdp, cost, everything[worst], horizon=horizon,
-                            temperature=tau, terminal_cost=terminal_cost)
+surprise = mg.step_surprise(
+    grid.mdp, cost, everything[worst], horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+)
 fig = Figure(figsize=(9, 5.5), layout="constrained")
 ax = plot_map(grid, fig.add_subplot(1, 1, 1), legend=False)  # the terrain under the path
 ax = plot_step_surprise(grid, everything[worst], surprise, ax)
@@ -177,11 +187,22 @@ room, room_demos = mg.load_example_demonstrations("classroom-water")
 room_meta = room_demos.metadata
 room_goal = np.where(room.mdp.terminal, 0.0, np.inf)
 terrain = room.features[..., :2]  # terrain:free, terrain:water
-fit = mg.fit_maxent_linear(room.mdp, terrain[..., :1], list(room_demos),
-                           horizon=room_meta["horizon"], terminal_cost=room_goal)
-diagnostics = mg.gradient_diagnostics(room.mdp, fit.cost, terrain, list(room_demos),
-                                      horizon=room_meta["horizon"], terminal_cost=room_goal,
-                                      feature_names=room.feature_names[:2])
+fit = mg.fit_maxent_linear(
+    room.mdp,
+    terrain[..., :1],
+    list(room_demos),
+    horizon=room_meta["horizon"],
+    terminal_cost=room_goal,
+)
+diagnostics = mg.gradient_diagnostics(
+    room.mdp,
+    fit.cost,
+    terrain,
+    list(room_demos),
+    horizon=room_meta["horizon"],
+    terminal_cost=room_goal,
+    feature_names=room.feature_names[:2],
+)
 print(diagnostics.table())
 fig = Figure(figsize=(7, 3.0), layout="constrained")
 ax = plot_gradient_diagnostics(diagnostics, fig.add_subplot(1, 1, 1))
@@ -201,21 +222,24 @@ fig
 
 # %%
 goals = [grid.state_of(17, 30), grid.state_of(1, 30), grid.state_of(17, 1)]
-open_grid = mg.GridWorld.from_cells(np.where(grid.cells == "G", ".", grid.cells),
-                                    terrain_names=dict(zip(grid.terrain_chars,
-                                                           grid.terrain_names, strict=True)))
+open_grid = mg.GridWorld.from_cells(
+    np.where(grid.cells == "G", ".", grid.cells),
+    terrain_names=dict(zip(grid.terrain_chars, grid.terrain_names, strict=True)),
+)
 open_cost = open_grid.cost(weights)
 journey = normal[0]
 fig = Figure(figsize=(12, 3.6), layout="constrained")
 for k, fraction in enumerate((0.15, 0.4, 0.7)):
     steps = max(1, int(fraction * len(journey)))
     prefix = mg.Trajectory(journey.states[: steps + 1], journey.actions[:steps])
-    forecast = mg.forecast_visitation(open_grid.mdp, open_cost, prefix, goals,
-                                      horizon=horizon, temperature=tau)
+    forecast = mg.forecast_visitation(
+        open_grid.mdp, open_cost, prefix, goals, horizon=horizon, temperature=tau
+    )
     ax = fig.add_subplot(1, 3, k + 1)
     plot_forecast(open_grid, forecast, ax, prefix=prefix, log=True)
-    ax.set_title(f"{steps} steps seen: P(true goal) = {forecast.posterior[0]:.2f}",
-                 fontsize="small")
+    ax.set_title(
+        f"{steps} steps seen: P(true goal) = {forecast.posterior[0]:.2f}", fontsize="small"
+    )
 fig
 
 # %% [markdown]

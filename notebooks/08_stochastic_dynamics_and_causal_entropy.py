@@ -47,8 +47,7 @@ horizon = 40
 visits = []
 for grid in maps:
     cost = grid.cost({"step_length": 1.0})
-    visits.append(mg.expected_visitation(grid.mdp, cost, horizon=horizon,
-                                         temperature=0.5).states)
+    visits.append(mg.expected_visitation(grid.mdp, cost, horizon=horizon, temperature=0.5).states)
 fig = plot_small_multiples(maps[0], visits, [f"slip {g.slip:g}" for g in maps], log=True)
 fig
 
@@ -101,9 +100,11 @@ for n in (50, 500, 5000):
     demos = mg.sample_trajectories(grid.mdp, sol, n, rng=n)
     _, dual = mg.maxent_loss_and_gradient(grid.mdp, grid.features, demos, weights, horizon=10)
     _, causal = mg.causal_nll_and_gradient(grid.mdp, grid.features, demos, weights, horizon=10)
-    print(f"N = {n:5d}: |grad L| = {np.abs(dual).max():.4f}, "
-          f"|grad causal NLL| = {np.abs(causal).max():.4f}, "
-          f"|difference| = {np.abs(dual - causal).max():.4f}")
+    print(
+        f"N = {n:5d}: |grad L| = {np.abs(dual).max():.4f}, "
+        f"|grad causal NLL| = {np.abs(causal).max():.4f}, "
+        f"|difference| = {np.abs(dual - causal).max():.4f}"
+    )
 
 # %% [markdown]
 # Both shrink like $1/\sqrt N$ because at the true weights each is zero in expectation;
@@ -119,12 +120,22 @@ for n in (50, 500, 5000):
 physics = load_physics_map("classroom")
 analytic = mg.load_map("classroom", slip=physics.slip)
 start = physics.state_of(1, 1)
-print("physics  P(. | (1,1), right):",
-      {physics.cell_of(int(s)): round(float(p), 3)
-       for s, p in enumerate(physics.mdp.to_dense()[start, 1]) if p > 0})
-print("analytic P(. | (1,1), right):",
-      {analytic.cell_of(int(s)): round(float(p), 3)
-       for s, p in enumerate(analytic.mdp.to_dense()[start, 1]) if p > 0})
+print(
+    "physics  P(. | (1,1), right):",
+    {
+        physics.cell_of(int(s)): round(float(p), 3)
+        for s, p in enumerate(physics.mdp.to_dense()[start, 1])
+        if p > 0
+    },
+)
+print(
+    "analytic P(. | (1,1), right):",
+    {
+        analytic.cell_of(int(s)): round(float(p), 3)
+        for s, p in enumerate(analytic.mdp.to_dense()[start, 1])
+        if p > 0
+    },
+)
 cost = physics.cost({"water": 3.0, "step_length": 1.0})
 fig = Figure(figsize=(9, 4), layout="constrained")
 for k, (name, world) in enumerate((("physics", physics), ("analytic slip", analytic))):

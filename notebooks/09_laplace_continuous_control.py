@@ -62,10 +62,13 @@ print(f"quadrature     = {np.log(numeric):.10f}")
 
 # %%
 problem = make_lane_problem()
-mode = mc.ilqr(problem.dynamics, problem.cost, problem.x0, problem.u_init,
-               temperature=problem.temperature)
-print(f"iLQR: converged={mode.converged} in {mode.n_iterations} iterations, "
-      f"max |y| of the mode = {np.abs(mode.x[:, 1]).max():.2e} m")
+mode = mc.ilqr(
+    problem.dynamics, problem.cost, problem.x0, problem.u_init, temperature=problem.temperature
+)
+print(
+    f"iLQR: converged={mode.converged} in {mode.n_iterations} iterations, "
+    f"max |y| of the mode = {np.abs(mode.x[:, 1]).max():.2e} m"
+)
 
 # %% [markdown]
 # ## Figure 7.2.1: naive Laplace sampler versus re-linearised sampler
@@ -77,20 +80,32 @@ print(f"iLQR: converged={mode.converged} in {mode.n_iterations} iterations, "
 
 # %%
 naive = mc.sample_laplace(problem.dynamics, mode, rng=0, n_samples=150)
-mpc = mc.sample_relinearized(problem.dynamics, problem.cost, problem.x0, problem.u_init,
-                             rng=0, n_samples=32, temperature=problem.temperature)
+mpc = mc.sample_relinearized(
+    problem.dynamics,
+    problem.cost,
+    problem.x0,
+    problem.u_init,
+    rng=0,
+    n_samples=32,
+    temperature=problem.temperature,
+)
 beta = spread_exponent(naive.x, axis=1, first=5)
 end = mpc.x[:, -1, 1]
-print(f"naive sampler: lateral spread ~ t^{beta:.2f}; "
-      f"{np.mean(np.abs(naive.x[:, -1, 1]) > problem.road_half_width):.0%} end off the road")
-print(f"re-linearised: {np.mean(end > 0):.0%} in the upper lane, mean ends "
-      f"{end[end > 0].mean():+.2f} / {end[end < 0].mean():+.2f} m "
-      f"(lane centres {problem.lane_centres})")
+print(
+    f"naive sampler: lateral spread ~ t^{beta:.2f}; "
+    f"{np.mean(np.abs(naive.x[:, -1, 1]) > problem.road_half_width):.0%} end off the road"
+)
+print(
+    f"re-linearised: {np.mean(end > 0):.0%} in the upper lane, mean ends "
+    f"{end[end > 0].mean():+.2f} / {end[end < 0].mean():+.2f} m "
+    f"(lane centres {problem.lane_centres})"
+)
 
 fig = Figure(figsize=(11, 3.4), layout="constrained")
 plot_lane_samples(problem, naive.x, ax=fig.add_subplot(1, 2, 1), title="naive Gaussian sampler")
-plot_lane_samples(problem, mpc.x, ax=fig.add_subplot(1, 2, 2), color="C2",
-                  title="re-linearised (MPC) sampler")
+plot_lane_samples(
+    problem, mpc.x, ax=fig.add_subplot(1, 2, 2), color="C2", title="re-linearised (MPC) sampler"
+)
 fig
 
 # %% [markdown]
@@ -103,8 +118,13 @@ fig
 # %%
 keep_up = 1000.0 * mc.HalfPlaneCost([0.0, -1.0, 0.0, 0.0], -1.0, name="keep_y_above_1")
 start_high = make_lane_problem(horizon=20, start_lateral=0.3)
-shaped = mc.ilqr(start_high.dynamics, start_high.cost + keep_up, start_high.x0,
-                 start_high.u_init, temperature=0.0)  # temperature 0: the most probable path
+shaped = mc.ilqr(
+    start_high.dynamics,
+    start_high.cost + keep_up,
+    start_high.x0,
+    start_high.u_init,
+    temperature=0.0,
+)  # temperature 0: the most probable path
 print(f"with the test-time hinge the mode holds y >= {shaped.x[8:, 1].min():.2f} m")
 
 sample = mc.sample_laplace(problem.dynamics, mode, rng=1, n_samples=1)
