@@ -1429,6 +1429,10 @@ def _raise_stuck(local, lay, cost, gamma, v_next, policy, dist, lost, t):
 #: parallel kernels, about 25 us a step, and the layout's renumbering) outweigh its two
 #: threads; see ``benchmarks/README.md`` for the crossover.
 SINGLE_CALL_MAX_WORK = 2**23
+#: ... and ``n_states * n_actions`` at most this: a large grid at a short horizon takes the
+#: blocked pass, which needs no sparse operators of its own (the single call's padded
+#: ``P`` and ``P^T`` take about 32 bytes per transition, cached on the MDP).
+SINGLE_CALL_MAX_PAIRS = 2**18
 #: The padded operators of the single call may hold at most this many times the entries
 #: of ``P`` (plus one per row): a state that very many pairs reach (a "reset" state) would
 #: otherwise pad every row of ``P^T`` to its in-degree.
@@ -1609,9 +1613,13 @@ def single_call_pass(
 
 def single_call_fits(mdp: TabularMDP, horizon: int) -> bool:
     """Whether :func:`expected_visitation` runs :func:`single_call_pass` (see
-    ``SINGLE_CALL_MAX_WORK`` and ``SINGLE_CALL_MAX_PADDING``)."""
-    work = mdp.n_states * mdp.n_actions * horizon
-    return work <= SINGLE_CALL_MAX_WORK and _single_call_operators(mdp) is not None
+    ``SINGLE_CALL_MAX_WORK``, ``SINGLE_CALL_MAX_PAIRS`` and ``SINGLE_CALL_MAX_PADDING``)."""
+    pairs = mdp.n_states * mdp.n_actions
+    return (
+        pairs * horizon <= SINGLE_CALL_MAX_WORK
+        and pairs <= SINGLE_CALL_MAX_PAIRS
+        and _single_call_operators(mdp) is not None
+    )
 
 
 def _single_call_expected_visitation(mdp, cost, terminal_cost, initial, horizon, tau, gamma):

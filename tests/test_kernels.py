@@ -549,6 +549,10 @@ def test_single_call_is_taken_by_small_problems_only():
     longest = _kernels.SINGLE_CALL_MAX_WORK // (grid.n_states * grid.n_actions)
     assert _kernels.single_call_fits(grid.mdp, longest)
     assert not _kernels.single_call_fits(grid.mdp, longest + 1)
+    wide = mg.GridWorld.from_text("\n".join(["S" + "." * 299] + ["." * 300] * 109), connectivity=8)
+    assert wide.n_states * wide.n_actions > _kernels.SINGLE_CALL_MAX_PAIRS
+    assert not _kernels.single_call_fits(wide.mdp, 1)  # large grid, short horizon: blocked
+    assert "_single_call_operators" not in wide.mdp.__dict__  # and nothing built for it
     # any layout or storage option asks for the blocked pass
     _kernels.expected_visitation(
         grid.mdp, np.asarray(cost), np.zeros(grid.n_states), grid.mdp.initial, 20, 1.0, 1.0,
