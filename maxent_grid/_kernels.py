@@ -1229,6 +1229,7 @@ def expected_visitation(
     """
     if store not in (None, "policy", "values"):
         raise ValueError(f"store == {store!r}, must be None, 'policy' or 'values'.")
+    LAST_RUN.clear()  # describes this call once it returns (and nothing if it raises)
     n_states, n_actions = cost.shape
     if single_call is None:
         tuned = (checkpoint_every, store, budget_bytes, n_chunks, block_size, stats)
@@ -1476,9 +1477,9 @@ def _single_call_operators(mdp: TabularMDP) -> tuple[np.ndarray, ...] | None:
         forward, transpose, _ = _operators(mdp)
         n_states, n_actions = mdp.n_states, mdp.n_actions
         n_pairs = n_states * n_actions
-        padded = (
-            np.diff(forward.indptr).max(initial=0) * n_pairs
-            + np.diff(transpose.indptr).max(initial=0) * n_states
+        padded = (  # Python integers: no int32 overflow
+            int(np.diff(forward.indptr).max(initial=0)) * n_pairs
+            + int(np.diff(transpose.indptr).max(initial=0)) * n_states
         )
         if padded > SINGLE_CALL_MAX_PADDING * 2 * forward.nnz + n_pairs + n_states:
             mdp.__dict__["_single_call_operators"] = False
@@ -1633,16 +1634,17 @@ def _single_call_expected_visitation(mdp, cost, terminal_cost, initial, horizon,
     total_s = np.zeros(n_states)
     values0 = np.zeros(n_states)
     dist = np.zeros(n_states)
+    # inputs read-only, outputs writeable, always: one compiled signature (an unpickled
+    # MDP's cached operators, or a caller's read-only array, would compile another)
+    inputs = [np.ascontiguousarray(a, dtype=np.float64) for a in (cost.T, terminal_cost, initial)]
     failed = single_call_pass(
-        *operators, np.ascontiguousarray(cost.T, dtype=np.float64),
-        np.ascontiguousarray(terminal_cost, dtype=np.float64),
-        np.ascontiguousarray(initial, dtype=np.float64), gamma, tau,
+        *(_readonly(a) for a in operators), *(_readonly(a) for a in inputs), gamma, tau,
         policy, total_sa_t, total_s, values0, dist,
     )  # fmt: skip
     if failed >= 0:
         policy_t = policy[failed].T
         stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0) & ~mdp.terminal)
-        lost = dist[~mdp.terminal].sum() - (dist[:, None] * policy_t).sum()
+        lost = float(np.cumsum(dist[stuck])[-1])  # the kernel's sum, in state order
         raise StuckMassError(
             MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {failed}")
         )

@@ -681,14 +681,18 @@ def _forward_step(
         next_dist[terminal_index] += dist[terminal_index]
     live_mass = state_actions.sum()
     expected = dist.sum() - (dist[terminal_index].sum() if terminal_index.size else 0.0)
-    if expected - live_mass > LOST_MASS_TOLERANCE:
-        stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0))
-        stuck = stuck[~np.isin(stuck, terminal_index)]
-        raise StuckMassError(
-            MSG_DEAD_END.format(
-                mass=expected - live_mass, states=stuck[:5].tolist(), when=f"at time {t}"
+    # A cheap screen (its cancellation errs by about 1e-16), then the lost mass itself: the
+    # mass on non-terminal states whose policy row is zero, summed in state order as the
+    # single compiled call sums it, so that the backends draw the line at the same mass.
+    if expected - live_mass > 0.5 * LOST_MASS_TOLERANCE:
+        dead = (policy_t.sum(axis=1) == 0) & (dist > 0)
+        dead[terminal_index] = False
+        stuck = np.flatnonzero(dead)
+        lost = float(np.cumsum(dist[stuck])[-1]) if stuck.size else 0.0  # in state order
+        if lost > LOST_MASS_TOLERANCE:
+            raise StuckMassError(
+                MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
             )
-        )
     return state_actions, next_dist
 
 

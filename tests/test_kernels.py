@@ -752,6 +752,45 @@ def test_lost_mass_tolerance_is_the_same_in_both_backends(compiled_pass):
                 assert_close(ev.states, [4.0 * (1.0 - lost), lost])
 
 
+@pytest.mark.parametrize(
+    "dead, other", [(1.00000002e-9, 0.0), (9.999999270344555e-10, 0.176), (1.0e-9, 0.3)]
+)
+def test_backends_agree_on_dead_end_mass_at_the_tolerance(dead, other, compiled_pass):
+    """Mass within rounding of the 1e-9 tolerance on a dead end: numpy computed the lost
+    mass by cancellation (1e-9 came out as 9.9999997e-10) and disagreed with the compiled
+    backend on whether to raise.  Every backend now sums the mass on dead rows directly."""
+    P = np.zeros((3, 1, 3))
+    P[:, :, 2] = 1.0  # everything moves to the terminal state 2; state 1 is a dead end
+    cost = np.array([[1.0], [np.inf], [1.0]])
+    mdp = mg.TabularMDP.from_dense(P, [1.0 - dead - other, dead, other], [False, False, True])
+    raises = dead > mg.dp.LOST_MASS_TOLERANCE
+    for backend in ("numpy", "numba"):
+        if raises:
+            with pytest.raises(mg.StuckMassError, match="no allowed action"):
+                mg.expected_visitation(mdp, cost, horizon=1, backend=backend)
+            assert backend == "numpy" or not _kernels.LAST_RUN  # no stale description
+        else:
+            mg.expected_visitation(mdp, cost, horizon=1, backend=backend)
+
+
+def test_single_call_compiles_one_signature():
+    """Read-only or writeable inputs, and an unpickled MDP (whose cached operators are no
+    longer read-only), all call the signature already compiled."""
+    import pickle
+
+    grid = mg.GridWorld.from_text(GRID, connectivity=8, slip=0.1)
+    cost = np.asarray(grid.cost({"step_length": 1.0}))
+    mg.expected_visitation(grid.mdp, cost, horizon=6, backend="numba")
+    known = len(_kernels.single_call_pass.signatures)
+    frozen = cost.copy()
+    frozen.flags.writeable = False
+    mg.expected_visitation(grid.mdp, frozen, horizon=6, backend="numba")
+    thawed = pickle.loads(pickle.dumps(grid.mdp))
+    mg.expected_visitation(thawed, cost[:, 0], horizon=6, backend="numba", initial=thawed.initial)
+    assert _kernels.LAST_RUN["store"] == "single call"
+    assert len(_kernels.single_call_pass.signatures) == known
+
+
 def _lottery_mdp(n_actions):
     """Action 0 reaches a terminal state of cost ``tie``; action 1 is a lottery over two
     terminal states whose expected cost, summed as the numpy path sums it, is ``tie`` to the
