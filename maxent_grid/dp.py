@@ -1009,9 +1009,10 @@ def expected_visitation(
     backend : {"auto", "numpy", "numba"}, default "auto"
         ``"numba"`` runs the finite-horizon pass in compiled, multi-threaded kernels (needs
         the optional ``numba``, ``pip install maxent_grid[fast]``; the results agree with
-        ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps) runs
-        in a single compiled call instead, 4-8x faster than ``"numpy"`` from 10 x 10 to
-        80 x 80 grids.  ``"auto"`` uses them only when numba is installed and
+        ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps and
+        ``2**18`` state-action pairs) runs in a single compiled call instead, 2.7-7.7x
+        faster than ``"numpy"`` on 10 x 10 to 80 x 80 grids.  ``"auto"`` uses them only
+        when numba is installed and
         ``n_states * n_actions * horizon >= NUMBA_MIN_WORK``.  ``horizon=None`` always runs
         the numpy solver.
 
