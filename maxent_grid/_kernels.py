@@ -1375,10 +1375,10 @@ def expected_visitation(
             )  # fmt: skip
             counts["forward_stored" if keep_policy else "forward"] += done
             counts["steps"] += 1
-            if lost > LOST_MASS_TOLERANCE:
+            if lost > 0.5 * LOST_MASS_TOLERANCE:  # summed in layout order: re-add, maybe raise
                 policy_t = policies[t - start] if keep_policy else None
                 v_t1 = None if keep_policy else values[t + 1]
-                _raise_stuck(local, lay, cost, gamma, v_t1, policy_t, prev, lost, t)
+                _check_stuck(local, lay, cost, gamma, v_t1, policy_t, prev, t)
             if private is not None:
                 reduce_buffers(private, cur)
             arrive = [cur, nxt, prev]
@@ -1402,8 +1402,10 @@ def expected_visitation(
     )
 
 
-def _raise_stuck(local, lay, cost, gamma, v_next, policy, dist, lost, t):
-    """Raise the numpy path's error, naming the non-terminal states with no allowed action."""
+def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):
+    """Raise the numpy path's error if more than ``LOST_MASS_TOLERANCE`` of the mass sits on
+    non-terminal states with no allowed action, summed in state order as the numpy path and
+    the single call sum it; name those states."""
     mass = dist[lay.inv]  # original numbering
     candidates = np.flatnonzero((mass > 0) & (local.pattern != 0))
     if policy is not None:
@@ -1418,6 +1420,9 @@ def _raise_stuck(local, lay, cost, gamma, v_next, policy, dist, lost, t):
         zero_row = np.isinf(cost[candidates] + gamma * expected).all(axis=1)
     stuck = candidates[zero_row]
     # The numpy path's text (dp._forward_step), so both backends raise alike.
+    lost = float(np.cumsum(mass[stuck])[-1]) if stuck.size else 0.0
+    if lost <= LOST_MASS_TOLERANCE:
+        return
     raise StuckMassError(
         MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
     )

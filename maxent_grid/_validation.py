@@ -61,8 +61,16 @@ def check_scalar(
     if isinstance(value, bool) or not isinstance(value, kind) or isinstance(value, np.ndarray):
         expected = "an integer" if kind is numbers.Integral else "a real number"
         raise TypeError(f"{name} must be {expected}, got {type(value).__name__} ({value!r}).")
-    if kind is not numbers.Integral and not np.isfinite(value):
-        raise ValueError(f"{name} == {value!r}, must be finite.")
+    if kind is not numbers.Integral:
+        try:
+            finite = bool(np.isfinite(float(value)))
+        except OverflowError:  # a Python integer beyond float64
+            bits = int(value).bit_length()
+            raise ValueError(
+                f"{name} is an integer of {bits} bits, too large for float64."
+            ) from None
+        if not finite:
+            raise ValueError(f"{name} == {value!r}, must be finite.")
     if min_value is not None:
         if (include_min and value < min_value) or (not include_min and value <= min_value):
             op = ">=" if include_min else ">"
@@ -124,9 +132,16 @@ def as_float_array(value: Any, name: str) -> np.ndarray:
     if np.iscomplexobj(value):
         raise TypeError(f"{name} must be real, got complex values.")
     try:
-        array = np.asarray(value, dtype=np.float64)
+        with np.errstate(over="ignore"):  # long doubles beyond float64: checked below
+            array = np.asarray(value, dtype=np.float64)
+    except OverflowError:  # Python integers beyond float64
+        raise ValueError(f"{name} holds a number too large for float64.") from None
     except (TypeError, ValueError) as error:
         raise TypeError(f"{name} must be a numeric array: {error}") from None
+    dtype = getattr(value, "dtype", None)
+    if dtype is not None and dtype.kind == "f" and dtype.itemsize > 8:  # long double
+        if (np.isinf(array) & ~np.isinf(np.asarray(value))).any():
+            raise ValueError(f"{name} holds a number too large for float64.")
     return array
 
 
@@ -153,8 +168,10 @@ def check_no_nan(array: np.ndarray, name: str) -> None:
         raise ValueError(f"{name} contains NaN (first at index {index}).")
 
 
-def _refuse_booleans(value: Any, name: str) -> None:
-    """A boolean array (or list of booleans) is a mask, not a cost."""
+def _refuse_booleans(
+    value: Any, name: str, hint: str = "a cost is a number (give cost * mask)"
+) -> None:
+    """A boolean array (or list of booleans) is a mask, not a cost (or weight)."""
     if isinstance(value, np.ndarray):
         boolean = value.dtype == np.bool_
     elif isinstance(value, list | tuple):
@@ -166,7 +183,7 @@ def _refuse_booleans(value: Any, name: str) -> None:
     else:
         boolean = isinstance(value, bool | np.bool_)
     if boolean:
-        raise TypeError(f"{name} holds booleans; a cost is a number (give cost * mask).")
+        raise TypeError(f"{name} holds booleans; {hint}.")
 
 
 def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> np.ndarray:

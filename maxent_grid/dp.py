@@ -671,28 +671,38 @@ def _forward_step(
     policy_t: np.ndarray,
     terminal_index: np.ndarray,
     t: int,
+    dead_rows: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``rho_t`` and ``D_{t+1}`` from ``D_t`` and ``pi_t`` (terminal mass stays put)."""
+    """``rho_t`` and ``D_{t+1}`` from ``D_t`` and ``pi_t`` (terminal mass stays put).
+
+    Raises :class:`StuckMassError` when more than ``LOST_MASS_TOLERANCE`` of the mass sits
+    on non-terminal states whose policy row is zero (``dead_rows``, if the caller knows
+    them).  The lost mass is summed directly, in state order as the single compiled call
+    sums it, so that the backends draw the line at the same mass.
+    """
     state_actions = dist[:, None] * policy_t
     if terminal_index.size:
         state_actions[terminal_index] = 0.0
     next_dist = transpose @ state_actions.ravel()
     if terminal_index.size:
         next_dist[terminal_index] += dist[terminal_index]
-    live_mass = state_actions.sum()
-    expected = dist.sum() - (dist[terminal_index].sum() if terminal_index.size else 0.0)
-    # A cheap screen (its cancellation errs by about 1e-16), then the lost mass itself: the
-    # mass on non-terminal states whose policy row is zero, summed in state order as the
-    # single compiled call sums it, so that the backends draw the line at the same mass.
-    if expected - live_mass > 0.5 * LOST_MASS_TOLERANCE:
-        dead = (policy_t.sum(axis=1) == 0) & (dist > 0)
-        dead[terminal_index] = False
-        stuck = np.flatnonzero(dead)
-        lost = float(np.cumsum(dist[stuck])[-1]) if stuck.size else 0.0  # in state order
-        if lost > LOST_MASS_TOLERANCE:
-            raise StuckMassError(
-                MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
-            )
+    if dead_rows is None:
+        # softmin policies: rows sum to 1 within rounding, so a cheap screen (it errs by
+        # about 1e-16) finds the steps that can lose mass
+        live_mass = state_actions.sum()
+        expected = dist.sum() - (dist[terminal_index].sum() if terminal_index.size else 0.0)
+        if expected - live_mass <= 0.5 * LOST_MASS_TOLERANCE:
+            return state_actions, next_dist
+        dead_rows = policy_t.sum(axis=1) == 0
+        dead_rows[terminal_index] = False
+    elif not dead_rows.any():
+        return state_actions, next_dist
+    stuck = np.flatnonzero(dead_rows & (dist > 0))
+    lost = float(np.cumsum(dist[stuck])[-1]) if stuck.size else 0.0
+    if lost > LOST_MASS_TOLERANCE:
+        raise StuckMassError(
+            MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
+        )
     return state_actions, next_dist
 
 
@@ -776,12 +786,17 @@ def forward_visitation(
     else:
         return _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter)
 
+    # a caller's rows may sum to 1 +- SUM_TOLERANCE, which would hide lost mass from the
+    # cheap screen: the zero rows are found once, here
+    dead = pol.sum(axis=-1) == 0
+    dead[..., terminal_index] = False
+    dead_at = dead.__getitem__ if pol.ndim == 3 else (lambda t: dead)  # noqa: E731
     states = np.empty((steps + 1, mdp.n_states))
     state_actions = np.empty((steps, mdp.n_states, mdp.n_actions))
     states[0] = dist0
     for t in range(steps):
         state_actions[t], states[t + 1] = _forward_step(
-            transpose, states[t], policy_at(t), terminal_index, t
+            transpose, states[t], policy_at(t), terminal_index, t, dead_at(t)
         )
     return Visitation(readonly(states), readonly(state_actions), horizon=steps, discount=1.0)
 
@@ -1010,7 +1025,7 @@ def expected_visitation(
         ``"numba"`` runs the finite-horizon pass in compiled, multi-threaded kernels (needs
         the optional ``numba``, ``pip install maxent_grid[fast]``; the results agree with
         ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps and
-        ``2**18`` state-action pairs) runs in a single compiled call instead, 2.7-7.7x
+        ``2**18`` state-action pairs) runs in a single compiled call instead, 2.3-7.7x
         faster than ``"numpy"`` on 10 x 10 to 80 x 80 grids.  ``"auto"`` uses them only
         when numba is installed and
         ``n_states * n_actions * horizon >= NUMBA_MIN_WORK``.  ``horizon=None`` always runs

@@ -51,7 +51,14 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_rng, check_scalar, linear_cost, readonly
+from ._validation import (
+    _refuse_booleans,
+    as_float_array,
+    check_rng,
+    check_scalar,
+    linear_cost,
+    readonly,
+)
 from .mdp import TabularMDP
 
 __all__ = ["GridWorld", "make_random_map", "ACTIONS_4", "ACTIONS_8", "DEFAULT_PALETTE"]
@@ -556,10 +563,10 @@ class GridWorld:
                         f"weights names {key!r}, which is not a feature of this map; the "
                         f"features are {list(self.feature_names)}."
                     )
+                value = check_scalar(value, f"weights[{key!r}]")  # finite, not a bool
                 vector[self.feature_names.index(full)] = float(value)
-            if not np.isfinite(vector).all():
-                raise ValueError(f"weights must be finite, got {dict(weights)!r}.")
         else:
+            _refuse_booleans(weights, "weights", "a weight is a number (one per feature)")
             vector = as_float_array(weights, "weights")
             if vector.shape != (len(self.feature_names),):
                 raise ValueError(

@@ -320,6 +320,22 @@ def test_costs_too_large_to_sum_are_rejected(name):
         cost_consumers(cost)[name]()
 
 
+#: Costs beyond float64: a list of Python integers, and (where the platform's long double
+#: is wider than float64, as on x86-64 Linux) a long-double array.
+BEYOND_FLOAT64 = {"int": [10**400] * S}
+if np.finfo(np.longdouble).max > 1e400:
+    BEYOND_FLOAT64["longdouble"] = np.full(S, np.longdouble(10) ** 400)
+
+
+@pytest.mark.parametrize("name", list(cost_consumers(COST)))
+@pytest.mark.parametrize("kind", list(BEYOND_FLOAT64))
+def test_costs_beyond_float64_are_rejected_not_forbidden(name, kind):
+    """A Python integer beyond float64 raised a raw OverflowError; a long double beyond
+    float64 became +inf, "forbidden", without a word."""
+    with raises(ValueError, r"cost holds a number too large for float64"):
+        cost_consumers(BEYOND_FLOAT64[kind])[name]()
+
+
 def test_terminal_costs_too_large_to_sum_are_rejected():
     with raises(ValueError, r"terminal_cost\[1\] == 1e\+301: finite costs must lie within"):
         mg.soft_value_iteration(MDP, COST, horizon=3, terminal_cost=np.eye(S)[1] * 1e301)
@@ -440,6 +456,23 @@ def test_complex_probabilities_are_a_type_error():
 def test_grid_cost_with_nan_weights_is_rejected(weights):
     """``GridWorld.cost`` must not turn a NaN weight into a NaN cost (dict form: bug)."""
     with raises(ValueError, "weights"):
+        GRID.cost(weights)
+
+
+@pytest.mark.parametrize(
+    ("weights", "error", "match"),
+    [
+        ({"step_length": True}, TypeError, r"weights\['step_length'\] must be a real number"),
+        ({"step_length": "2"}, TypeError, r"weights\['step_length'\] must be a real number"),
+        ({"step_length": 10**400}, ValueError, r"weights\['step_length'\] is an integer of"),
+        ("booleans", TypeError, r"weights holds booleans; a weight is a number"),
+    ],
+)
+def test_grid_cost_weights_are_numbers(weights, error, match):
+    """Booleans were taken as 0/1 weights; a string or a huge integer gave a raw error."""
+    if weights == "booleans":
+        weights = [True] * len(GRID.feature_names)
+    with raises(error, match):
         GRID.cost(weights)
 
 

@@ -618,6 +618,25 @@ def test_first_exit_value_of_a_state_that_cannot_exit_is_infinite():
         mg.forward_visitation(mdp, sol.policy, horizon=None)
 
 
+@pytest.mark.parametrize("dead_mass, raises", [(1.4e-9, True), (0.6e-9, False)])
+def test_forward_visitation_finds_lost_mass_under_rows_that_sum_above_one(dead_mass, raises):
+    """Rows may sum to 1 + 1e-9 (the accepted tolerance).  Their excess used to cancel the
+    mass lost on a dead row in the check's subtraction: 1.4e-9 of stuck mass passed."""
+    grid = mg.GridWorld.from_text("S...\n....\n...G")
+    mdp = grid.mdp
+    policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions) * (1.0 + 0.99e-9)
+    policy[5] = 0.0  # state 5: no allowed action
+    initial = np.zeros(mdp.n_states)
+    initial[0], initial[5] = 1.0 - dead_mass, dead_mass
+    for pol in (policy, policy[None]):  # stationary with a horizon, and time-varying
+        if raises:
+            with pytest.raises(mg.StuckMassError, match=r"\[5\] at time 0"):
+                mg.forward_visitation(mdp, pol, horizon=1, initial=initial)
+        else:
+            vis = mg.forward_visitation(mdp, pol, horizon=1, initial=initial)
+            assert vis.state_actions[0, 5].sum() == 0.0
+
+
 def test_first_exit_zero_cost_cycle_warns_convergence(zero_cost_cycle_problem):
     problem = zero_cost_cycle_problem
     with pytest.warns(mg.ConvergenceWarning, match="max_iter"):

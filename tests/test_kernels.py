@@ -773,6 +773,48 @@ def test_backends_agree_on_dead_end_mass_at_the_tolerance(dead, other, compiled_
             mg.expected_visitation(mdp, cost, horizon=1, backend=backend)
 
 
+def test_backends_sum_dead_end_mass_in_one_order():
+    """Twelve dead ends sharing 1e-9 of mass: the blocked pass summed it per chunk in its
+    own state order and, for about one mass vector in six, decided differently from numpy
+    and the single call on whether to raise.  All three now add it in state order."""
+    grid = mg.make_random_map((30, 30), 0, connectivity=4, wall_density=0.1)
+    mdp = grid.mdp
+    cost = np.array(grid.cost(np.ones(len(grid.feature_names))))
+    rng = np.random.default_rng(0)
+    live = np.flatnonzero(~mdp.terminal)
+    dead = np.sort(rng.choice(live, 12, replace=False))
+    cost[dead] = np.inf
+    start = np.setdiff1d(live, dead)[0]
+
+    def raises(function, *args, **kwargs):
+        try:
+            function(*args, **kwargs)
+        except mg.StuckMassError:
+            return True
+        return False
+
+    zero = np.zeros(mdp.n_states)
+    outcomes = set()
+    for _ in range(120):
+        weights = rng.random(dead.size) * (rng.random(dead.size) < 0.7)
+        if weights.sum() == 0:
+            continue
+        initial = np.zeros(mdp.n_states)
+        initial[dead] = weights / weights.sum() * 1e-9
+        initial[start] = 1.0 - initial[dead].sum()
+        numpy_raises = raises(
+            mg.expected_visitation, mdp, cost, horizon=1, initial=initial, backend="numpy"
+        )
+        for single_call in (True, False):
+            compiled = raises(
+                _kernels.expected_visitation, mdp, cost, zero, initial, 1, 1.0, 1.0,
+                single_call=single_call, n_chunks=None if single_call else 4,
+            )  # fmt: skip
+            assert compiled == numpy_raises
+        outcomes.add(numpy_raises)
+    assert outcomes == {True, False}  # the boundary was really exercised
+
+
 def test_single_call_compiles_one_signature():
     """Read-only or writeable inputs, and an unpickled MDP (whose cached operators are no
     longer read-only), all call the signature already compiled."""
