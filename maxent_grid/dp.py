@@ -356,7 +356,10 @@ def soft_value_iteration(
         at a positive temperature, every state's ``|V_new - V|`` is at most
         ``max(tol * temperature, 4 ulp of V_new)`` (the policy magnifies errors in ``V``
         by ``1 / temperature``); or warn with a :class:`~maxent_grid.ConvergenceWarning`
-        after ``max_iter`` backups.
+        after ``max_iter`` backups.  The rule bounds the last change, not the error: a
+        discounted backup contracts by ``discount``, so ``V`` can still be up to
+        ``discount / (1 - discount)`` times the last change from the fixed point (999x at
+        discount 0.999); lower ``tol`` where that matters.
 
     Returns
     -------
