@@ -5,9 +5,12 @@ the expected feature counts ``np.tensordot(state_actions, grid.features, 2)``, a
 ``2 N``, temperature 1, on an 8-connected random map with slip 0.1 (see
 :func:`build_problem`).  Every measurement runs in its own child process, whose peak
 resident memory (``ru_maxrss`` from ``os.wait4``) is reported, so sizes do not contaminate
-each other.  The script also measures the machine's copy bandwidth and, for the compiled
-backend, the bytes its kernels stream per time step (``maxent_grid._kernels.LAST_RUN``), and
-prints the resulting bandwidth bound next to the measured time per step.
+each other.  An evaluation shorter than ``REPEAT_BUDGET`` is repeated (at most
+``MAX_REPEATS`` calls within that budget, for every runner alike) and the best time is
+reported next to the first.  The script also measures the machine's copy bandwidth and,
+for the compiled backend, the bytes its kernels stream per time step
+(``maxent_grid._kernels.LAST_RUN``), and prints the resulting bandwidth bound next to the
+measured time per step.
 
 Peers (run with ``--peer-python``, an interpreter of the environment made as in
 ``benchmarks/README.md``; skipped with a printed reason when unavailable):

@@ -1419,10 +1419,10 @@ def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):
             expected = np.where(dense > 0, dense * reach[:, :, None], 0.0).sum(axis=1)
         zero_row = np.isinf(cost[candidates] + gamma * expected).all(axis=1)
     stuck = candidates[zero_row]
-    # The numpy path's text (dp._forward_step), so both backends raise alike.
     lost = float(np.cumsum(mass[stuck])[-1]) if stuck.size else 0.0
     if lost <= LOST_MASS_TOLERANCE:
         return
+    # The numpy path's text (dp._forward_step), so both backends raise alike.
     raise StuckMassError(
         MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
     )
