@@ -151,7 +151,8 @@ CHUNKS_PER_THREAD = 8
 #: First-arrival time of a state the initial distribution never reaches.
 UNREACHED = np.iinfo(np.int64).max
 
-#: Counters of the latest :func:`expected_visitation` call (read by the benchmarks).
+#: Counters of the latest :func:`expected_visitation` call (read by the benchmarks and
+#: tests; one process-wide dict, not meant for concurrent calls).
 LAST_RUN: dict = {}
 
 # No fast-math flag, not even ``contract``: see the module docstring.
@@ -1225,11 +1226,12 @@ def expected_visitation(
 
     Small problems (:func:`single_call_fits`) run in one compiled call instead
     (:func:`single_call_pass`), unless a layout or storage option is given or
-    ``single_call=False``; ``single_call=True`` insists on it.
+    ``single_call=False``.  ``single_call=True`` (for tests) insists on it whatever the
+    size, ignoring the layout and storage options and ``stats``.
     """
+    LAST_RUN.clear()  # describes this call once it returns (and nothing if it raises)
     if store not in (None, "policy", "values"):
         raise ValueError(f"store == {store!r}, must be None, 'policy' or 'values'.")
-    LAST_RUN.clear()  # describes this call once it returns (and nothing if it raises)
     n_states, n_actions = cost.shape
     if single_call is None:
         tuned = (checkpoint_every, store, budget_bytes, n_chunks, block_size, stats)
@@ -1405,7 +1407,9 @@ def expected_visitation(
 def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):
     """Raise the numpy path's error if more than ``LOST_MASS_TOLERANCE`` of the mass sits on
     non-terminal states with no allowed action, summed in state order as the numpy path and
-    the single call sum it; name those states."""
+    the single call sum it (the same number wherever ``D_t`` is the same to the bit, as at
+    ``t = 0``; later, ``D_t`` itself differs by rounding between the passes); name those
+    states."""
     mass = dist[lay.inv]  # original numbering
     candidates = np.flatnonzero((mass > 0) & (local.pattern != 0))
     if policy is not None:

@@ -63,13 +63,18 @@ def check_scalar(
         raise TypeError(f"{name} must be {expected}, got {type(value).__name__} ({value!r}).")
     if kind is not numbers.Integral:
         try:
-            finite = bool(np.isfinite(float(value)))
-        except OverflowError:  # a Python integer beyond float64
-            bits = int(value).bit_length()
-            raise ValueError(
-                f"{name} is an integer of {bits} bits, too large for float64."
-            ) from None
-        if not finite:
+            with np.errstate(over="ignore"):
+                as_float = float(value)
+        except OverflowError:  # a Python integer or fraction beyond float64
+            as_float = None
+        wide = isinstance(value, np.floating) and np.isfinite(value)  # e.g. a long double
+        if as_float is None or (wide and not np.isfinite(as_float)):
+            if isinstance(value, numbers.Integral):
+                what = f"an integer of {int(value).bit_length()} bits"
+            else:
+                what = f"a {type(value).__name__}"
+            raise ValueError(f"{name} is {what}, too large for float64.")
+        if not np.isfinite(as_float):
             raise ValueError(f"{name} == {value!r}, must be finite.")
     if min_value is not None:
         if (include_min and value < min_value) or (not include_min and value <= min_value):
@@ -132,16 +137,12 @@ def as_float_array(value: Any, name: str) -> np.ndarray:
     if np.iscomplexobj(value):
         raise TypeError(f"{name} must be real, got complex values.")
     try:
-        with np.errstate(over="ignore"):  # long doubles beyond float64: checked below
+        with np.errstate(over="raise"):  # a long double beyond float64 is not +inf
             array = np.asarray(value, dtype=np.float64)
-    except OverflowError:  # Python integers beyond float64
+    except (OverflowError, FloatingPointError):  # Python integers, long doubles
         raise ValueError(f"{name} holds a number too large for float64.") from None
     except (TypeError, ValueError) as error:
         raise TypeError(f"{name} must be a numeric array: {error}") from None
-    dtype = getattr(value, "dtype", None)
-    if dtype is not None and dtype.kind == "f" and dtype.itemsize > 8:  # long double
-        if (np.isinf(array) & ~np.isinf(np.asarray(value))).any():
-            raise ValueError(f"{name} holds a number too large for float64.")
     return array
 
 

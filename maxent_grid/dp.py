@@ -680,8 +680,9 @@ def _forward_step(
 
     Raises :class:`StuckMassError` when more than ``LOST_MASS_TOLERANCE`` of the mass sits
     on non-terminal states whose policy row is zero (``dead_rows``, if the caller knows
-    them).  The lost mass is summed directly, in state order as the single compiled call
-    sums it, so that the backends draw the line at the same mass.
+    them).  The lost mass is summed directly, in state order as the compiled passes sum
+    it, so that the backends decide alike for the same ``D_t`` (at ``t = 0`` exactly; later
+    ``D_t`` itself differs between backends by rounding).
     """
     state_actions = dist[:, None] * policy_t
     if terminal_index.size:

@@ -140,6 +140,19 @@ def _parse_text(text: str) -> np.ndarray:
     return cells
 
 
+def _weight(value: Any, key: str) -> float:
+    """One weight of a ``{name: weight}`` mapping as a finite float: a number, or anything
+    that holds exactly one (a 0-d array); booleans and strings are refused by name."""
+    if isinstance(value, bool | np.bool_ | str | bytes):
+        raise TypeError(
+            f"weights[{key!r}] must be a real number, got {type(value).__name__} ({value!r})."
+        )
+    array = as_float_array(value, f"weights[{key!r}]")
+    if array.ndim != 0:
+        raise TypeError(f"weights[{key!r}] must be a single number, got shape {array.shape}.")
+    return float(check_scalar(float(array), f"weights[{key!r}]"))
+
+
 @dataclass(frozen=True, eq=False)
 class GridWorld:
     """A grid map with its tabular MDP and features.
@@ -563,8 +576,7 @@ class GridWorld:
                         f"weights names {key!r}, which is not a feature of this map; the "
                         f"features are {list(self.feature_names)}."
                     )
-                value = check_scalar(value, f"weights[{key!r}]")  # finite, not a bool
-                vector[self.feature_names.index(full)] = float(value)
+                vector[self.feature_names.index(full)] = _weight(value, key)
         else:
             _refuse_booleans(weights, "weights", "a weight is a number (one per feature)")
             vector = as_float_array(weights, "weights")

@@ -130,6 +130,20 @@ class TabularMDP:
         object.__setattr__(self, "initial", readonly(np.array(init, dtype=np.float64)))
         object.__setattr__(self, "terminal", readonly(np.array(term, dtype=bool)))
 
+    # --------------------------------------------------------------- pickling
+    # Derived arrays (sparse operators, kernel layouts) are cached on the instance under
+    # names that start with an underscore.  A pickle or deep copy holds the four fields
+    # only: the caches are rebuilt on use (never stale, never trusted from a file), and the
+    # fields are made read-only again, as the constructor leaves them.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(
+                self, name, readonly(value) if isinstance(value, np.ndarray) else value
+            )
+
     # ------------------------------------------------------------------ sizes
     @property
     def n_states(self) -> int:

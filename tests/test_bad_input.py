@@ -325,6 +325,7 @@ def test_costs_too_large_to_sum_are_rejected(name):
 BEYOND_FLOAT64 = {"int": [10**400] * S}
 if np.finfo(np.longdouble).max > 1e400:
     BEYOND_FLOAT64["longdouble"] = np.full(S, np.longdouble(10) ** 400)
+    BEYOND_FLOAT64["longdouble list"] = [np.longdouble(10) ** 400] + [1.0] * (S - 1)
 
 
 @pytest.mark.parametrize("name", list(cost_consumers(COST)))
@@ -464,16 +465,24 @@ def test_grid_cost_with_nan_weights_is_rejected(weights):
     [
         ({"step_length": True}, TypeError, r"weights\['step_length'\] must be a real number"),
         ({"step_length": "2"}, TypeError, r"weights\['step_length'\] must be a real number"),
-        ({"step_length": 10**400}, ValueError, r"weights\['step_length'\] is an integer of"),
+        ({"step_length": 10**400}, ValueError, r"weights\['step_length'\] holds a number too"),
+        ({"step_length": [1.0, 2.0]}, TypeError, r"weights\['step_length'\] must be a single"),
         ("booleans", TypeError, r"weights holds booleans; a weight is a number"),
     ],
 )
 def test_grid_cost_weights_are_numbers(weights, error, match):
-    """Booleans were taken as 0/1 weights; a string or a huge integer gave a raw error."""
+    """Booleans were taken as 0/1 weights, a string such as "2" as a number, and a huge
+    integer gave a raw OverflowError; a 0-d array or a Decimal is still a number."""
     if weights == "booleans":
         weights = [True] * len(GRID.feature_names)
     with raises(error, match):
         GRID.cost(weights)
+    from decimal import Decimal
+
+    for number in (np.array(2.0), Decimal("2"), np.float32(2.0), 2):
+        np.testing.assert_array_equal(
+            GRID.cost({"step_length": number}), GRID.cost({"step_length": 2.0})
+        )
 
 
 # -------------------------------------------------------------------------- shapes

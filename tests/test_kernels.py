@@ -36,7 +36,8 @@ def both(mdp, cost, **kwargs):
     too, where the numba result came from the single call of small problems."""
     ref = mg.expected_visitation(mdp, cost, backend="numpy", **kwargs)
     fast = mg.expected_visitation(mdp, cost, backend="numba", **kwargs)
-    if _kernels.LAST_RUN["store"] == "single call":
+    both.fast_store = _kernels.LAST_RUN["store"]  # which compiled pass gave `fast`
+    if both.fast_store == "single call":
         with pytest.MonkeyPatch.context() as patch:
             patch.setattr(_kernels, "SINGLE_CALL_MAX_WORK", -1)
             blocked = mg.expected_visitation(mdp, cost, backend="numba", **kwargs)
@@ -625,7 +626,7 @@ def test_both_compiled_passes_match_numpy_on_random_tiny_problems(problem):
                 terminal_cost=problem.terminal_cost,
             )  # fmt: skip
             ref, fast = both(mdp, problem.cost, **kwargs)
-            assert _kernels.LAST_RUN["store"] != "single call"  # both() ran it last
+            assert both.fast_store == "single call"  # and both() checked the blocked pass
             assert_same(ref, fast)
 
 

@@ -354,3 +354,22 @@ def test_integral_float_successors_are_accepted_and_non_integral_rejected():
 def test_out_of_range_successor_is_rejected_by_index():
     with pytest.raises(ValueError, match=r"successors\[1, 0, 0\] == 2"):
         mg.TabularMDP(np.array([[[0]], [[2]]]), np.ones((2, 1, 1)), [1.0, 0.0])
+
+
+def test_pickles_and_copies_hold_the_fields_only_and_stay_frozen():
+    """Cached operators (underscore names on the instance) are left out of pickles and
+    deep copies and rebuilt on use; the unpickled arrays are read-only, as built."""
+    import copy
+    import pickle
+
+    grid = mg.GridWorld.from_text("S.#\n..G", connectivity=8, slip=0.1)
+    cost = grid.cost({"step_length": 1.0})
+    before = mg.expected_visitation(grid.mdp, cost, horizon=4)
+    assert any(key.startswith("_") for key in grid.mdp.__dict__)  # the numpy operators
+    for twin in (pickle.loads(pickle.dumps(grid.mdp)), copy.deepcopy(grid.mdp)):
+        assert sorted(twin.__dict__) == ["initial", "probabilities", "successors", "terminal"]
+        for name in ("successors", "probabilities", "initial", "terminal"):
+            np.testing.assert_array_equal(getattr(twin, name), getattr(grid.mdp, name))
+            assert not getattr(twin, name).flags.writeable
+        after = mg.expected_visitation(twin, cost, horizon=4)
+        np.testing.assert_array_equal(after.state_actions, before.state_actions)
