@@ -119,8 +119,7 @@ from ._kernel_math import (
     store_output,
     tagged_access,
 )
-from .dp import LOST_MASS_TOLERANCE, MSG_DEAD_END
-from .exceptions import StuckMassError
+from .dp import LOST_MASS_TOLERANCE, _check_lost_mass
 from .mdp import TabularMDP
 from .softmin import TIE_RTOL
 
@@ -1422,14 +1421,7 @@ def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):
         with np.errstate(invalid="ignore"):
             expected = np.where(dense > 0, dense * reach[:, :, None], 0.0).sum(axis=1)
         zero_row = np.isinf(cost[candidates] + gamma * expected).all(axis=1)
-    stuck = candidates[zero_row]
-    lost = float(np.cumsum(mass[stuck])[-1]) if stuck.size else 0.0
-    if lost <= LOST_MASS_TOLERANCE:
-        return
-    # The numpy path's text (dp._forward_step), so both backends raise alike.
-    raise StuckMassError(
-        MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
-    )
+    _check_lost_mass(mass, candidates[zero_row], t)  # the numpy path's rule and text
 
 
 # ------------------------------------------------------- the single-call pass (small)
@@ -1510,13 +1502,25 @@ def _single_call_operators(mdp: TabularMDP) -> tuple[np.ndarray, ...] | None:
 
 
 # The single-call pass's kinds of memory (see tagged_access): each array keeps one kind in
-# every tagged access, the buffers that swap roles (V_t and V_{t+1}; D_t and D_{t+1}) share
-# theirs, and what the pass never writes (operators, costs) is kernel input.
-_load_pairs, _store_pairs = tagged_access("single call: Q and pi_t")
-_load_values, _ = tagged_access("single call: V")
-_load_dist, _store_dist = tagged_access("single call: D")
-_load_rho, _store_rho = tagged_access("single call: rho")
+# every tagged access and the buffers that swap roles share theirs.  What a padded product
+# reads (V, rho) is one kind, what it writes (Q and pi_t, D) another, total_sa a third;
+# what the pass never writes (operators, costs) is kernel input.
+_load_operand, _store_operand = tagged_access("single call: V and rho")
+_load_product, _store_product = tagged_access("single call: Q, pi_t and D")
 _load_totals, _store_totals = tagged_access("single call: total_sa")
+
+
+@njit(**EXACT_JIT)
+def _padded_product(index, weight, x, out):
+    """``out[r] = sum_k weight[k, r] x[index[k, r]]``, summed over ``k`` in order from 0
+    (the numpy CSR product's order: the padding adds exact zeros)."""
+    for r in range(out.size):
+        _store_product(out, r, 0.0)
+    for k in range(index.shape[0]):
+        index_k, weight_k = index[k], weight[k]
+        for r in range(out.size):
+            term = load_input(weight_k, r) * _load_operand(x, load_input(index_k, r))
+            _store_product(out, r, _load_product(out, r) + term)
 
 
 @njit(**EXACT_JIT)
@@ -1552,18 +1556,12 @@ def single_call_pass(
     for t in range(horizon - 1, -1, -1):
         q = policy[t]  # Q, then pi_t in place
         acc = q.reshape(n_pairs)
-        for r in range(n_pairs):
-            _store_pairs(acc, r, 0.0)
-        for k in range(q_index.shape[0]):
-            index, weight = q_index[k], q_weight[k]
-            for r in range(n_pairs):
-                term = load_input(weight, r) * _load_values(v_next, load_input(index, r))
-                _store_pairs(acc, r, _load_pairs(acc, r) + term)
+        _padded_product(q_index, q_weight, v_next, acc)
         if discount != 1.0:
             for r in range(n_pairs):
-                _store_pairs(acc, r, _load_pairs(acc, r) * discount)
+                _store_product(acc, r, _load_product(acc, r) * discount)
         for r in range(n_pairs):
-            _store_pairs(acc, r, _load_pairs(acc, r) + load_input(cost, r))
+            _store_product(acc, r, _load_product(acc, r) + load_input(cost, r))
         _softmin_block(q, n_states, temperature, row_min, shift, total, v_now, True)
         for s in range(n_states):
             if row_min[s] == np.inf and not is_terminal[s]:
@@ -1598,16 +1596,10 @@ def single_call_pass(
             ta = total_sa_t[a]
             base = a * n_states
             for s in range(n_states):
-                r = _load_dist(dist, s) * _load_pairs(pa, s)
-                _store_rho(rho, base + s, r)
+                r = _load_product(dist, s) * _load_product(pa, s)
+                _store_operand(rho, base + s, r)
                 _store_totals(ta, s, _load_totals(ta, s) + weight_t * r)
-        for s in range(n_states):
-            _store_dist(nxt, s, 0.0)
-        for k in range(d_index.shape[0]):
-            index, weight = d_index[k], d_weight[k]
-            for s in range(n_states):
-                term = load_input(weight, s) * _load_rho(rho, load_input(index, s))
-                _store_dist(nxt, s, _load_dist(nxt, s) + term)
+        _padded_product(d_index, d_weight, rho, nxt)
         for s in range(n_states):
             total_s[s] += weight_t * arrived[s]
             arrived[s] = nxt[s]
@@ -1650,13 +1642,10 @@ def _single_call_expected_visitation(mdp, cost, terminal_cost, initial, horizon,
         *(_readonly(a) for a in operators), *(_readonly(a) for a in inputs), gamma, tau,
         policy, total_sa_t, total_s, values0, dist,
     )  # fmt: skip
-    if failed >= 0:
-        policy_t = policy[failed].T
-        stuck = np.flatnonzero((policy_t.sum(axis=1) == 0) & (dist > 0) & ~mdp.terminal)
-        lost = float(np.cumsum(dist[stuck])[-1])  # the kernel's sum, in state order
-        raise StuckMassError(
-            MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {failed}")
-        )
+    if failed >= 0:  # the kernel found more than the tolerance: name the states
+        dead = (policy[failed].sum(axis=0) == 0) & (dist > 0) & ~mdp.terminal
+        _check_lost_mass(dist, np.flatnonzero(dead), failed)
+        raise AssertionError("the kernel's lost mass and _check_lost_mass's differ")
     counts = {"backup": 0, "backup_policy": n_states * horizon, "forward": 0}
     counts.update(forward_stored=n_states * horizon, steps=horizon)
     LAST_RUN.clear()

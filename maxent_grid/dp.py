@@ -701,13 +701,22 @@ def _forward_step(
         dead_rows[terminal_index] = False
     elif not dead_rows.any():
         return state_actions, next_dist
-    stuck = np.flatnonzero(dead_rows & (dist > 0))
+    _check_lost_mass(dist, np.flatnonzero(dead_rows & (dist > 0)), t)
+    return state_actions, next_dist
+
+
+def _check_lost_mass(dist: np.ndarray, stuck: np.ndarray, t: int) -> None:
+    """Raise :class:`StuckMassError` if the mass ``dist`` puts on the states ``stuck``
+    (non-terminal, no allowed action, in increasing order) exceeds ``LOST_MASS_TOLERANCE``.
+
+    The one rule of every backend: the mass is added in state order, as the compiled
+    single call adds it, so equal ``D_t`` give equal decisions.
+    """
     lost = float(np.cumsum(dist[stuck])[-1]) if stuck.size else 0.0
     if lost > LOST_MASS_TOLERANCE:
         raise StuckMassError(
             MSG_DEAD_END.format(mass=lost, states=stuck[:5].tolist(), when=f"at time {t}")
         )
-    return state_actions, next_dist
 
 
 def forward_visitation(
