@@ -134,7 +134,14 @@ def as_float_array(value: Any, name: str) -> np.ndarray:
     """Convert to a float64 array, with a clear error for non-numeric input."""
     if isinstance(value, np.ndarray) and value.dtype == object:
         raise TypeError(f"{name} must be a numeric array, got an object array.")
-    if np.iscomplexobj(value):
+    try:
+        complex_values = np.iscomplexobj(value)
+    except ValueError:  # a ragged nested sequence is no array at all
+        raise TypeError(
+            f"{name} must be a numeric array of a regular shape, got a ragged nested "
+            "sequence (rows of different lengths)."
+        ) from None
+    if complex_values:
         raise TypeError(f"{name} must be real, got complex values.")
     try:
         with np.errstate(over="raise"):  # a long double beyond float64 is not +inf

@@ -75,6 +75,11 @@ DEFAULT_TOL = 1e-10
 DEFAULT_MAX_ITER = 100_000
 #: How often (in iterations) the stationary iteration checks for a constant drift.
 STALL_CHECK_EVERY = 1000
+#: The solvers of the stationary form (``soft_value_iteration(horizon=None, method=...)``).
+STATIONARY_METHODS = ("value_iteration", "policy_iteration")
+#: Policy iteration falls back to plain backups after this many evaluations in a row that
+#: do not shrink the Bellman residual (Newton's steps shrink it fast near the solution).
+NEWTON_MAX_STALLS = 3
 #: Below this many bytes, expected_visitation keeps every V_t instead of checkpointing.
 STORE_ALL_VALUES_BYTES = 256 * 2**20
 #: Below this many bytes (``8 H S A``), expected_visitation keeps every ``pi_t`` of the
@@ -321,6 +326,7 @@ def soft_value_iteration(
     terminal_cost: Any = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
+    method: str = "value_iteration",
 ) -> SoftSolution:
     """Soft (softmin) value iteration: the MaxEnt backward pass.
 
@@ -360,6 +366,19 @@ def soft_value_iteration(
         discounted backup contracts by ``discount``, so ``V`` can still be up to
         ``discount / (1 - discount)`` times the last change from the fixed point (999x at
         discount 0.999); lower ``tol`` where that matters.
+    method : {"value_iteration", "policy_iteration"}, default "value_iteration"
+        Stationary form only.  ``"value_iteration"`` repeats the backup above, which
+        contracts by ``discount`` per sweep: about ``log(tol) / log(discount)`` sweeps,
+        23,000 at discount 0.999 and beyond the default ``max_iter`` at 0.99999.
+        ``"policy_iteration"`` is soft policy iteration (Newton's method on the soft
+        Bellman equation): after each backup it evaluates the backup's policy exactly,
+        solving ``(I - discount P_pi) V = sum_a pi (c + tau log pi)`` by sparse LU on the
+        states of finite value, so it converges in a few dozen iterations at any discount
+        (each costs a sparse solve, so it pays on slowly contracting problems of up to some
+        hundred thousand states).  Where an evaluation fails (a singular system, as when a
+        first-exit policy never exits) or stops shrinking the Bellman residual, it goes on
+        with plain backups.  Both stop by the same rule on the last backup, so they return
+        the same fixed point to within ``tol``.
 
     Returns
     -------
@@ -407,8 +426,9 @@ def soft_value_iteration(
 
     if horizon is None:
         return _stationary_soft_value_iteration(
-            matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter
+            matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter, method
         )
+    _check_method(method)  # checked even where unused: a misspelt option must not pass
 
     values = np.empty((horizon + 1, mdp.n_states))
     q_values = np.empty((horizon, *shape))
@@ -540,11 +560,112 @@ def _never_exits(
     return ~exits & ~terminal & np.isfinite(values)
 
 
+def _check_method(method: Any) -> str:
+    if not isinstance(method, str):
+        raise TypeError(
+            "method must be a str, 'value_iteration' or 'policy_iteration', got "
+            f"{type(method).__name__}."
+        )
+    if method not in STATIONARY_METHODS:
+        raise ValueError(f"method == {method!r}, must be 'value_iteration' or 'policy_iteration'.")
+    return method
+
+
+def _evaluate_policy(
+    matrix: sp.csr_array,
+    cost: np.ndarray,
+    values: np.ndarray,
+    q_values: np.ndarray,
+    policy: np.ndarray,
+    tau: float,
+    gamma: float,
+    terminal: np.ndarray,
+) -> np.ndarray | None:
+    """The value ``V^pi`` of the stationary ``policy`` (one backup's), or None if singular.
+
+    ``V^pi = c_pi + discount P_pi V^pi`` with ``c_pi(s) = sum_a pi(a|s) (c(s, a) + tau log
+    pi(a|s))``, the expected cost plus ``tau`` times the negative entropy of the policy
+    (the soft Bellman equation of a fixed policy; policy iteration's evaluation step).  The
+    policy comes from the backup that produced ``values`` and ``q_values``, so ``tau log pi
+    = values - q_values`` wherever ``pi > 0``.  Solved on the non-terminal states of finite
+    value; terminal states keep their terminal cost, and states of infinite value keep it
+    (a backup's policy never moves into them).
+    """
+    with np.errstate(invalid="ignore"):
+        entropy = (values[:, None] - q_values) if tau > 0.0 else 0.0
+        step = np.where(policy > 0, cost + entropy, 0.0)
+    c_pi = (policy * step).sum(axis=1)
+    return _solve_policy_values(matrix, policy, c_pi, values, gamma, terminal)
+
+
+def _solve_policy_values(
+    matrix: sp.csr_array,
+    policy: np.ndarray,
+    step_cost: np.ndarray,
+    values: np.ndarray,
+    gamma: float,
+    terminal: np.ndarray,
+) -> np.ndarray | None:
+    """Solve ``V = step_cost + gamma P_pi V`` by sparse LU on the live states.
+
+    The live states are the non-terminal ones where ``values`` is finite; every other state
+    keeps its entry of ``values``.  None when the system is singular, its solution is not
+    finite (a first-exit policy with a cycle it never leaves), or the policy moves from a
+    live state into one of infinite value.
+    """
+    n_states = values.size
+    n_actions = policy.shape[1]
+    live = np.isfinite(values) & ~terminal
+    index = np.flatnonzero(live)
+    if index.size == 0:
+        return values.copy()
+    rows = np.repeat(np.arange(index.size), n_actions)
+    columns = (index[:, None] * n_actions + np.arange(n_actions)).ravel()
+    pick = sp.csr_array(
+        (policy[index].ravel(), (rows, columns)), shape=(index.size, n_states * n_actions)
+    )
+    p_pi = sp.csr_array(pick @ matrix)  # P_pi[s, s'] for the live rows s
+    p_pi.eliminate_zeros()
+    known = np.flatnonzero(~live)
+    into_known = sp.csr_array(p_pi[:, known])
+    known_values = values[known]
+    if not np.isfinite(known_values[into_known.indices]).all():
+        return None
+    boundary = into_known @ np.where(np.isfinite(known_values), known_values, 0.0)
+    rhs = step_cost[index] + gamma * boundary
+    system = sp.eye_array(index.size, format="csc") - gamma * sp.csc_array(p_pi[:, index])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MatrixRankWarning)
+        try:
+            solution = np.atleast_1d(spsolve(system, rhs))
+        except MatrixRankWarning:
+            return None
+    if not np.isfinite(solution).all():
+        return None
+    solved = values.copy()
+    solved[index] = solution
+    return solved
+
+
+def _exit_times(
+    matrix: sp.csr_array, policy: np.ndarray, values: np.ndarray, terminal: np.ndarray
+) -> np.ndarray:
+    """Expected number of steps to a terminal state under ``policy``, from each state of
+    finite value (0 elsewhere; ``+inf`` for all of them if the policy may never exit)."""
+    zero_boundary = np.where(np.isfinite(values) & ~terminal, 0.0, np.inf)
+    zero_boundary[terminal] = 0.0
+    times = _solve_policy_values(matrix, policy, np.ones(values.size), zero_boundary, 1.0, terminal)
+    if times is None:
+        return np.full(values.size, np.inf)
+    return np.where(np.isfinite(times), times, 0.0)
+
+
 def _stationary_soft_value_iteration(
-    matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter
+    matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter, method
 ) -> SoftSolution:
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
     max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
+    newton = _check_method(method) == "policy_iteration"
     if gamma == 1.0 and terminal_index.size == 0:
         raise ValueError(
             "horizon=None with discount == 1.0 needs terminal states (the first-exit form); "
@@ -559,6 +680,9 @@ def _stationary_soft_value_iteration(
     diverging = False
     iteration = 0
     reference_change = None  # absolute change at the last stall check
+    last_residual = None  # the residual before policy iteration's last evaluation
+    newton_steps = stalls = 0
+    previous = values
     while iteration < max_iter:
         iteration += 1
         new_values, q_values, policy = _backup(
@@ -576,12 +700,34 @@ def _stationary_soft_value_iteration(
             if reference_change is not None and change >= 0.999 * reference_change > 0:
                 diverging = True
             reference_change = change
-        values = new_values
+        previous, values = values, new_values
         if settled:
             converged = True
             break
         if diverging or np.isneginf(values).any():
             break
+        if newton:
+            # Newton's step: jump to the value of the backup's policy.  The plain backups
+            # resume if the Bellman residual (the change of the backup after a step) stops
+            # shrinking.
+            if last_residual is not None and residual >= last_residual:
+                stalls += 1
+            elif last_residual is not None:
+                stalls = 0
+            if stalls >= NEWTON_MAX_STALLS:
+                newton = False
+            else:
+                evaluated = _evaluate_policy(
+                    matrix, cost, values, q_values, policy, tau, gamma, mdp.terminal
+                )
+                if evaluated is None:  # singular: a plain backup instead, this once
+                    stalls += 1
+                    last_residual = None
+                else:
+                    values = evaluated
+                    newton_steps += 1
+                    # the first residual measures the start (V = 0), not a Newton step
+                    last_residual = residual if iteration > 1 else None
     never_exits = False
     if converged and gamma == 1.0:
         stuck = np.flatnonzero(_never_exits(matrix, policy, values, mdp.terminal))
@@ -596,6 +742,28 @@ def _stationary_soft_value_iteration(
                 ConvergenceWarning,
                 stacklevel=3,
             )
+    unsettled = False
+    if converged and gamma == 1.0 and newton_steps:
+        # Where cheap cycles make the first-exit values fall to -inf, their fall slows as it
+        # goes (the backup's change is exp(V / tau)-small), and Newton's steps run down that
+        # slope quickly, to where a change below tol no longer means a fixed point.  The
+        # error of V is at most its last change times the expected steps to exit.
+        times = _exit_times(matrix, policy, values, mdp.terminal)
+        finite = np.isfinite(values) & np.isfinite(previous)
+        change = float(np.abs(values[finite] - previous[finite]).max(initial=0.0))
+        scale = np.maximum(1.0, np.abs(np.where(finite, values, 0.0)))
+        if np.any(change * times > tol * scale):
+            converged, unsettled = False, True
+            warnings.warn(
+                "soft_value_iteration (horizon=None, method='policy_iteration') stopped where "
+                f"the policy takes up to {times.max():.3g} steps to exit: its last change "
+                f"{change:.3g} times that is beyond tol={tol:g}, so the first-exit values "
+                "are not settled (they fall to -inf when cycles are cheap compared with "
+                "temperature * log n_actions). Use a discount < 1, a finite horizon, higher "
+                "costs or a lower temperature.",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
     if not converged and diverging:
         warnings.warn(
             f"soft_value_iteration (horizon=None) is diverging: after {iteration} iterations "
@@ -606,14 +774,14 @@ def _stationary_soft_value_iteration(
             ConvergenceWarning,
             stacklevel=3,
         )
-    elif not converged and not never_exits:
+    elif not converged and not never_exits and not unsettled:
         warnings.warn(
             f"soft_value_iteration (horizon=None) did not converge: relative change "
             f"{residual:.3g} > tol={tol:g} after {iteration} iterations. Raise max_iter "
-            "(now {max_iter}), loosen tol, or lower discount; with first exit at a positive "
-            "temperature the soft values diverge when zero-cost cycles exist.".format(
-                max_iter=max_iter
-            ),
+            f"(now {max_iter}), loosen tol, lower discount, or use "
+            "method='policy_iteration' (a few dozen iterations at any discount); with first "
+            "exit at a positive temperature the soft values diverge when zero-cost cycles "
+            "exist.",
             ConvergenceWarning,
             stacklevel=3,
         )
@@ -1011,6 +1179,7 @@ def expected_visitation(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     backend: str = "auto",
+    method: str = "value_iteration",
 ) -> ExpectedVisitation:
     """Backward and forward pass fused: ``sum_t discount**t rho_t`` without ``(H, S, A)`` arrays.
 
@@ -1032,8 +1201,9 @@ def expected_visitation(
         start states.
     checkpoint_every : int, optional
         Spacing ``k`` of stored value vectors; ``None`` chooses automatically.
-    tol, max_iter
-        Stationary form only, as in :func:`soft_value_iteration`.
+    tol, max_iter, method
+        Stationary form only, as in :func:`soft_value_iteration`
+        (``method="policy_iteration"`` for discounts near 1).
     backend : {"auto", "numpy", "numba"}, default "auto"
         ``"numba"`` runs the finite-horizon pass in compiled, multi-threaded kernels (needs
         the optional ``numba``, ``pip install maxent_grid[fast]``; the results agree with
@@ -1075,6 +1245,7 @@ def expected_visitation(
     dist0 = _check_initial(initial, mdp)
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
+    _check_method(method)
     if terminal_cost is not None:  # the default c_T = 0 forbids no start
         forbidden_start = (dist0 > 0) & mdp.terminal & np.isposinf(c_term)
         if forbidden_start.any():
@@ -1125,6 +1296,7 @@ def expected_visitation(
             terminal_cost=c_term,
             tol=tol,
             max_iter=max_iter,
+            method=method,
         )
         occ = _occupancy(mdp, sol.policy, terminal_index, dist0, gamma, tol, max_iter)
         return ExpectedVisitation(occ.state_actions, occ.states, sol.values, tau, gamma, None)

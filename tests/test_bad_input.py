@@ -439,6 +439,19 @@ def test_complex_cost_is_a_type_error_not_a_silent_cast(name):
             cost_consumers(np.ones(S) * (1 + 1j))[name]()
 
 
+@pytest.mark.parametrize("ragged", [[1.0, [2.0], 3.0], [[1.0, 2.0], [3.0]]], ids=["1d", "2d"])
+def test_ragged_nested_sequences_are_refused_by_name(ragged):
+    """numpy's own "inhomogeneous shape" error escaped from the complex-number test that
+    runs before the conversion, without the argument's name."""
+    with raises(TypeError, "cost must be a numeric array of a regular shape, got a ragged"):
+        mg.soft_value_iteration(MDP, ragged, horizon=2)
+    with raises(TypeError, "initial must be a numeric array of a regular shape"):
+        mg.forward_visitation(MDP, np.full((S, MDP.n_actions), 1.0 / MDP.n_actions),
+                              horizon=2, initial=ragged)  # fmt: skip
+    with raises(TypeError, "weights must be a numeric array of a regular shape"):
+        GRID.cost([1.0, [2.0]])
+
+
 def test_a_grid_in_place_of_its_mdp_is_a_type_error_that_says_what_to_pass():
     grid = mg.GridWorld.from_text("S.G")
     with raises(TypeError, r"mdp must be a TabularMDP, got GridWorld \(pass its \.mdp\)"):

@@ -475,10 +475,14 @@ def stationary_problem(kind: str, seed: int, stochastic: bool) -> Problem:
     )
 
 
+STATIONARY_METHODS = pytest.mark.parametrize("method", ["value_iteration", "policy_iteration"])
+
+
+@STATIONARY_METHODS
 @pytest.mark.parametrize(("kind", "seed", "stochastic"), STATIONARY_CASES)
-def test_stationary_values_match_plain_loop_value_iteration(kind, seed, stochastic):
+def test_stationary_values_match_plain_loop_value_iteration(kind, seed, stochastic, method):
     problem = stationary_problem(kind, seed, stochastic)
-    sol = solve(problem, tol=1e-13)
+    sol = solve(problem, tol=1e-13, method=method)
     assert sol.converged and sol.stationary
     V, Q, pi = stationary_soft_values(problem)
     assert_close(sol.values, V, atol=1e-10, rtol=1e-10, what="V")
@@ -486,10 +490,11 @@ def test_stationary_values_match_plain_loop_value_iteration(kind, seed, stochast
     assert_close(sol.policy, pi, atol=1e-10, what="pi")
 
 
+@STATIONARY_METHODS
 @pytest.mark.parametrize(("kind", "seed", "stochastic"), STATIONARY_CASES)
-def test_stationary_values_satisfy_soft_bellman_fixed_point(kind, seed, stochastic):
+def test_stationary_values_satisfy_soft_bellman_fixed_point(kind, seed, stochastic, method):
     problem = stationary_problem(kind, seed, stochastic)
-    sol = solve(problem)  # default tol
+    sol = solve(problem, method=method)  # default tol
     assert sol.converged
     backed_up, _, policy = soft_bellman_backup(problem, list(sol.values))
     scale = np.maximum(1.0, np.abs(sol.values))

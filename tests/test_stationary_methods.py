@@ -1,0 +1,270 @@
+"""The stationary solvers: soft value iteration and soft policy iteration (Newton's method).
+
+``soft_value_iteration(horizon=None, method="policy_iteration")`` evaluates each backup's
+policy exactly by a sparse solve.  It is checked here against references that share no
+code with it: closed forms (one state with self-loops: ``V = softmin(c) / (1 - discount)``),
+the soft Bellman equation through the plain-Python backup of ``reference.py``, a dense
+``numpy.linalg.solve`` of the final policy's own equation, and plain value iteration run to
+convergence where that is affordable.  The failure modes of a first-exit problem (values
+that fall to ``-inf``, a policy that never exits) must still be reported, not hidden by the
+faster steps.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from conftest import PROPERTY_SETTINGS, tiny_problems
+from hypothesis import given
+from reference import Problem, discounted_problem, soft_bellman_backup, stationary_soft_values
+
+import maxent_grid as mg
+
+PI = "policy_iteration"
+
+
+def no_warnings_solve(mdp, cost, **kwargs) -> mg.SoftSolution:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return mg.soft_value_iteration(mdp, cost, horizon=None, **kwargs)
+
+
+def self_loop_mdp() -> mg.TabularMDP:
+    """One state, two actions that both stay."""
+    return mg.TabularMDP.from_dense(np.ones((1, 2, 1)), [1.0])
+
+
+def softmin_of(costs: np.ndarray, tau: float) -> float:
+    if tau == 0.0:
+        return float(costs.min())
+    low = float(costs.min())
+    return low - tau * math.log(float(np.exp(-(costs - low) / tau).sum()))
+
+
+@pytest.mark.parametrize("discount", [0.9, 0.999, 0.9999, 0.999999])
+@pytest.mark.parametrize("temperature", [0.0, 1e-6, 1.0, 10.0])
+def test_policy_iteration_reaches_the_closed_form_at_discounts_near_one(discount, temperature):
+    """``V = softmin(c) + discount V``, so ``V = softmin(c) / (1 - discount)``: 7985.87 at
+    discount 0.9999 and temperature 1, which value iteration needs ~250,000 sweeps for."""
+    costs = np.array([1.0, 2.5])
+    sol = no_warnings_solve(
+        self_loop_mdp(), costs[None], temperature=temperature, discount=discount, method=PI
+    )
+    expected = softmin_of(costs, temperature) / (1.0 - discount)
+    assert sol.converged
+    assert sol.n_iterations <= 5
+    assert sol.values[0] == pytest.approx(expected, rel=1e-13)
+    if temperature > 0:
+        weights = np.exp(-(costs - costs.min()) / temperature)
+        np.testing.assert_allclose(sol.policy[0], weights / weights.sum(), rtol=1e-12)
+
+
+def test_value_iteration_that_runs_out_names_policy_iteration():
+    with pytest.warns(mg.ConvergenceWarning, match=r"max_iter \(now 1000\).*'policy_iteration'"):
+        sol = mg.soft_value_iteration(
+            self_loop_mdp(), [[1.0, 2.5]], horizon=None, discount=0.9999, max_iter=1000
+        )
+    assert not sol.converged and sol.n_iterations == 1000
+
+
+def dense_policy_values(problem: Problem, policy: np.ndarray) -> np.ndarray:
+    """``V^pi`` from ``numpy.linalg.solve`` of ``(I - discount P_pi) V = c_pi`` (all states
+    finite, no terminal states): the fixed point policy iteration must land on."""
+    tau, gamma = problem.temperature, problem.discount
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entropy = np.where(policy > 0, tau * np.log(policy), 0.0)
+        step = np.where(policy > 0, problem.cost + entropy, 0.0)
+    c_pi = (policy * step).sum(axis=1)
+    p_pi = np.einsum("sa,sat->st", policy, problem.P)
+    return np.linalg.solve(np.eye(problem.n_states) - gamma * p_pi, c_pi)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("discount", [0.99, 0.9999])
+@pytest.mark.parametrize("temperature", [0.0, 0.01, 1.0])
+def test_policy_iteration_solves_random_mdps_in_a_few_steps(seed, discount, temperature):
+    """Newton's convergence: a handful of iterations at any discount, even at a tolerance
+    near float64's resolution, landing on the soft Bellman fixed point (the reference
+    backup moves it by rounding only) whose value is its own policy's value (dense
+    solve)."""
+    rng = np.random.default_rng(seed)
+    S, A = 12, 3
+    P = rng.dirichlet(np.full(S, 0.3), size=(S, A))
+    cost = rng.uniform(0.0, 2.0, size=(S, A))
+    problem = Problem(
+        P, cost, np.zeros(S), np.zeros(S, bool), np.full(S, 1 / S), None, temperature, discount
+    )
+    sol = no_warnings_solve(
+        problem.mdp(), cost, temperature=temperature, discount=discount, method=PI, tol=1e-15
+    )
+    assert sol.converged and sol.n_iterations <= 12
+    backed_up, _, reference_policy = soft_bellman_backup(problem, list(sol.values))
+    scale = np.abs(sol.values).max()
+    np.testing.assert_allclose(backed_up, sol.values, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(sol.policy, reference_policy, atol=1e-12)
+    own = dense_policy_values(problem, sol.policy)
+    # two solves of a system whose condition number is about 2 / (1 - discount)
+    resolution = 10 * np.finfo(float).eps * scale / (1.0 - discount)
+    np.testing.assert_allclose(own, sol.values, rtol=0, atol=resolution)
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("kind", ["plain", "forbidden", "terminal"])
+@pytest.mark.parametrize("stochastic", [False, True])
+def test_policy_iteration_agrees_with_value_iteration_to_convergence(seed, kind, stochastic):
+    problem = discounted_problem(
+        seed, stochastic=stochastic, forbidden=kind == "forbidden", terminal=kind == "terminal"
+    )
+    V, Q, pi = stationary_soft_values(problem)
+    sol = no_warnings_solve(
+        problem.mdp(),
+        problem.cost,
+        temperature=problem.temperature,
+        discount=problem.discount,
+        terminal_cost=problem.terminal_cost,
+        method=PI,
+        tol=1e-13,
+    )
+    np.testing.assert_allclose(sol.values, V, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sol.policy, pi, atol=1e-12)
+    finite = np.isfinite(Q)
+    np.testing.assert_array_equal(np.isfinite(sol.q_values), finite)
+    np.testing.assert_allclose(sol.q_values[finite], Q[finite], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("temperature", [0.0, 0.3, 0.6])
+def test_first_exit_grid_by_policy_iteration_equals_value_iteration(temperature):
+    grid = mg.GridWorld.from_text(
+        "S..ww...\n.#.ww.#.\n.#....#.\n...##..G", terrain_names={"w": "water"}
+    )
+    cost = grid.cost({"water": 4.0, "step_length": 1.0})
+    plain = no_warnings_solve(grid.mdp, cost, temperature=temperature, tol=1e-14)
+    newton = no_warnings_solve(grid.mdp, cost, temperature=temperature, tol=1e-14, method=PI)
+    assert newton.n_iterations < plain.n_iterations
+    np.testing.assert_allclose(newton.values, plain.values, rtol=1e-12)
+    np.testing.assert_allclose(newton.policy, plain.policy, atol=1e-12)
+
+
+def test_policy_iteration_at_large_costs_and_small_temperatures():
+    """The golden-ratio problem of test_dp_reference (stay at cost k then discount 1/2, or
+    exit at cost 2k): pi_stay = 1 / phi at any scale, here k = 1e6 and tau = 1e-6."""
+    P = np.zeros((2, 2, 2))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, :, 1] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0], terminal=[False, True])
+    sol = no_warnings_solve(mdp, [[1e6, 2e6], [0, 0]], temperature=1e-6, discount=0.5, method=PI)
+    inverse_phi = (math.sqrt(5.0) - 1.0) / 2.0
+    assert sol.converged
+    np.testing.assert_allclose(sol.policy[0], [inverse_phi, inverse_phi**2], atol=5e-4)
+    assert np.isfinite(sol.values).all() and not np.isnan(sol.policy).any()
+
+
+def test_policy_iteration_keeps_infinite_values_and_forbidden_actions():
+    """State 1's only action is forbidden (V = +inf); state 0 may not move there."""
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 0] = P[0, 1, 1] = 1.0
+    P[1, :, 1] = 1.0
+    P[2, 0, 0] = P[2, 1, 2] = 1.0
+    cost = np.array([[1.0, 0.0], [np.inf, np.inf], [0.5, np.inf]])
+    mdp = mg.TabularMDP.from_dense(P, [1 / 3] * 3)
+    sol = no_warnings_solve(mdp, cost, discount=0.999, method=PI)
+    assert sol.converged
+    assert sol.values[1] == np.inf
+    np.testing.assert_array_equal(sol.policy[0], [1.0, 0.0])
+    np.testing.assert_array_equal(sol.policy[1], [0.0, 0.0])
+    assert sol.values[0] == pytest.approx(1.0 / (1 - 0.999), rel=1e-13)
+    assert sol.values[2] == pytest.approx(0.5 + 0.999 * sol.values[0], rel=1e-13)
+
+
+def test_policy_iteration_reports_first_exit_values_that_fall_to_minus_infinity(
+    zero_cost_cycle_problem,
+):
+    """Staying is free: the soft values fall to -inf, ever more slowly (the backup changes
+    V by exp(V)), and Newton's steps ran down that slope to V = -23.6, where the change is
+    below tol: it came back as converged."""
+    problem = zero_cost_cycle_problem
+    with pytest.warns(mg.ConvergenceWarning, match="not settled"):
+        sol = mg.soft_value_iteration(problem.mdp(), problem.cost, horizon=None, method=PI)
+    assert not sol.converged
+    assert sol.values[0] < -1.0
+
+
+@pytest.mark.parametrize("temperature", [0.0, 1e-6])
+def test_policy_iteration_flags_a_policy_that_never_exits(temperature):
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, 0, 1] = P[1, 1, 2] = 1.0
+    P[2, :, 2] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0, 0], terminal=[False, False, True])
+    free_stay = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
+    with pytest.warns(mg.ConvergenceWarning, match=r"never exits from state\(s\) \[0, 1\]"):
+        sol = mg.soft_value_iteration(
+            mdp, free_stay, horizon=None, temperature=temperature, method=PI
+        )
+    assert not sol.converged
+    # With a cost on staying, the myopic first policy (stay) is singular to evaluate; the
+    # solver backs up instead and still finds the cheapest exit.
+    sol = no_warnings_solve(mdp, free_stay + 0.1, temperature=temperature, method=PI)
+    np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-9)
+
+
+def test_expected_visitation_passes_the_method_on():
+    grid = mg.GridWorld.from_text("S....\n.##..\n....G")
+    cost = grid.cost({"step_length": 1.0})
+    kwargs = dict(horizon=None, discount=0.999, temperature=0.5, tol=1e-13)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plain = mg.expected_visitation(grid.mdp, cost, **kwargs)
+        newton = mg.expected_visitation(grid.mdp, cost, method=PI, **kwargs)
+    np.testing.assert_allclose(newton.values, plain.values, rtol=1e-11)
+    np.testing.assert_allclose(newton.state_actions, plain.state_actions, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("method", "error", "match"),
+    [
+        ("newton", ValueError, r"method == 'newton', must be 'value_iteration' or"),
+        ("", ValueError, r"method == '', must be"),
+        (3, TypeError, r"method must be a str.*got int"),
+        (None, TypeError, r"method must be a str.*got NoneType"),
+    ],
+)
+@pytest.mark.parametrize("horizon", [None, 3])
+def test_bad_method_is_refused_with_its_name(method, error, match, horizon):
+    grid = mg.GridWorld.from_text("S.G")
+    cost = grid.cost({"step_length": 1.0})
+    with pytest.raises(error, match=match):
+        mg.soft_value_iteration(grid.mdp, cost, horizon=horizon, discount=0.9, method=method)
+    with pytest.raises(error, match=match):
+        mg.expected_visitation(grid.mdp, cost, horizon=horizon, discount=0.9, method=method)
+
+
+@PROPERTY_SETTINGS
+@given(problem=tiny_problems(allow_terminal=True))
+def test_property_both_methods_reach_the_same_discounted_fixed_point(problem):
+    """Random tiny MDPs with inf costs, terminal states and terminal costs, at discount 0.95:
+    both solvers satisfy their stopping rule, and policy iteration's answer is a fixed
+    point of the reference backup."""
+    kwargs = dict(
+        horizon=None,
+        temperature=problem.temperature,
+        discount=0.95,
+        terminal_cost=problem.terminal_cost,
+        tol=1e-13,
+    )
+    mdp = problem.mdp()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plain = mg.soft_value_iteration(mdp, problem.cost, **kwargs)
+        newton = mg.soft_value_iteration(mdp, problem.cost, method=PI, **kwargs)
+    assert plain.converged and newton.converged
+    finite = np.isfinite(plain.values)
+    np.testing.assert_array_equal(np.isfinite(newton.values), finite)
+    scale = max(1.0, float(np.abs(plain.values[finite]).max(initial=0.0)))
+    # value iteration stops on its last change: within discount / (1 - discount) of it
+    np.testing.assert_allclose(newton.values[finite], plain.values[finite], atol=1e-10 * scale)
+    backed_up, _, _ = soft_bellman_backup(problem.with_(discount=0.95), list(newton.values))
+    backed_up = np.array(backed_up)
+    np.testing.assert_array_equal(np.isfinite(backed_up), finite)
+    np.testing.assert_allclose(backed_up[finite], newton.values[finite], atol=1e-12 * scale)
