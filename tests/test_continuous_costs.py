@@ -174,3 +174,118 @@ def test_quadratic_cost_needs_a_positive_definite_control_cost():
     with pytest.raises(ValueError, match=r"R is not positive definite .* at step 1"):
         QuadraticCost(np.eye(2), np.stack([np.eye(1), np.zeros((1, 1))]))
     QuadraticCost(np.zeros((2, 2)), 1e-9 * np.eye(1))  # any state cost, a tiny control cost
+
+
+# ------------------------------------------------------------------ probe 4 (bad input)
+def test_costs_check_the_sizes_of_states_and_controls():
+    """A cost built for 2 states used to broadcast silently over 1-state input."""
+    bad = TrackingCost([1.0, 1.0], n_control=1, name="x2d")
+    with pytest.raises(ValueError, match=r"x has shape \(1,\), expected \(\.\.\., 2\): Tracking"):
+        bad.stage([1.0], [0.0], 0)
+    with pytest.raises(ValueError, match=r"u has shape \(2,\), expected \(\.\.\., 1\)"):
+        bad.stage([1.0, 1.0], [0.0, 0.0], 0)
+    with pytest.raises(ValueError, match=r"x has shape \(3, 1\), expected \(\.\.\., 2\)"):
+        bad.total(np.zeros((3, 1)), np.zeros((2, 1)))
+    quad = QuadraticCost(np.eye(2), np.eye(1))
+    with pytest.raises(ValueError, match=r"x has shape \(3,\), expected \(\.\.\., 2\)"):
+        quad.terminal_derivatives(np.zeros(3))
+    wall = HalfPlaneCost([0.0, 1.0], 1.0, name="wall")
+    assert (wall.n_state, wall.n_control) == (2, None)
+    with pytest.raises(ValueError, match=r"x has shape \(2, 3\), expected \(\.\.\., 2\)"):
+        wall.stage(np.zeros((2, 3)), np.zeros((2, 1)), 0)
+    brake = ControlHalfPlaneCost([-1.0, 0.0], 3.0)
+    assert (brake.n_state, brake.n_control) == (None, 2)
+    with pytest.raises(ValueError, match=r"u has shape \(1,\), expected \(\.\.\., 2\)"):
+        brake.stage_derivatives(np.zeros(4), np.zeros(1), 0)
+    match = r"cost has n_state=2, n_control=1 \(TrackingCost 'x2d'\), but the problem has n_state=1"
+    with pytest.raises(ValueError, match=match):
+        bad.check_sizes(1, 1)
+    bad.check_sizes(2, 1)
+    ResidualCost(lambda x: x).check_sizes(7, 3)  # fixes no size
+
+
+def test_weighted_cost_terms_must_agree_on_sizes():
+    two = TrackingCost([1.0, 1.0], n_control=1, name="x2d")
+    one = TrackingCost([0.0], control_weight=[1.0], name="u")
+    match = r"terms\[1\] \('u', TrackingCost 'u'\) has n_state=1, but terms\[0\] \('x2d'\) has"
+    with pytest.raises(ValueError, match=match):
+        WeightedCost([two, one])
+    with pytest.raises(ValueError, match=match):
+        two + one
+    cost = two + HalfPlaneCost([0.0, 1.0], 1.0, name="wall") + ResidualCost(lambda x: x)
+    assert (cost.n_state, cost.n_control) == (2, 1)
+    match = r"cost term 1 \('wall'\) has n_state=2 \(HalfPlaneCost 'wall'\), but the problem"
+    with pytest.raises(ValueError, match=match):
+        WeightedCost([ResidualCost(lambda x: x), cost.terms[1]]).check_sizes(3, 1)
+
+
+def test_residual_and_function_costs_name_themselves_when_their_functions_misbehave():
+    lateral = ResidualCost(lambda x: x[..., 1], name="lateral")
+    match = (
+        r"the residual function of ResidualCost 'lateral' failed on states of shape \(2, 1\) "
+        r"\(IndexError: "
+    )
+    with pytest.raises(ValueError, match=match):
+        lateral.stage(np.zeros((2, 1)), np.zeros((2, 1)), 0)
+    sized = ResidualCost(lambda x: x[..., 1], name="lateral", n_state=4)
+    with pytest.raises(ValueError, match=r"x has shape \(2,\), expected \(\.\.\., 4\)"):
+        sized.stage(np.zeros(2), np.zeros(1), 0)
+    reducing = ResidualCost(lambda x: np.sum(x), name="sum")
+    match = r"'sum' returned shape \(\) for states of shape \(3, 2\), expected \(3, k\)"
+    with pytest.raises(ValueError, match=match):
+        reducing.terminal(np.ones((3, 2)))
+    vector = FunctionCost(lambda x, u, t: x * u, name="xu")
+    match = r"the stage function of FunctionCost 'xu' returned shape \(1,\) for one \(x, u, t\)"
+    with pytest.raises(ValueError, match=match):
+        vector.stage(np.ones((3, 1)), np.ones((3, 1)), 0)
+    stacked = FunctionCost(lambda x, u, t: x * u, vectorized=True)
+    match = r"returned shape \(3, 1\) \(vectorized=True\), expected \(3,\)"
+    with pytest.raises(ValueError, match=match):
+        stacked.stage(np.ones((3, 1)), np.ones((3, 1)), 0)
+    terminal = FunctionCost(lambda x, u, t: 0.0, lambda x: x)
+    with pytest.raises(ValueError, match=r"the terminal function .* returned shape \(1,\) for one"):
+        terminal.terminal(np.ones((2, 1)))
+    # A well-behaved function cost still agrees with the analytic one.
+    quad = QuadraticCost([[2.0]], [[1.0]])
+    scalar = FunctionCost(lambda x, u, t: float(x @ x + u @ u / 2))
+    np.testing.assert_allclose(
+        scalar.stage(np.ones((3, 1)), 2 * np.ones((3, 1)), 0),
+        quad.stage(np.ones((3, 1)), 2 * np.ones((3, 1)), 0),
+    )
+
+
+def test_costs_copy_the_callers_arrays():
+    """Mutating R after construction bypassed the positive-definite check."""
+    Q, R, q = np.eye(2), np.array([[1.0]]), np.zeros(2)
+    cost = QuadraticCost(Q, R, q=q)
+    R[0, 0], Q[0, 0], q[0] = -5.0, 100.0, 7.0
+    assert float(cost.stage([1.0, 0.0], [1.0], 0)) == 1.0  # 1/2 + 1/2, as built
+    assert R.flags.writeable and Q.flags.writeable
+    assert not cost.R.flags.writeable and not cost.Q.flags.writeable
+    weight, target = np.array([1.0]), np.zeros((3, 1))
+    track = TrackingCost(weight, target, n_control=1)
+    weight[0], target[1, 0] = 50.0, 3.0
+    assert float(track.stage([1.0], [0.0], 1)) == 0.5
+    assert weight.flags.writeable and target.flags.writeable
+    normal, offset = np.array([0.0, 1.0]), np.array([1.0])
+    wall = HalfPlaneCost(normal, offset)
+    normal[1], offset[0] = -1.0, 10.0
+    assert float(wall.stage([0.0, 3.0], [0.0], 0)) == 4.0
+    unormal = np.array([1.0])
+    brake = ControlHalfPlaneCost(unormal, 1.0)
+    unormal[0] = 0.0
+    assert float(brake.stage([0.0], [3.0], 0)) == 4.0
+
+
+def test_per_step_costs_reject_times_outside_their_steps():
+    """A negative time used to wrap around to the last step; a late one was an IndexError."""
+    track = TrackingCost([1.0], [[0.0], [1.0], [2.0]], n_control=1)  # stage times 0..1
+    with pytest.raises(ValueError, match=r"t == -1 is outside the times 0\.\.1 that Tracking"):
+        track.stage([0.0], [0.0], -1)
+    with pytest.raises(ValueError, match=r"t == 2 is outside the times 0\.\.1"):
+        track.stage_derivatives(np.zeros((2, 1)), np.zeros((2, 1)), np.array([1, 2]))
+    quad = QuadraticCost(np.stack([np.eye(1)] * 2), np.eye(1))
+    with pytest.raises(ValueError, match=r"t == 5 is outside the times 0\.\.1 that QuadraticCost"):
+        quad.stage([0.0], [0.0], 5)
+    with pytest.raises(TypeError, match=r"t must be an integer time"):
+        quad.stage([0.0], [0.0], 1.0)

@@ -294,3 +294,84 @@ def test_step_and_rollout_name_bad_shapes_and_values():
         dyn.rollout([np.nan, 2.0], np.zeros((3, 1)))
     with pytest.raises(ValueError, match="controls contains NaN or inf"):
         dyn.rollout([1.0, 2.0], np.full((3, 1), np.inf))
+
+
+# ------------------------------------------------------------------ probe 4 (bad input)
+@pytest.mark.parametrize("temperature", [0.0, 0.5, 1.0])
+def test_soft_value_is_the_documented_formula_before_convergence(temperature):
+    """An unconverged solve's soft_value also held the last pass's predicted reduction
+    sum_t (k'Qu + k'Quu k / 2): at temperature 0 it was 3.89 for a cost of 8.54."""
+    from maxent_grid.continuous.lane import make_lane_problem
+
+    problem = make_lane_problem(horizon=10, start_lateral=0.8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        sol = ilqr(
+            problem.dynamics, problem.cost, problem.x0, problem.u_init,
+            temperature=temperature, max_iter=1,
+        )  # fmt: skip
+    assert not sol.converged
+    # Independent pieces: the trajectory's cost by Cost.total, the log-dets by slogdet.
+    x = problem.dynamics.rollout(problem.x0, sol.u)
+    np.testing.assert_allclose(sol.x, x, rtol=1e-12)
+    cost = float(problem.cost.total(x, sol.u))
+    assert sol.cost == pytest.approx(cost, rel=1e-12)
+    if temperature == 0:
+        assert sol.soft_value == sol.cost
+        return
+    signs, logdets = np.linalg.slogdet(np.asarray(sol.Quu) / (2 * np.pi * temperature))
+    assert np.all(signs > 0)
+    expected = cost + 0.5 * temperature * logdets.sum()
+    assert sol.soft_value == pytest.approx(expected, rel=1e-12)
+    assert sol.log_partition == pytest.approx(-expected / temperature, rel=1e-12)
+
+
+def test_linear_dynamics_copy_the_callers_arrays():
+    """Per-step arrays were frozen in the caller's hands; time-invariant ones aliased."""
+    A, B = np.stack([np.eye(2)] * 3), np.ones((3, 2, 1))
+    dyn = LinearDynamics(A, B)
+    assert A.flags.writeable and B.flags.writeable
+    A[0, 0, 0] = 2.0  # the caller may still write its own array ...
+    np.testing.assert_array_equal(dyn.step([1.0, 1.0], [0.0], 0), [1.0, 1.0])  # ... unseen
+    A2, B2 = np.eye(2), np.ones((2, 1))
+    dyn2 = LinearDynamics(A2, B2)
+    A2[0, 0] = 100.0
+    np.testing.assert_array_equal(dyn2.step([1.0, 1.0], [0.0], 0), [1.0, 1.0])
+    assert not dyn2.A.flags.writeable and not dyn.B.flags.writeable
+
+
+def test_short_time_varying_dynamics_are_named_everywhere():
+    """rollout, sample_laplace and the learner raised a raw IndexError."""
+    dyn = LinearDynamics(np.stack([np.eye(2)] * 3), np.ones((3, 2, 1)))  # times 0..2
+    with pytest.raises(ValueError, match=r"dynamics are defined for times 0\.\.2, but this solve"):
+        ilqr(dyn, QuadraticCost(np.eye(2), [[1.0]]), [1.0, 0.0], np.zeros((5, 1)))
+    match = r"dynamics are defined for times 0\.\.2, but this rollout needs time 4 \(start_time"
+    with pytest.raises(ValueError, match=match):
+        dyn.rollout([1.0, 0.0], np.zeros((5, 1)))
+    with pytest.raises(ValueError, match=r"but this rollout needs time 3"):
+        dyn.rollout([1.0, 0.0], np.zeros((2, 1)), start_time=2)
+    np.testing.assert_array_equal(dyn.rollout([1.0, 0.0], np.ones((3, 1)))[-1], [4.0, 3.0])
+    sol = soft_lqr(np.eye(2), np.ones((2, 1)), np.eye(2), [[1.0]], horizon=6)
+    with pytest.raises(ValueError, match=r"but sampling this solution needs time 5"):
+        sample_laplace(dyn, sol, rng=0, x0=[1.0, 0.0])
+    with pytest.raises(ValueError, match=r"t == 3 is outside the times 0\.\.2 that LinearDyn"):
+        dyn.step([1.0, 0.0], [0.0], 3)
+    with pytest.raises(ValueError, match=r"t == -1 is outside"):  # used to wrap to step 2
+        dyn.step([1.0, 0.0], [0.0], -1)
+
+
+def test_ilqr_checks_every_cost_term_against_the_problem():
+    from maxent_grid.continuous import HalfPlaneCost, ResidualCost, WeightedCost
+
+    dyn = LinearDynamics([[1.0]], [[1.0]])
+    effort = TrackingCost([0.0], control_weight=[1.0], name="u")
+    wall = HalfPlaneCost([0.0, 1.0], 1.0, name="wall")  # for 2 states
+    match = r"cost term 0 \('wall'\) has n_state=2 \(HalfPlaneCost 'wall'\), but x0 has 1 entries"
+    with pytest.raises(ValueError, match=match):
+        ilqr(dyn, WeightedCost([wall, ResidualCost(lambda x: x)]), [1.0], np.zeros((3, 1)))
+    lateral = ResidualCost(lambda x: x[..., 1], name="lateral")
+    with pytest.raises(ValueError, match=r"residual function of ResidualCost 'lateral' failed"):
+        ilqr(dyn, lateral + effort, [1.0], np.zeros((3, 1)))
+    vector = FunctionCost(lambda x, u, t: x * u, name="xu")
+    with pytest.raises(ValueError, match=r"stage function of FunctionCost 'xu' returned shape"):
+        ilqr(dyn, vector, [1.0], np.zeros((3, 1)))

@@ -272,3 +272,109 @@ def test_lane_problem_and_half_planes_check_their_arguments():
             make_lane_problem(temperature=bad)
     with pytest.raises(ValueError, match=r"offset has shape \(2,\), expected \(\) or \(1,\)"):
         HalfPlaneCost([[0.0, 1.0]], [1.0, 2.0])
+
+
+# ------------------------------------------------------------------ probe 4 (bad input)
+def _free_fit_problem():
+    """A double integrator whose demonstrations have a small control weight (0.01): from
+    the unit start, L-BFGS-B's first steps try negative control weights."""
+    feats = [
+        TrackingCost([1.0, 0.0], n_control=1, name="pos"),
+        TrackingCost([0.0, 0.0], control_weight=[1.0], name="u"),
+    ]
+    sol = ilqr(DYN, WeightedCost(feats, [5.0, 0.01]), [1.0, 0.0], np.zeros((10, 1)))
+    return feats, sample_laplace(DYN, sol, rng=0, n_samples=30)
+
+
+def test_fit_without_lower_bound_backtracks_into_the_laplace_domain():
+    """lower_bound=None used to abort with iLQR's "Quu ... not positive definite" as soon as
+    L-BFGS-B tried a negative control weight; and a literal +inf makes scipy stop early.
+    The free fit must reach the interior minimum the bounded fit finds."""
+    feats, demos = _free_fit_problem()
+    bounded = fit_laplace(DYN, feats, demos.x, demos.u)
+    free = fit_laplace(DYN, feats, demos.x, demos.u, lower_bound=None)
+    assert free.converged and bounded.converged
+    assert np.isinf(free.loss_history).any()  # it did leave the domain, and came back
+    assert np.isfinite(free.loss) and free.loss == pytest.approx(bounded.loss, rel=1e-10)
+    np.testing.assert_allclose(free.weights, bounded.weights, rtol=1e-5)
+    assert np.abs(free.gradient).max() < 1e-4  # a stationary point: moments matched
+    assert free.weights.min() > 0
+
+
+def test_weights_outside_the_laplace_domain_are_named():
+    feats, demos = _free_fit_problem()
+    with pytest.raises(ValueError, match=r"does not exist at weights == \[ 1\., -1\.\]"):
+        laplace_loss_and_gradient(DYN, feats, demos.x, demos.u, [1.0, -1.0])
+    with pytest.raises(ValueError, match=r"does not exist at initial_weights == \[ 1\., -1\.\]"):
+        fit_laplace(DYN, feats, demos.x, demos.u, initial_weights=[1.0, -1.0], lower_bound=None)
+    with pytest.raises(TypeError, match=r"lower_bound must be a real number, got str \('a'\)"):
+        fit_laplace(DYN, feats, demos.x, demos.u, lower_bound="a")
+    with pytest.raises(ValueError, match=r"lower_bound == inf, must be finite"):
+        fit_laplace(DYN, feats, demos.x, demos.u, lower_bound=np.inf)
+
+
+def test_fit_that_ends_outside_the_domain_lists_the_weights_tried(monkeypatch):
+    """Should the optimiser ever return weights outside the domain, the error says so."""
+    from scipy import optimize
+
+    from maxent_grid.continuous import learn
+
+    feats, demos = _free_fit_problem()
+
+    def stray(fun, x0, **kwargs):
+        fun(np.asarray(x0, dtype=float))
+        fun(np.array([1.0, -2.0]))
+        return optimize.OptimizeResult(x=np.array([1.0, -2.0]), success=False, nit=1, message="")
+
+    monkeypatch.setattr(learn.optimize, "minimize", stray)
+    match = (
+        r"lower_bound=None ended at weights == \[ 1\., -2\.\], where the Laplace approximation "
+        r"does not exist .* tried 1 weights outside that domain \(the last: \[ 1\., -2\.\]\)"
+    )
+    with pytest.raises(ValueError, match=match):
+        fit_laplace(DYN, feats, demos.x, demos.u, lower_bound=None)
+
+
+def test_learning_checks_dynamics_times_and_feature_sizes():
+    A = np.stack([np.asarray(DYN.A)] * 3)
+    B = np.stack([np.asarray(DYN.B)] * 3)
+    short = LinearDynamics(A, B)  # defined for times 0..2 only
+    feats, demos = _free_fit_problem()  # horizon 10
+    match = r"dynamics are defined for times 0\.\.2, but learning from these .* needs time 9"
+    with pytest.raises(ValueError, match=match):
+        laplace_loss_and_gradient(short, feats, demos.x, demos.u, [1.0, 1.0])
+    with pytest.raises(ValueError, match=match):
+        fit_laplace(short, feats, demos.x, demos.u)
+    wide = TrackingCost([1.0, 1.0, 1.0], n_control=1, name="wide")  # built for 3 states
+    match = r"features\[1\] has n_state=3, n_control=1 \(TrackingCost 'wide'\), but states have 2"
+    with pytest.raises(ValueError, match=match):
+        laplace_loss_and_gradient(DYN, [feats[1], wide], demos.x, demos.u, [1.0, 1.0])
+
+
+def test_expected_features_checks_the_features_against_the_solution():
+    """A feature built for 2 states on a 1-state solution used to broadcast silently and
+    return a number."""
+    dyn = LinearDynamics([[1.0]], [[1.0]])
+    sol = ilqr(dyn, QuadraticCost([[1.0]], [[1.0]]), [1.0], np.zeros((3, 1)))
+    bad = TrackingCost([1.0, 1.0], n_control=1, name="x2d")
+    match = r"features\[0\] has n_state=2, n_control=1 \(TrackingCost 'x2d'\), but the solution"
+    with pytest.raises(ValueError, match=match):
+        expected_features(sol, [bad])
+    short = TrackingCost([1.0], np.zeros((3, 1)), n_control=1)  # stage times 0..1
+    with pytest.raises(ValueError, match=r"times 0\.\.1, but the solution needs time 2"):
+        expected_features(sol, [short])
+    good = TrackingCost([1.0], n_control=1)
+    # Independent value: E[sum_t x_t^2 / 2] over t < 3 from the exact Gaussian marginals.
+    marg = sol.marginals()
+    second = marg.state_mean[:3, 0] ** 2 + marg.state_cov[:3, 0, 0]
+    np.testing.assert_allclose(expected_features(sol, [good]), [0.5 * second.sum()], rtol=1e-12)
+
+
+def test_state_deviations_names_the_states():
+    """A wrongly shaped states argument used to be reported as a "controls" problem."""
+    dyn = LinearDynamics([[1.0]], [[1.0]])
+    sol = ilqr(dyn, QuadraticCost([[1.0]], [[1.0]]), [1.0], np.zeros((3, 1)))
+    with pytest.raises(
+        ValueError, match=r"states has shape \(2, 3, 2\), expected \(n_demos, 4, 1\)"
+    ):
+        state_deviations(sol, np.zeros((2, 3, 2)))

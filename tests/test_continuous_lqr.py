@@ -327,3 +327,50 @@ def test_result_methods_validate_states_and_steps():
         sol.value([0.0, 0.0], t=4)
     x = np.array([[1.0, -2.0], [0.5, 0.0]])
     np.testing.assert_array_equal(sol.mean_control(x, 2), sol.k[2] + x @ sol.K[2].T)
+
+
+# ------------------------------------------------------------------ probe 4 (overflow)
+def test_marginals_that_overflow_are_an_error_not_nan():
+    """x_{t+1} = 3 x_t + u_t with no state cost: K = 0, Var x_t = (9^t - 1) / 8 exceeds
+    float64 at t = 324, and the marginals came back inf and NaN (inf - inf) silently."""
+    import sys
+    import warnings
+
+    sol = soft_lqr([[3.0]], [[1.0]], [[0.0]], [[1.0]], horizon=800)
+    first = next(t for t in range(1, 800) if (9**t - 1) // 8 > sys.float_info.max)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning may leak either
+        with pytest.raises(ValueError, match=rf"marginals overflow float64 at step {first - 1}:"):
+            sol.marginals([1.0])
+        ok = soft_lqr([[3.0]], [[1.0]], [[0.0]], [[1.0]], horizon=first - 1).marginals([0.0])
+    np.testing.assert_allclose(ok.state_cov[:, 0, 0], (9.0 ** np.arange(first) - 1) / 8, rtol=1e-12)
+
+
+def test_value_overflow_is_an_error_not_minus_inf():
+    """Q = 1e300 from x0 = 1e10: V_0 = x0^2 P_0 / 2 ~ 5e319 is finite but beyond float64;
+    log Z = -inf would claim "no trajectory is possible", which is false."""
+    import warnings
+
+    sol = soft_lqr([[1.0]], [[1.0]], [[1e300]], [[1.0]], horizon=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"log_partition\(x0\) overflows float64 at x0"):
+            sol.log_partition([1e10])
+        with pytest.raises(ValueError, match=r"V_0\(x\) overflows float64 at x =="):
+            sol.value([[0.0], [1e10]])
+        # Representable values still come out, and agree with the closed form.
+        P0 = sol.value_hessian[0, 0, 0]
+        v = sol.value([1e-10])
+        assert v == pytest.approx(0.5 * 1e-20 * P0 + sol.value_offset[0], rel=1e-12)
+
+
+def test_riccati_overflow_is_an_error_not_nan():
+    """A = 1e100 overflows P_t = Q + A'P A - ...: value_hessian was NaN, log Z NaN."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"the Riccati recursion overflows float64 at step"):
+            soft_lqr([[1e100]], [[1.0]], [[1.0]], [[1.0]], horizon=3)
+        with pytest.raises(ValueError, match=r"the Riccati recursion overflows"):
+            soft_lqr([[1e200]], [[1.0]], [[1.0]], [[1.0]], horizon=3)  # was "Quu not PD"

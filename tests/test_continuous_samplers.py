@@ -185,3 +185,26 @@ def test_quadratic_cost_lq_sampler_consistency():
     sol = ilqr(dyn, QuadraticCost([[1.0]], [[1.0]], Qf=[[1.0]]), [2.0], np.zeros((3, 1)))
     draws = sample_laplace(dyn, sol, rng=0, n_samples=3000)
     np.testing.assert_allclose(draws.u.mean(axis=0), sol.u, atol=4.5 * 1 / np.sqrt(3000))
+
+
+# ------------------------------------------------------------------ probe 4 (bad input)
+def test_spread_exponent_rejects_degenerate_samples():
+    """Zero spread and a single sample gave NaN silently; a bad axis a raw IndexError."""
+    hard = soft_lqr([[1.0]], [[1.0]], [[1.0]], [[1.0]], horizon=10, temperature=0)
+    flat = sample_laplace(hard.dynamics, hard, rng=0, n_samples=10, x0=[1.0]).x
+    with pytest.raises(ValueError, match=r"zero spread in state variable 0 at t == 2"):
+        spread_exponent(flat, axis=0)
+    soft = soft_lqr([[1.0]], [[1.0]], [[1.0]], [[1.0]], horizon=10)
+    one = sample_laplace(soft.dynamics, soft, rng=0, n_samples=1, x0=[1.0]).x
+    with pytest.raises(ValueError, match=r"samples_x holds 1 sample\(s\).* n_samples >= 2"):
+        spread_exponent(one, axis=0)
+    with pytest.raises(ValueError, match=r"axis == 3, must be < n_state == 1"):
+        spread_exponent(one, axis=3)
+    with pytest.raises(TypeError, match=r"axis must be an integer, got float"):
+        spread_exponent(one, axis=0.5)
+    with pytest.raises(ValueError, match=r"samples_x contains NaN"):
+        spread_exponent(np.full((3, 5, 1), np.nan), axis=0)
+    # A random walk with std exactly sqrt(t) (symmetric +-sqrt(t) pairs) has beta = 0.5.
+    t = np.arange(6.0)
+    walk = np.stack([np.sqrt(t), -np.sqrt(t)])[..., None]
+    assert spread_exponent(walk, axis=0, first=1) == pytest.approx(0.5, abs=1e-12)

@@ -120,6 +120,40 @@ def check_states(value: Any, name: str, n_state: int) -> np.ndarray:
     return array
 
 
+def frozen(array: Any) -> np.ndarray:
+    """A read-only float64 *copy* of ``array``.
+
+    Objects keep their own copies of the arrays they are given: a caller that edits its
+    array afterwards must not change the model (nor bypass its checks), and the caller's
+    array keeps its own ``writeable`` flag.
+    """
+    out = np.array(array, dtype=np.float64, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+def check_time_index(t: Any, n_steps: int, owner: str) -> np.ndarray:
+    """Integer times ``t`` (an int or an integer array) inside ``0 .. n_steps - 1``.
+
+    ``owner`` names what is indexed ("LinearDynamics", "TrackingCost 'lane'").  Without
+    the check a negative time would silently wrap around to the last step.
+    """
+    index = np.asarray(t)
+    if index.dtype.kind not in "iu":
+        raise TypeError(
+            f"t must be an integer time (or an array of them), got {index.dtype} ({t!r}); "
+            f"{owner} has per-step terms indexed by absolute time."
+        )
+    if index.size:
+        low, high = int(index.min()), int(index.max())
+        if low < 0 or high >= n_steps:
+            bad = low if low < 0 else high
+            raise ValueError(
+                f"t == {bad} is outside the times 0..{n_steps - 1} that {owner} is defined for."
+            )
+    return index
+
+
 def check_step(value: Any, name: str, n_steps: int) -> int:
     """A time step ``0 <= t < n_steps`` (an integer; bools rejected)."""
     t = check_int(value, name)

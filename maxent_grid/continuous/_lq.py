@@ -28,6 +28,13 @@ import numpy as np
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
+MSG_MARGINALS_OVERFLOW = (
+    "the Gaussian marginals overflow float64 at step {step}: a state or control mean or "
+    "covariance exceeds 1.8e308 (the closed loop is unstable over this horizon, e.g. an "
+    "unstable A with no state cost). The true moments are finite but not representable; "
+    "shorten the horizon, add a state or terminal cost, or rescale the states."
+)
+
 
 def _t(a: np.ndarray) -> np.ndarray:
     return np.swapaxes(a, -1, -2)
@@ -202,7 +209,29 @@ def propagate(
     x_mean0: np.ndarray,
     x_cov0: np.ndarray,
 ) -> Moments:
-    """Means and covariances of ``dx_{t+1} = f_x dx + f_u du``, ``du ~ N(k + K dx, cov_u)``."""
+    """Means and covariances of ``dx_{t+1} = f_x dx + f_u du``, ``du ~ N(k + K dx, cov_u)``.
+
+    Raises ``ValueError`` (:data:`MSG_MARGINALS_OVERFLOW`, naming the first step) when a
+    moment overflows float64, instead of returning inf and NaN (``inf - inf``) silently.
+    """
+    with np.errstate(all="ignore"):
+        moments = _propagate(fx, fu, K, k, cov_u, x_mean0, x_cov0)
+    per_step = [
+        np.isfinite(moments.x_mean[..., 1:, :]).all(axis=-1),
+        np.isfinite(moments.x_cov[..., 1:, :, :]).all(axis=(-2, -1)),
+        np.isfinite(moments.u_mean).all(axis=-1),
+        np.isfinite(moments.u_cov).all(axis=(-2, -1)),
+        np.isfinite(moments.xu_cov).all(axis=(-2, -1)),
+    ]
+    finite = np.logical_and.reduce(
+        [ok.reshape(-1, ok.shape[-1]).all(axis=0) for ok in per_step]
+    )  # (horizon,): step t's controls and the state x_{t+1}
+    if not finite.all():
+        raise ValueError(MSG_MARGINALS_OVERFLOW.format(step=int(np.argmin(finite))))
+    return moments
+
+
+def _propagate(fx, fu, K, k, cov_u, x_mean0, x_cov0) -> Moments:
     horizon = fu.shape[-3]
     n, m = fu.shape[-2], fu.shape[-1]
     lead = np.broadcast_shapes(fu.shape[:-3], K.shape[:-3], x_mean0.shape[:-1])

@@ -125,6 +125,22 @@ def _demos(solution, states, controls):
     return x, u
 
 
+def _states(solution, states) -> np.ndarray:
+    """Demonstrated states ``(n_demos, horizon + 1, n_state)`` (a single one promoted)."""
+    horizon = np.shape(solution.u_nominal)[0]
+    n = np.shape(solution.x_nominal)[1]
+    x = as_float_array(states, "states")
+    if x.ndim == 2:
+        x = x[None]
+    if x.ndim != 3 or x.shape[1:] != (horizon + 1, n):
+        raise ValueError(
+            f"states has shape {x.shape}, expected (n_demos, {horizon + 1}, {n}) or "
+            f"({horizon + 1}, {n}) (the solution's horizon + 1 states, n_state == {n})."
+        )
+    check_finite(x, "states")
+    return x
+
+
 def control_deviations(
     solution: ILQRResult | SoftLQRResult,
     states: Any,
@@ -269,9 +285,7 @@ def state_deviations(solution: ILQRResult | SoftLQRResult, states: Any) -> np.nd
     _check_solution(solution)
     if solution.temperature == 0:
         raise ValueError("temperature == 0 has zero covariance: no z-scores; give tau > 0.")
-    horizon, m = np.shape(solution.u_nominal)
-    n_demos = np.shape(states)[0] if np.ndim(states) == 3 else 1
-    x, _ = _demos(solution, states, np.zeros((n_demos, horizon, m)))
+    x = _states(solution, states)
     if isinstance(solution, ILQRResult):
         marg = solution.marginals()
         mean, std = marg.state_mean, marg.state_std

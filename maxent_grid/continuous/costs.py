@@ -32,6 +32,15 @@ classes here are analytic.  Residual costs report the Gauss-Newton curvature
 
 Costs add and scale: ``learned + 100.0 * HalfPlaneCost(...)`` is a :class:`WeightedCost`, the
 way to add test-time costs and constraints to a learned cost (chapter Sec. 7.5).
+
+Sizes and copies
+----------------
+A cost that fixes the state or control size (``n_state``, ``n_control``: the shapes of its
+arrays) rejects inputs of another size with a ``ValueError`` instead of broadcasting, and
+every solver checks its cost (or features) against the problem with
+:meth:`Cost.check_sizes`.  A :class:`ResidualCost` or :class:`FunctionCost` whose function
+fails on, or returns the wrong shape for, the states it is given raises a ``ValueError``
+naming the cost.  Costs keep read-only *copies* of the arrays they are given.
 """
 
 from __future__ import annotations
@@ -44,10 +53,13 @@ import numpy as np
 from .._validation import as_float_array
 from ._checks import (
     check_finite,
+    check_int,
     check_positive_definite,
     check_sequence,
     check_symmetric,
+    check_time_index,
     check_vector,
+    frozen,
 )
 
 __all__ = [
@@ -68,6 +80,21 @@ __all__ = [
 FD_HESSIAN_STEP = 1e-4
 #: Relative step of the finite-difference gradients (about eps ** (1/3)).
 FD_GRADIENT_STEP = 6e-6
+
+MSG_COST_SIZES = "{name} has {sizes} ({label}), but {problem}."
+MSG_INPUT_SIZE = "{arg} has shape {shape}, expected (..., {size}): {label} is built for {what}."
+MSG_RESIDUAL_FAILED = (
+    "the {which} function of {label} failed on states of shape {shape} ({error}); it must "
+    "accept stacked states (..., n_state) of the problem's size."
+)
+MSG_RESIDUAL_SHAPE = (
+    "the {which} function of {label} returned shape {got} for states of shape {shape}, "
+    "expected {want}."
+)
+MSG_FUNCTION_COST_SHAPE = (
+    "the {which} function of {label} returned shape {got}{where}, expected {want}: it must "
+    "return one cost per {per}."
+)
 
 
 class StageDerivatives(NamedTuple):
@@ -106,6 +133,11 @@ class TerminalDerivatives(NamedTuple):
 
     def scale(self, weight: float) -> TerminalDerivatives:
         return TerminalDerivatives(*(weight * a for a in self))
+
+
+def _shape_text(shape: tuple) -> str:
+    """``(3, k)``: a shape with symbolic entries, for messages."""
+    return "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
 
 
 def _as_time(t: Any) -> Any:
@@ -151,12 +183,95 @@ class Cost:
     n_steps : int or None
         For time-varying costs, the number of stage times they are defined for; ``None``
         when time-invariant.
+    n_state, n_control : int or None
+        The state and control sizes the cost is built for (``None``: it does not fix
+        them, e.g. a :class:`ResidualCost` or a :class:`FunctionCost`).  Solvers check
+        them against the problem with :meth:`check_sizes`.
     name : str or None
         A label, used as a feature name by :class:`WeightedCost`.
     """
 
     n_steps: int | None = None
+    n_state: int | None = None
+    n_control: int | None = None
     name: str | None = None
+
+    # ------------------------------------------------------------------ checks
+    def _label(self) -> str:
+        """``"TrackingCost 'lane'"``: the class and name, for messages."""
+        kind = type(self).__name__
+        return f"{kind} {self.name!r}" if self.name else kind
+
+    def check_sizes(
+        self,
+        n_state: int,
+        n_control: int,
+        *,
+        name: str = "cost",
+        problem: str = "the problem has n_state={n_state}, n_control={n_control}",
+    ) -> None:
+        """Raise ``ValueError`` unless the cost fits states of ``n_state`` entries and
+        controls of ``n_control``.
+
+        Only the sizes the cost fixes (``n_state``, ``n_control`` not ``None``) are
+        compared; ``name`` names the argument that holds the cost and ``problem`` says, in
+        the caller's terms, where the problem's sizes come from (formatted with
+        ``n_state`` and ``n_control``).
+
+        Examples
+        --------
+        >>> from maxent_grid.continuous import TrackingCost
+        >>> TrackingCost([1.0, 1.0], n_control=1).check_sizes(1, 1)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: cost has n_state=2, n_control=1 (TrackingCost), but the problem has ...
+        """
+        known = [
+            (label, mine, theirs)
+            for label, mine, theirs in (
+                ("n_state", self.n_state, n_state),
+                ("n_control", self.n_control, n_control),
+            )
+            if mine is not None
+        ]
+        if any(mine != theirs for _, mine, theirs in known):
+            raise ValueError(
+                MSG_COST_SIZES.format(
+                    name=name,
+                    sizes=", ".join(f"{label}={mine}" for label, mine, _ in known),
+                    label=self._label(),
+                    problem=problem.format(n_state=n_state, n_control=n_control),
+                )
+            )
+
+    def _inputs(self, x: Any, u: Any = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """``x`` (and ``u``) as float arrays, their last axes checked against the sizes the
+        cost fixes (a ``ValueError`` naming them otherwise: without it a cost built for
+        two states silently broadcasts over one)."""
+        x = np.asarray(x, dtype=np.float64)
+        if self.n_state is not None and x.shape[-1:] != (self.n_state,):
+            raise ValueError(
+                MSG_INPUT_SIZE.format(
+                    arg="x",
+                    shape=x.shape,
+                    size=self.n_state,
+                    label=self._label(),
+                    what=f"n_state={self.n_state}",
+                )
+            )
+        if u is not None:
+            u = np.asarray(u, dtype=np.float64)
+            if self.n_control is not None and u.shape[-1:] != (self.n_control,):
+                raise ValueError(
+                    MSG_INPUT_SIZE.format(
+                        arg="u",
+                        shape=u.shape,
+                        size=self.n_control,
+                        label=self._label(),
+                        what=f"n_control={self.n_control}",
+                    )
+                )
+        return x, u
 
     # ------------------------------------------------------------------ values
     def stage(self, x: np.ndarray, u: np.ndarray, t: Any) -> np.ndarray:
@@ -185,8 +300,12 @@ class Cost:
         >>> float(cost.total(np.array([[1.0], [1.0]]), np.array([[2.0]])))
         3.0
         """
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
+        if x.ndim < 2 or u.ndim < 2:
+            raise ValueError(
+                f"x has shape {x.shape} and u {u.shape}; expected trajectories (..., horizon "
+                "+ 1, n_state) and (..., horizon, n_control)."
+            )
         horizon = u.shape[-2]
         if x.shape[-2] != horizon + 1:
             raise ValueError(
@@ -282,6 +401,9 @@ class QuadraticCost(Cost):
         Terminal terms ``(n, n)`` (symmetric) and ``(n,)``; zero by default.
     name : str, optional
 
+    Every array is copied (read-only copies): changing the caller's array afterwards
+    changes neither the cost nor the checks it passed (``R`` positive definite).
+
     Notes
     -----
     This is exactly the cost of :func:`~maxent_grid.continuous.soft_lqr`, so an iLQR on
@@ -330,8 +452,8 @@ class QuadraticCost(Cost):
             out = check_sequence(value, label, h, tail, what)
             return out if h is not None else out[0]
 
-        self.Q = seq(q_arr, "Q", (n, n), "n, n")
-        self.R = seq(r_arr, "R", (m, m), "m, m")
+        self.Q = frozen(seq(q_arr, "Q", (n, n), "n, n"))
+        self.R = frozen(seq(r_arr, "R", (m, m), "m, m"))
         check_symmetric(self.Q, "Q")
         check_symmetric(self.R, "R")
         check_positive_definite(
@@ -340,12 +462,14 @@ class QuadraticCost(Cost):
             "the control cost u'Ru/2 must be positive definite (else the controls' Gaussian "
             "of the Laplace approximation does not exist).",
         )
-        self.q = seq(np.zeros(n) if q is None else q, "q", (n,), "n,")
-        self.r = seq(np.zeros(m) if r is None else r, "r", (m,), "m,")
-        self.N = seq(np.zeros((m, n)) if N is None else N, "N", (m, n), "m, n")
-        self.Qf = check_sequence(np.zeros((n, n)) if Qf is None else Qf, "Qf", 1, (n, n), "n, n")[0]
+        self.q = frozen(seq(np.zeros(n) if q is None else q, "q", (n,), "n,"))
+        self.r = frozen(seq(np.zeros(m) if r is None else r, "r", (m,), "m,"))
+        self.N = frozen(seq(np.zeros((m, n)) if N is None else N, "N", (m, n), "m, n"))
+        self.Qf = frozen(
+            check_sequence(np.zeros((n, n)) if Qf is None else Qf, "Qf", 1, (n, n), "n, n")[0]
+        )
         check_symmetric(self.Qf, "Qf")
-        self.qf = check_vector(np.zeros(n) if qf is None else qf, "qf", n)
+        self.qf = frozen(check_vector(np.zeros(n) if qf is None else qf, "qf", n))
         self._terminal = Qf is not None or qf is not None
         self.n_state, self.n_control = n, m
         self.name = name
@@ -353,12 +477,11 @@ class QuadraticCost(Cost):
     def _at(self, t: Any):
         if self.n_steps is None:
             return self.Q, self.R, self.q, self.r, self.N
-        i = np.asarray(t)
+        i = check_time_index(t, self.n_steps, self._label())
         return self.Q[i], self.R[i], self.q[i], self.r[i], self.N[i]
 
     def stage(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         Q, R, q, r, N = self._at(t)
         qx = (Q @ x[..., None])[..., 0]
         ru = (R @ u[..., None])[..., 0]
@@ -372,7 +495,7 @@ class QuadraticCost(Cost):
         )
 
     def terminal(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         return 0.5 * np.sum(x * (self.Qf @ x[..., None])[..., 0], -1) + x @ self.qf
 
     @property
@@ -380,8 +503,7 @@ class QuadraticCost(Cost):
         return self._terminal
 
     def stage_derivatives(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         lead = _lead(x, u, t)
         n, m = self.n_state, self.n_control
         Q, R, q, r, N = self._at(t)
@@ -397,7 +519,7 @@ class QuadraticCost(Cost):
         )
 
     def terminal_derivatives(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         lead = x.shape[:-1]
         n = self.n_state
         return TerminalDerivatives(
@@ -488,36 +610,37 @@ class TrackingCost(Cost):
                 )
             steps = utarget.shape[0]
         if target.ndim == 2:
-            self.state_target = check_sequence(target, "state_target", steps + 1, (n,), "n,")
+            state_target = check_sequence(target, "state_target", steps + 1, (n,), "n,")
         else:
-            self.state_target = check_vector(target, "state_target", n)
+            state_target = check_vector(target, "state_target", n)
         if utarget.ndim == 2:
-            self.control_target = check_sequence(utarget, "control_target", steps, (m,), "m,")
+            control_target = check_sequence(utarget, "control_target", steps, (m,), "m,")
         else:
-            self.control_target = check_vector(utarget, "control_target", m)
+            control_target = check_vector(utarget, "control_target", m)
+        self.state_target, self.control_target = frozen(state_target), frozen(control_target)
         if terminal_weight is None:
             self.terminal_weight = None
         else:
-            self.terminal_weight = check_vector(terminal_weight, "terminal_weight", n)
+            self.terminal_weight = frozen(check_vector(terminal_weight, "terminal_weight", n))
             if (self.terminal_weight < 0).any():
                 raise ValueError("terminal_weight must be >= 0.")
-        self.state_weight, self.control_weight = w, v
+        self.state_weight, self.control_weight = frozen(w), frozen(v)
         self.n_state, self.n_control, self.n_steps = n, m, steps
         self.name = name
 
     def _targets(self, t: Any):
-        xt = self.state_target[np.asarray(t)] if self.state_target.ndim == 2 else self.state_target
-        ut = (
-            self.control_target[np.asarray(t)]
-            if self.control_target.ndim == 2
-            else self.control_target
-        )
+        if self.n_steps is None:
+            return self.state_target, self.control_target
+        i = check_time_index(t, self.n_steps, self._label())
+        xt = self.state_target[i] if self.state_target.ndim == 2 else self.state_target
+        ut = self.control_target[i] if self.control_target.ndim == 2 else self.control_target
         return xt, ut
 
     def stage(self, x, u, t):
+        x, u = self._inputs(x, u)
         xt, ut = self._targets(t)
-        dx = np.asarray(x, dtype=np.float64) - xt
-        du = np.asarray(u, dtype=np.float64) - ut
+        dx = x - xt
+        du = u - ut
         return 0.5 * np.sum(self.state_weight * dx**2, -1) + 0.5 * np.sum(
             self.control_weight * du**2, -1
         )
@@ -530,14 +653,13 @@ class TrackingCost(Cost):
         return self.state_target[-1] if self.state_target.ndim == 2 else self.state_target
 
     def terminal(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         if self.terminal_weight is None:
             return np.zeros(x.shape[:-1])
         return 0.5 * np.sum(self.terminal_weight * (x - self._final_target()) ** 2, -1)
 
     def stage_derivatives(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         lead = _lead(x, u, t)
         n, m = self.n_state, self.n_control
         xt, ut = self._targets(t)
@@ -553,7 +675,7 @@ class TrackingCost(Cost):
         )
 
     def terminal_derivatives(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         lead, n = x.shape[:-1], self.n_state
         if self.terminal_weight is None:
             return TerminalDerivatives(
@@ -591,6 +713,10 @@ class ResidualCost(Cost):
     terminal : bool, default True
         Also charge the final state ``x_H``.
     name : str, optional
+    n_state : int, optional
+        The state size the residual is written for; when given, states of another size
+        are rejected (:meth:`Cost.check_sizes`).  Whether given or not, a residual that
+        fails on the states it is handed raises a ``ValueError`` naming the cost.
 
     Notes
     -----
@@ -618,31 +744,71 @@ class ResidualCost(Cost):
         hinge: bool = False,
         terminal: bool = True,
         name: str | None = None,
+        n_state: int | None = None,
     ) -> None:
         if not callable(residual):
             raise TypeError(f"residual must be callable, got {type(residual).__name__}.")
         if jacobian is not None and not callable(jacobian):
             raise TypeError(f"jacobian must be callable, got {type(jacobian).__name__}.")
+        if n_state is not None:
+            self.n_state = check_int(n_state, "n_state", min_value=1)
         self._residual = residual
         self._jacobian = jacobian
         self.hinge = bool(hinge)
         self.charge_terminal = bool(terminal)
         self.name = name
 
+    def _call(self, which: str, fn: Callable[[np.ndarray], Any], x: np.ndarray) -> np.ndarray:
+        """``fn(x)`` as a float array; a function that fails on (or ignores) the shape of
+        the states raises a ``ValueError`` naming the cost."""
+        try:
+            out = np.asarray(fn(x), dtype=np.float64)
+        except Exception as error:
+            raise ValueError(
+                MSG_RESIDUAL_FAILED.format(
+                    which=which,
+                    label=self._label(),
+                    shape=x.shape,
+                    error=f"{type(error).__name__}: {error}",
+                )
+            ) from error
+        return out
+
     def residual(self, x: np.ndarray) -> np.ndarray:
         """``g(x)``, shape ``(..., k)``."""
-        g = np.asarray(self._residual(np.asarray(x, dtype=np.float64)), dtype=np.float64)
-        if g.ndim == np.ndim(x) - 1:
+        x, _ = self._inputs(x)
+        g = self._call("residual", self._residual, x)
+        if g.ndim == x.ndim - 1:
             g = g[..., None]
+        if g.shape[:-1] != x.shape[:-1] or g.ndim != x.ndim:
+            raise ValueError(
+                MSG_RESIDUAL_SHAPE.format(
+                    which="residual",
+                    label=self._label(),
+                    got=g.shape,
+                    shape=x.shape,
+                    want=_shape_text(x.shape[:-1] + ("k",)),
+                )
+            )
         return g
 
     def residual_jacobian(self, x: np.ndarray) -> np.ndarray:
         """``dg/dx``, shape ``(..., k, n)``."""
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         if self._jacobian is not None:
-            jac = np.asarray(self._jacobian(x), dtype=np.float64)
+            jac = self._call("jacobian", self._jacobian, x)
             if jac.ndim == x.ndim:
                 jac = jac[..., None, :]
+            if jac.shape[:-2] != x.shape[:-1] or jac.shape[-1:] != x.shape[-1:]:
+                raise ValueError(
+                    MSG_RESIDUAL_SHAPE.format(
+                        which="jacobian",
+                        label=self._label(),
+                        got=jac.shape,
+                        shape=x.shape,
+                        want=_shape_text(x.shape[:-1] + ("k",) + x.shape[-1:]),
+                    )
+                )
             return jac
         n = x.shape[-1]
         h = FD_GRADIENT_STEP * np.maximum(1.0, np.abs(x))
@@ -670,12 +836,12 @@ class ResidualCost(Cost):
         return value, grad, hess
 
     def stage(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        lead = _lead(x, np.asarray(u), t)
+        x, u = self._inputs(x, u)
+        lead = _lead(x, u, t)
         return np.broadcast_to(self._value(x), lead)
 
     def terminal(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         if not self.charge_terminal:
             return np.zeros(x.shape[:-1])
         return self._value(x)
@@ -685,8 +851,7 @@ class ResidualCost(Cost):
         return self.charge_terminal
 
     def stage_derivatives(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         lead = _lead(x, u, t)
         n, m = x.shape[-1], u.shape[-1]
         value, grad, hess = self._derivatives(x)
@@ -700,7 +865,7 @@ class ResidualCost(Cost):
         )
 
     def terminal_derivatives(self, x):
-        x = np.asarray(x, dtype=np.float64)
+        x, _ = self._inputs(x)
         if not self.charge_terminal:
             lead, n = x.shape[:-1], x.shape[-1]
             return TerminalDerivatives(
@@ -755,7 +920,7 @@ class HalfPlaneCost(ResidualCost):
         if a.ndim != 2:
             raise ValueError(f"normal has shape {a.shape}, expected (n,) or (k, n).")
         check_finite(a, "normal")
-        b = _offsets(offset, a.shape[0])
+        a, b = frozen(a), frozen(_offsets(offset, a.shape[0]))
         self.normal, self.offset = a, b
         super().__init__(
             lambda x: x @ a.T - b,
@@ -764,6 +929,7 @@ class HalfPlaneCost(ResidualCost):
             terminal=terminal,
             name=name,
         )
+        self.n_state = int(a.shape[1])
 
 
 class ControlHalfPlaneCost(Cost):
@@ -786,17 +952,16 @@ class ControlHalfPlaneCost(Cost):
         if a.ndim != 2:
             raise ValueError(f"normal has shape {a.shape}, expected (m,) or (k, m).")
         check_finite(a, "normal")
-        b = _offsets(offset, a.shape[0])
-        self.normal, self.offset, self.name = a, b, name
+        self.normal, self.offset = frozen(a), frozen(_offsets(offset, a.shape[0]))
+        self.n_control, self.name = int(a.shape[1]), name
 
     def stage(self, x, u, t):
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         g = np.maximum(u @ self.normal.T - self.offset, 0.0)
         return np.broadcast_to(np.sum(g * g, -1), _lead(np.asarray(x), u, t))
 
     def stage_derivatives(self, x, u, t):
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x, u = self._inputs(x, u)
         lead = _lead(x, u, t)
         n, m = x.shape[-1], u.shape[-1]
         g = u @ self.normal.T - self.offset
@@ -846,16 +1011,54 @@ class FunctionCost(Cost):
     def has_terminal(self) -> bool:
         return self._terminal is not None
 
+    def _scalar(self, which: str, value: Any, where: str) -> float:
+        """One stage or terminal cost as a float (a ``ValueError`` naming the cost if the
+        function returned an array)."""
+        array = np.asarray(value, dtype=np.float64)
+        if array.shape != ():
+            raise ValueError(
+                MSG_FUNCTION_COST_SHAPE.format(
+                    which=which,
+                    label=self._label(),
+                    got=array.shape,
+                    where=where,
+                    want="() (a number)",
+                    per="(x, u, t)" if which == "stage" else "state",
+                )
+            )
+        return float(array)
+
+    def _stacked(self, which: str, value: Any, lead: tuple[int, ...]) -> np.ndarray:
+        """A vectorised function's output, checked to broadcast to the leading shape."""
+        array = np.asarray(value, dtype=np.float64)
+        try:
+            return np.broadcast_to(array, lead)
+        except ValueError:
+            raise ValueError(
+                MSG_FUNCTION_COST_SHAPE.format(
+                    which=which,
+                    label=self._label(),
+                    got=array.shape,
+                    where=" (vectorized=True)",
+                    want=lead,
+                    per="(x, u, t)" if which == "stage" else "state",
+                )
+            ) from None
+
     def stage(self, x, u, t):
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
-        if self.vectorized:
-            return np.asarray(self._stage(x, u, t), dtype=np.float64)
         lead = _lead(x, u, t)
+        if self.vectorized:
+            return self._stacked("stage", self._stage(x, u, t), lead)
         xs = np.broadcast_to(x, lead + x.shape[-1:]).reshape(-1, x.shape[-1])
         us = np.broadcast_to(u, lead + u.shape[-1:]).reshape(-1, u.shape[-1])
         ts = np.broadcast_to(np.asarray(t), lead).reshape(-1)
-        values = [float(self._stage(a, b, int(c))) for a, b, c in zip(xs, us, ts, strict=True)]
+        where = " for one (x, u, t)"
+        values = [
+            self._scalar("stage", self._stage(a, b, int(c)), where)
+            for a, b, c in zip(xs, us, ts, strict=True)
+        ]
         return np.array(values, dtype=np.float64).reshape(lead)
 
     def terminal(self, x):
@@ -863,9 +1066,10 @@ class FunctionCost(Cost):
         if self._terminal is None:
             return np.zeros(x.shape[:-1])
         if self.vectorized:
-            return np.asarray(self._terminal(x), dtype=np.float64)
+            return self._stacked("terminal", self._terminal(x), x.shape[:-1])
         xs = x.reshape(-1, x.shape[-1])
-        return np.array([float(self._terminal(a)) for a in xs]).reshape(x.shape[:-1])
+        values = [self._scalar("terminal", self._terminal(a), " for one state") for a in xs]
+        return np.array(values, dtype=np.float64).reshape(x.shape[:-1])
 
 
 # ---------------------------------------------------------------------------- weighted sums
@@ -878,6 +1082,8 @@ class WeightedCost(Cost):
     Parameters
     ----------
     terms : sequence of Cost
+        Terms that fix ``n_state`` or ``n_control`` must agree on them (``ValueError``
+        naming the terms otherwise); the sum fixes the sizes its terms fix.
     weights : array_like, shape (n_terms,), optional
         Finite; ones by default.
     names : sequence of str, optional
@@ -920,11 +1126,44 @@ class WeightedCost(Cost):
                 f"names has {len(names)} entries, expected {len(terms)} (one per term)."
             )
         self.terms, self.names = terms, names
-        self.weights = np.array(w, dtype=np.float64)
-        self.weights.flags.writeable = False
+        self.weights = frozen(w)
         steps = [term.n_steps for term in terms if term.n_steps is not None]
         self.n_steps = min(steps) if steps else None
+        self.n_state = self._shared_size("n_state")
+        self.n_control = self._shared_size("n_control")
         self.name = None
+
+    def _shared_size(self, attribute: str) -> int | None:
+        """The size the terms that fix one agree on (``ValueError`` if they disagree)."""
+        first = None
+        for j, term in enumerate(self.terms):
+            size = getattr(term, attribute)
+            if size is None:
+                continue
+            if first is None:
+                first = (j, size)
+            elif size != first[1]:
+                i = first[0]
+                raise ValueError(
+                    f"terms[{j}] ({self.names[j]!r}, {term._label()}) has {attribute}={size}, "
+                    f"but terms[{i}] ({self.names[i]!r}) has {attribute}={first[1]}; the "
+                    "terms of a WeightedCost must fit the same states and controls."
+                )
+        return None if first is None else first[1]
+
+    def check_sizes(
+        self,
+        n_state: int,
+        n_control: int,
+        *,
+        name: str = "cost",
+        problem: str = "the problem has n_state={n_state}, n_control={n_control}",
+    ) -> None:
+        """:meth:`Cost.check_sizes` of every term; the message names the term."""
+        for j, term in enumerate(self.terms):
+            term.check_sizes(
+                n_state, n_control, name=f"{name} term {j} ({self.names[j]!r})", problem=problem
+            )
 
     @classmethod
     def _join(cls, parts: Sequence[tuple[float, Cost]]) -> WeightedCost:

@@ -85,11 +85,45 @@ MSG_NO_LAPLACE = (
     "penalise, a cost unbounded below in the controls, or a saddle: make the control cost "
     "positive definite."
 )
+MSG_LAPLACE_OVERFLOW = (
+    "the soft value at the ilqr solution{element} overflows float64 (the cost plus the "
+    "Laplace log-determinant terms exceed 1.8e308); rescale the cost."
+)
 MSG_REGULARIZATION = (
     "ilqr stopped: the regularization reached max_regularization={mu_max:g} without an "
     "improving step; the problem may be ill-conditioned (check the cost curvature) or "
     "raise max_regularization."
 )
+
+
+class _NoLaplaceError(ValueError):
+    """The curvature at a solution is not positive definite: no Laplace approximation.
+
+    A ``ValueError`` (what :func:`ilqr` documents); the learner catches this subclass to
+    treat such weights as outside the model's domain (loss ``+inf``).  ``element`` is the
+    first offending batch element.
+    """
+
+    def __init__(self, message: str, element: int) -> None:
+        super().__init__(message)
+        self.element = element
+
+
+def _soft_values(cost: np.ndarray, Quu: np.ndarray, temperature: float) -> np.ndarray:
+    """``cost + (temperature / 2) sum_t log det(Quu_t / (2 pi temperature))`` per element.
+
+    The documented ``soft_value`` of :class:`ILQRResult`, from the cost of the returned
+    trajectory and the (unregularised, positive-definite) curvature there; the backward
+    pass's own ``v_0`` also holds the predicted reduction ``sum_t (k'Q_u + k'Q_uu k / 2)``
+    of a further Newton step, which is not zero before convergence.
+    """
+    if temperature == 0:
+        return np.array(cost, dtype=np.float64)
+    m = Quu.shape[-1]
+    chol = np.linalg.cholesky(0.5 * (Quu + np.swapaxes(Quu, -1, -2)))
+    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=(-2, -1))
+    n_steps = Quu.shape[-3]
+    return cost + 0.5 * temperature * (logdet - n_steps * m * (_lq.LOG_2PI + np.log(temperature)))
 
 
 # ------------------------------------------------------------------------------ result
@@ -116,7 +150,9 @@ class ILQRResult:
         ``cost(xi*)``.
     soft_value : float
         ``V_0 = cost(xi*) + (temperature / 2) sum_t log det(Quu_t / (2 pi temperature))``
-        (equal to ``cost`` at temperature 0).
+        with ``cost(xi*)`` the ``cost`` of the returned trajectory and ``Quu`` the
+        curvature there (equal to ``cost`` at temperature 0), whether or not the solve
+        converged.
     temperature : float
     start_time : int
         Absolute time of step 0 (costs and dynamics were evaluated at
@@ -181,7 +217,14 @@ class ILQRResult:
         """Laplace estimate of ``log Z(x_0) = -soft_value / temperature``; raises at 0."""
         if self.temperature == 0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
-        return -self.soft_value / self.temperature
+        with np.errstate(over="ignore"):
+            value = -self.soft_value / self.temperature
+        if not np.isfinite(value):
+            raise ValueError(
+                f"log_partition = -soft_value / temperature = -{self.soft_value:.6g} / "
+                f"{self.temperature:.6g} overflows float64 (finite, but beyond +-1.8e308)."
+            )
+        return value
 
     def mean_control(self, x: Any, t: int) -> np.ndarray:
         """The Gaussian policy's mean ``u_bar_t + k_t + K_t (x - x_bar_t)``."""
@@ -453,8 +496,15 @@ def _solve_batch(
     back = _backward(dyn, d, x, u, start_time, temperature, mu_final, method)
     if not back.ok.all():
         i = int(np.flatnonzero(~back.ok)[0])
+        raise _NoLaplaceError(
+            MSG_NO_LAPLACE.format(element=f" (element {i} of the batch)" if b > 1 else ""), i
+        )
+    with np.errstate(all="ignore"):
+        soft_value = _soft_values(J, back.Quu, temperature)
+    if not np.isfinite(soft_value).all():
+        i = int(np.flatnonzero(~np.isfinite(soft_value))[0])
         raise ValueError(
-            MSG_NO_LAPLACE.format(element=f" (element {i} of the batch)" if b > 1 else "")
+            MSG_LAPLACE_OVERFLOW.format(element=f" (element {i} of the batch)" if b > 1 else "")
         )
     return _Batch(
         x=x,
@@ -465,7 +515,7 @@ def _solve_batch(
         fx=np.array(d["fx"]),
         fu=np.array(d["fu"]),
         cost=J,
-        soft_value=back.v[:, 0],
+        soft_value=soft_value,
         converged=converged,
         n_iterations=n_iter,
         histories=histories,
@@ -505,19 +555,12 @@ def _check_problem(dynamics, cost, x0, u_init, start_time, *, batch: bool = Fals
     n, m, horizon = x0.shape[-1], u.shape[-1], u.shape[-2]
     dyn = as_dynamics(dynamics, n, m)
     cost = as_cost(cost)
-    sizes = (getattr(cost, "n_state", None), getattr(cost, "n_control", None))
-    if sizes[0] is not None and sizes[1] is not None and sizes != (n, m):
-        raise ValueError(
-            f"cost has n_state={sizes[0]}, n_control={sizes[1]} (the sizes of its Q and R), "
-            f"but x0 has {n} entries and u_init {m} per step."
-        )
+    cost.check_sizes(
+        n, m, name="cost", problem="x0 has {n_state} entries and u_init {n_control} per step"
+    )
     start_time = check_int(start_time, "start_time", min_value=0)
     cost.check_times(start_time + horizon - 1, what="this solve")
-    if dyn.n_steps is not None and start_time + horizon > dyn.n_steps:
-        raise ValueError(
-            f"dynamics are defined for times 0..{dyn.n_steps - 1}, but this solve needs time "
-            f"{start_time + horizon - 1} (start_time + horizon - 1)."
-        )
+    dyn.check_times(start_time + horizon - 1, what="this solve")
     return dyn, cost, x0, u, start_time
 
 

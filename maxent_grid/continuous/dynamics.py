@@ -22,12 +22,17 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_int, check_sequence
+from ._checks import check_int, check_sequence, check_time_index, frozen
 
 __all__ = ["Dynamics", "LinearDynamics", "FunctionDynamics", "as_dynamics"]
 
 #: Relative step of the central finite differences (about eps ** (1/3)).
 FD_STEP = 6e-6
+
+MSG_DYNAMICS_TOO_SHORT = (
+    "dynamics are defined for times 0..{last_defined}, but {what} needs time {last_time} "
+    "(start_time + horizon - 1)."
+)
 
 
 def _stack(x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -114,6 +119,20 @@ class Dynamics:
         hess = 0.5 * (hess + np.swapaxes(hess, -1, -2))
         return hess[..., :n, :n], hess[..., n:, n:], hess[..., n:, :n]
 
+    def check_times(self, last_time: int, *, what: str = "this solve") -> None:
+        """Raise unless times ``0 .. last_time`` are defined for these dynamics.
+
+        Time-invariant dynamics (``n_steps is None``) are defined at every time.  The
+        message is :data:`MSG_DYNAMICS_TOO_SHORT`; ``what`` names the computation ("this
+        solve", "this rollout", ...).
+        """
+        if self.n_steps is not None and last_time >= self.n_steps:
+            raise ValueError(
+                MSG_DYNAMICS_TOO_SHORT.format(
+                    last_defined=self.n_steps - 1, what=what, last_time=last_time
+                )
+            )
+
     def _step_inputs(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
         """``x`` and ``u`` as float arrays whose last axes have ``n_state`` and
         ``n_control`` entries (a ``ValueError`` naming them otherwise; cheap enough for
@@ -129,6 +148,9 @@ class Dynamics:
 
     def rollout(self, x0: Any, controls: Any, *, start_time: int = 0) -> np.ndarray:
         """States ``(..., horizon + 1, n_state)`` reached from ``x0`` under ``controls``.
+
+        Step ``i`` is taken at absolute time ``start_time + i``; time-varying dynamics must
+        be defined up to ``start_time + horizon - 1`` (``ValueError`` otherwise).
 
         Examples
         --------
@@ -148,8 +170,10 @@ class Dynamics:
         for name, array in (("x0", x0), ("controls", u)):
             if not np.isfinite(array).all():
                 raise ValueError(f"{name} contains NaN or inf; states and controls must be finite.")
-        lead = np.broadcast_shapes(x0.shape[:-1], u.shape[:-2])
+        start_time = check_int(start_time, "start_time", min_value=0)
         horizon = u.shape[-2]
+        self.check_times(start_time + horizon - 1, what="this rollout")
+        lead = np.broadcast_shapes(x0.shape[:-1], u.shape[:-2])
         x = np.empty(lead + (horizon + 1, self.n_state))
         x[..., 0, :] = x0
         for i in range(horizon):
@@ -164,7 +188,8 @@ class LinearDynamics(Dynamics):
     ----------
     A : array_like, shape (n_state, n_state) or per-step (n_steps, n_state, n_state)
     B : array_like, shape (n_state, n_control) or per-step (n_steps, n_state, n_control)
-        Per-step arrays are indexed by absolute time.
+        Per-step arrays are indexed by absolute time ``0 .. n_steps - 1``.  Both are
+        copied (the copies are read-only; the caller's arrays are left as they were).
 
     Examples
     --------
@@ -198,18 +223,16 @@ class LinearDynamics(Dynamics):
             steps = b.shape[0]
         a = check_sequence(a, "A", steps, (n, n), "n_state, n_state")
         b = check_sequence(b, "B", steps, (n, b.shape[-1]), "n_state, n_control")
-        self.A = a if steps is not None else a[0]
-        self.B = b if steps is not None else b[0]
+        self.A = frozen(a if steps is not None else a[0])
+        self.B = frozen(b if steps is not None else b[0])
         self.n_state = n
         self.n_control = int(b.shape[-1])
         self.n_steps = steps
-        for arr in (self.A, self.B):
-            arr.flags.writeable = False
 
     def _at(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
         if self.n_steps is None:
             return self.A, self.B
-        index = np.asarray(t)
+        index = check_time_index(t, self.n_steps, "LinearDynamics")
         return self.A[index], self.B[index]
 
     def step(self, x: np.ndarray, u: np.ndarray, t: Any) -> np.ndarray:

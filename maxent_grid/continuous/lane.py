@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_temperature, readonly
+from .._validation import as_float_array, check_temperature, readonly
 from ._checks import check_finite, check_int, check_positive
 from .costs import HalfPlaneCost, ResidualCost, TrackingCost, WeightedCost
 from .dynamics import Dynamics
@@ -172,7 +172,7 @@ def lane_features(
         TrackingCost([0, 0, 1.0, 0], n_control=2, name="heading"),
         TrackingCost([0, 0, 0, 0], control_weight=[1.0, 0.0], name="accel"),
         TrackingCost([0, 0, 0, 0], control_weight=[0.0, 1.0], name="steer"),
-        ResidualCost(lane_residual, lane_jacobian, name="lane"),
+        ResidualCost(lane_residual, lane_jacobian, name="lane", n_state=4),
         HalfPlaneCost([[0, 1.0, 0, 0], [0, -1.0, 0, 0]], [w, w], name="boundary"),
     ]
     return WeightedCost(terms)
@@ -315,10 +315,18 @@ def spread_exponent(
     Parameters
     ----------
     samples_x : array_like, shape (n_samples, horizon + 1, n_state)
+        Finite, with ``n_samples >= 2`` (the spread is the sample standard deviation).
     axis : int, default 1
         The state variable (1 is the lateral position of the lane example).
     first, last : int
         Time range of the fit (``last`` defaults to the horizon).
+
+    Raises
+    ------
+    ValueError
+        For a bad shape, ``axis`` or time range, fewer than 2 samples, or a zero spread at
+        some fitted time (``log std = -inf``: e.g. samples drawn at temperature 0), where
+        no exponent exists.
 
     Examples
     --------
@@ -329,14 +337,42 @@ def spread_exponent(
     >>> round(spread_exponent(x, axis=0), 1)
     0.5
     """
-    x = np.asarray(samples_x, dtype=np.float64)
+    x = as_float_array(samples_x, "samples_x")
     if x.ndim != 3:
         raise ValueError(f"samples_x has shape {x.shape}, expected (n_samples, horizon + 1, n).")
-    last = x.shape[1] - 1 if last is None else int(last)
-    if not 1 <= first < last <= x.shape[1] - 1:
-        raise ValueError(f"need 1 <= first < last <= horizon, got first={first}, last={last}.")
+    check_finite(x, "samples_x")
+    axis = check_int(axis, "axis", min_value=0)
+    if axis >= x.shape[2]:
+        raise ValueError(
+            f"axis == {axis}, must be < n_state == {x.shape[2]} (samples_x has shape {x.shape})."
+        )
+    if x.shape[0] < 2:
+        raise ValueError(
+            f"samples_x holds {x.shape[0]} sample(s); the spread is a standard deviation "
+            "across samples and needs n_samples >= 2."
+        )
+    first = check_int(first, "first", min_value=1)
+    last = x.shape[1] - 1 if last is None else check_int(last, "last", min_value=1)
+    if not first < last <= x.shape[1] - 1:
+        raise ValueError(
+            f"need 1 <= first < last <= horizon == {x.shape[1] - 1}, got first={first}, "
+            f"last={last}."
+        )
     times = np.arange(first, last + 1)
     std = x[:, times, axis].std(axis=0, ddof=1)
+    flat = ~(std > 0)
+    if flat.any():
+        t = int(times[np.argmax(flat)])
+        raise ValueError(
+            f"samples_x has zero spread in state variable {axis} at t == {t} (all samples "
+            "agree there), so log std is -inf and no exponent can be fitted; sample at a "
+            "temperature > 0, or fit from a later time (first)."
+        )
+    if not np.isfinite(std).all():
+        raise ValueError(
+            f"the spread of samples_x in state variable {axis} overflows float64; rescale "
+            "the samples."
+        )
     slope, _ = np.polyfit(np.log(times), np.log(std), 1)
     return float(slope)
 

@@ -143,6 +143,7 @@ def sample_laplace(
     dyn = as_dynamics(
         dynamics, n, m, "the solution's states have {n_state} entries and its controls {n_control}"
     )
+    dyn.check_times(start_time + horizon - 1, what="sampling this solution")
     generator = check_rng(rng)
     n_samples = check_int(n_samples, "n_samples", min_value=1)
     if temperature is not None:

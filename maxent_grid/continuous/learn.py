@@ -46,12 +46,12 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from .._validation import as_float_array, check_temperature, readonly
+from .._validation import as_float_array, check_scalar, check_temperature, readonly
 from ..exceptions import ConvergenceWarning
 from . import _lq
 from ._checks import check_finite, check_int, check_positive, check_vector
 from .costs import Cost, WeightedCost
-from .ddp import ILQRResult, _result, _solve_batch, _solver_options
+from .ddp import ILQRResult, _NoLaplaceError, _result, _solve_batch, _solver_options
 from .dynamics import as_dynamics
 
 __all__ = [
@@ -67,6 +67,20 @@ DYNAMICS_TOL = 1e-6
 
 MSG_TEMPERATURE_ZERO = (
     "temperature == 0 has no likelihood (log Z diverges); give a temperature > 0."
+)
+MSG_WEIGHTS_NO_LAPLACE = (
+    "the Laplace approximation does not exist at {name} == {weights}: with these weights the "
+    "curvature Quu at the iLQR solution from start state {start} is not positive definite "
+    "(log Z = +inf, the loss is +inf there). Weights that leave a control unpenalised or "
+    "make the cost concave in the controls (a zero or negative control-cost weight) are "
+    "outside the model's domain; use weights whose cost is positive definite in the controls."
+)
+MSG_FIT_NO_LAPLACE = (
+    "fit_laplace with lower_bound={lower_bound} ended at weights == {weights}, where the "
+    "Laplace approximation does not exist (Quu at the iLQR solution from start state {start} "
+    "is not positive definite). The optimiser tried {n_tried} weights outside that domain "
+    "(the last: {tried}); keep a lower_bound (the default 1e-6 keeps the costs of "
+    "non-negative features convex in the controls) or start from other initial_weights."
 )
 
 
@@ -112,7 +126,8 @@ class LaplaceFit:
     loss : float
     gradient : ndarray, shape (n_features,)
     loss_history : ndarray
-        Loss at each objective evaluation of the optimiser.
+        Loss at each objective evaluation of the optimiser (``inf`` at weights where the
+        Laplace approximation does not exist, see :func:`fit_laplace`).
     converged : bool
     n_iterations : int
     message : str
@@ -160,6 +175,15 @@ def _as_terms(features: Any) -> tuple[tuple[Cost, ...], tuple[str, ...]]:
     )
 
 
+def _check_terms(
+    terms: Sequence[Cost], names: Sequence[str], n_state: int, n_control: int, problem: str
+) -> None:
+    """Every feature fits the problem's state and control sizes (the message names it)."""
+    for j, (term, name) in enumerate(zip(terms, names, strict=True)):
+        label = f"features[{j}]" if name == term.name else f"features[{j}] ({name!r})"
+        term.check_sizes(n_state, n_control, name=label, problem=problem)
+
+
 def _prepare(dynamics, features, states, controls, start_time) -> _Data:
     terms, names = _as_terms(features)
     x = as_float_array(states, "states")
@@ -182,12 +206,13 @@ def _prepare(dynamics, features, states, controls, start_time) -> _Data:
     check_finite(x, "states")
     check_finite(u, "controls")
     n_demos, horizon, m = u.shape
-    dyn = as_dynamics(
-        dynamics, x.shape[2], m, "states have {n_state} entries and controls {n_control}"
-    )
+    sizes = "states have {n_state} entries and controls {n_control}"
+    dyn = as_dynamics(dynamics, x.shape[2], m, sizes)
+    _check_terms(terms, names, x.shape[2], m, sizes)
     start_time = check_int(start_time, "start_time", min_value=0)
     for term in terms:
-        term.check_times(start_time + horizon - 1, what="the demonstrations")
+        term.check_times(start_time + horizon - 1, what="learning from these demonstrations")
+    dyn.check_times(start_time + horizon - 1, what="learning from these demonstrations")
     times = start_time + np.arange(horizon)
     predicted = dyn.step(x[:, :-1], u, times)
     gap = np.abs(predicted - x[:, 1:]) / (1.0 + np.abs(x[:, 1:]))
@@ -224,7 +249,12 @@ def expected_features(solution: ILQRResult, features: Any) -> np.ndarray:
     """
     if not isinstance(solution, ILQRResult):
         raise TypeError(f"solution must be an ILQRResult, got {type(solution).__name__}.")
-    terms, _ = _as_terms(features)
+    terms, names = _as_terms(features)
+    n_state, n_control = solution.x.shape[1], solution.u.shape[1]
+    sizes = "the solution's states have {n_state} entries and its controls {n_control}"
+    _check_terms(terms, names, n_state, n_control, sizes)
+    for term in terms:
+        term.check_times(solution.start_time + solution.horizon - 1, what="the solution")
     batch = _BatchView.of(solution)
     return _expected(batch, terms, solution.temperature, solution.start_time)[0]
 
@@ -311,6 +341,37 @@ def _check_weights(weights: Any, n_features: int, name: str = "weights") -> np.n
     return check_vector(weights, name, n_features)
 
 
+def _text(array: np.ndarray) -> str:
+    """A compact one-line rendering of a weight vector or a state, for messages."""
+    return np.array2string(np.asarray(array), precision=6, separator=", ", max_line_width=10**6)
+
+
+def _no_laplace(data: _Data, weights: np.ndarray, error: _NoLaplaceError, name: str) -> str:
+    return MSG_WEIGHTS_NO_LAPLACE.format(
+        name=name, weights=_text(weights), start=_text(data.starts[error.element])
+    )
+
+
+def _wall(w: np.ndarray, feasible: dict) -> tuple[float, np.ndarray]:
+    """The loss and gradient reported at weights ``w`` where the Laplace approximation does
+    not exist (the true loss is ``+inf``).
+
+    L-BFGS-B does not backtrack from ``+inf`` (scipy takes it as "no further decrease" and
+    stops early), so ``w`` gets a steep finite wall instead: the quadratic
+    ``f_f + g_f's + c |s|^2 / 2`` in ``s = w - w_f`` through the last feasible point
+    ``(w_f, f_f, g_f)``, whose curvature ``c > 0`` lifts it at ``w`` above every loss seen
+    so far.  So the line search never accepts ``w``, and its interpolation, with a
+    gradient consistent with the wall, steps back towards ``w_f``.
+    """
+    step = w - feasible["w"]
+    slope = float(feasible["grad"] @ step)
+    top = feasible["top"]
+    height = top + 1.0 + abs(top) + 2.0 * abs(slope)
+    squared = float(step @ step)
+    curvature = 2.0 * (height - feasible["loss"] - slope) / squared if squared > 0 else 0.0
+    return height, feasible["grad"] + curvature * step
+
+
 def laplace_loss_and_gradient(
     dynamics: Any,
     features: Any,
@@ -369,7 +430,10 @@ def laplace_loss_and_gradient(
     w = _check_weights(weights, len(data.terms))
     options = _solver_options(temperature, method, max_iter, tol, 0.0, 1e10, None)
     options.pop("temperature")
-    loss, grad, emp, model, batch = _evaluate(data, w, temperature, options)
+    try:
+        loss, grad, emp, model, batch = _evaluate(data, w, temperature, options)
+    except _NoLaplaceError as error:
+        raise ValueError(_no_laplace(data, w, error, "weights")) from error
     if not batch.converged.all():
         warnings.warn(
             f"{int(np.sum(~batch.converged))} iLQR solve(s) did not converge; the Laplace "
@@ -416,7 +480,8 @@ def fit_laplace(
         Defaults to ones.
     lower_bound : float or None, default 1e-6
         Lower bound of every weight (costs made of non-negative features stay
-        non-negative and ``Quu`` positive definite); ``None`` leaves the weights free.
+        non-negative and ``Quu`` positive definite); ``None`` leaves the weights free
+        (see Notes).
     tol : float, default 1e-6
         L-BFGS-B's ``gtol`` on the projected gradient (max-norm).  ``converged`` is True
         when L-BFGS-B reports success, by this rule or by its ``ftol`` rule (the loss no
@@ -432,6 +497,13 @@ def fit_laplace(
     -------
     LaplaceFit
 
+    Raises
+    ------
+    ValueError
+        For bad input; when the Laplace approximation does not exist at
+        ``initial_weights``; and when, with ``lower_bound=None``, the fit cannot end inside
+        the domain where it exists (the message lists the weights tried).
+
     Warns
     -----
     ConvergenceWarning
@@ -444,11 +516,21 @@ def fit_laplace(
     samples"): the only model computations are one iLQR solve per start state and the
     Gaussian marginals around its mode, so "sampling from the model is no more expensive
     than optimization".
+
+    The loss is finite only where the curvature ``Quu`` at the iLQR solution is positive
+    definite, and it grows to ``+inf`` at the edge of that domain (``log det Quu -> -inf``).
+    Outside it (``lower_bound=None`` lets L-BFGS-B try, say, a negative control weight) the
+    loss is ``+inf``; such points are recorded as ``inf`` in ``loss_history`` and reported
+    to L-BFGS-B as a steep wall above every loss seen, so that its line search backtracks
+    into the domain (scipy's L-BFGS-B stops, without converging, at a literal ``inf``).
+    An interior minimum is therefore found as with a bound.
     """
     temperature = check_temperature(temperature)
     if temperature == 0:
         raise ValueError(MSG_TEMPERATURE_ZERO)
     tol = check_positive(tol, "tol")
+    if lower_bound is not None:
+        lower_bound = float(check_scalar(lower_bound, "lower_bound"))
     data = _prepare(dynamics, features, states, controls, start_time)
     n_features = len(data.terms)
     w0 = (
@@ -456,23 +538,31 @@ def fit_laplace(
         if initial_weights is None
         else _check_weights(initial_weights, n_features, "initial_weights")
     )
-    if lower_bound is not None:
-        lower_bound = float(lower_bound)
-        if not np.isfinite(lower_bound):
-            raise ValueError(f"lower_bound == {lower_bound!r}, must be finite or None.")
-        if (w0 < lower_bound).any():
-            raise ValueError(f"initial_weights must be >= lower_bound == {lower_bound:g}.")
+    if lower_bound is not None and (w0 < lower_bound).any():
+        raise ValueError(
+            f"initial_weights == {_text(w0)}: every weight must be >= lower_bound == "
+            f"{lower_bound:g}."
+        )
     options = _solver_options(temperature, method, solver_max_iter, solver_tol, 0.0, 1e10, None)
     options.pop("temperature")
     history: list[float] = []
     unconverged = [0]
+    tried: list[np.ndarray] = []  # weights outside the Laplace domain
+    feasible: dict[str, Any] = dict(w=None, loss=None, grad=None, top=-np.inf)
 
     def fun(w: np.ndarray):
-        loss, grad, *_rest, batch = _evaluate(
-            data, np.asarray(w, dtype=np.float64), temperature, options
-        )
+        w = np.array(w, dtype=np.float64)
+        try:
+            loss, grad, *_rest, batch = _evaluate(data, w, temperature, options)
+        except _NoLaplaceError as error:
+            if feasible["w"] is None:  # the initial weights: nowhere to go back to
+                raise ValueError(_no_laplace(data, w, error, "initial_weights")) from error
+            tried.append(w)
+            history.append(np.inf)
+            return _wall(w, feasible)
         unconverged[0] += int(np.sum(~batch.converged))
         history.append(loss)
+        feasible.update(w=w, loss=loss, grad=grad, top=max(feasible["top"], loss))
         return loss, grad
 
     result = optimize.minimize(
@@ -486,7 +576,18 @@ def fit_laplace(
         ),
     )
     weights = np.asarray(result.x, dtype=np.float64)
-    loss, grad, emp, model, batch = _evaluate(data, weights, temperature, options)
+    try:
+        loss, grad, emp, model, batch = _evaluate(data, weights, temperature, options)
+    except _NoLaplaceError as error:  # not expected: L-BFGS-B accepts no wall point
+        raise ValueError(
+            MSG_FIT_NO_LAPLACE.format(
+                lower_bound=lower_bound,
+                weights=_text(weights),
+                start=_text(data.starts[error.element]),
+                n_tried=len(tried),
+                tried=_text(tried[-1]) if tried else "none",
+            )
+        ) from error
     full = dict(options, temperature=temperature)
     sols = tuple(_result(batch, i, full, data.start_time) for i in range(data.starts.shape[0]))
     objective = LaplaceObjective(

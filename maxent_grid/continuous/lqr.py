@@ -76,6 +76,16 @@ MSG_QUU_NOT_PD = (
     "the cost-to-go is unbounded below in the controls: make Q and Qf positive "
     "semi-definite or R larger."
 )
+MSG_RICCATI_OVERFLOW = (
+    "the Riccati recursion overflows float64 at step {step} (the value function's "
+    "coefficients exceed 1.8e308: A, B or the costs are too large for this horizon); "
+    "rescale the states, the controls or the cost."
+)
+MSG_VALUE_OVERFLOW = (
+    "{what} overflows float64 at {arg} == {point}: the true value is finite but beyond "
+    "+-1.8e308 (the quadratic x'P x / 2 of a large state or a large cost), so it is not "
+    "representable; rescale the states or the cost."
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,11 +211,27 @@ class SoftLQRResult:
         return np.zeros((self.horizon, self.n_control))
 
     def value(self, x: Any, t: int = 0) -> np.ndarray:
-        """Soft value ``V_t(x)`` for states ``x (..., n_state)``, shape ``(...)``."""
+        """Soft value ``V_t(x)`` for states ``x (..., n_state)``, shape ``(...)``.
+
+        Raises ``ValueError`` where the value overflows float64 (it is finite, but too
+        large to represent), rather than returning ``+-inf`` or NaN.
+        """
         x = check_states(x, "x", self.n_state)
         t = check_step(t, "t", self.horizon + 1)
+        return self._value(x, t, "x", f"V_{t}(x)")
+
+    def _value(self, x: np.ndarray, t: int, arg: str, what: str, log_partition: bool = False):
+        """``V_t(x)`` (or ``-V_0(x) / temperature``), checked for overflow."""
         P, p, v = self.value_hessian[t], self.value_gradient[t], self.value_offset[t]
-        return 0.5 * np.sum(x * (x @ P), -1) + x @ p + v
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = 0.5 * np.sum(x * (x @ P), -1) + x @ p + v
+            if log_partition:
+                out = -out / self.temperature
+        bad = ~np.isfinite(out)
+        if bad.any():
+            point = x[np.unravel_index(int(np.argmax(bad)), bad.shape)] if bad.ndim else x
+            raise ValueError(MSG_VALUE_OVERFLOW.format(what=what, arg=arg, point=point))
+        return out
 
     def log_partition(self, x0: Any) -> np.ndarray:
         """``log Z(x_0) = -V_0(x_0) / temperature`` (exact); raises at temperature 0.
@@ -223,7 +249,8 @@ class SoftLQRResult:
         """
         if self.temperature == 0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
-        return -self.value(check_states(x0, "x0", self.n_state), 0) / self.temperature
+        x0 = check_states(x0, "x0", self.n_state)
+        return self._value(x0, 0, "x0", "log_partition(x0)", log_partition=True)
 
     def mean_control(self, x: Any, t: int) -> np.ndarray:
         """The policy mean ``k_t + K_t x`` for states ``x (..., n_state)``."""
@@ -355,20 +382,30 @@ def soft_lqr(
     )
     qf_v = check_vector(np.zeros(n) if qf is None else qf, "qf", n)
 
-    back = _lq.backward_pass(
-        A_t[None],
-        B_t[None],
-        np.zeros((1, horizon)),
-        q_t[None],
-        r_t[None],
-        Q_t[None],
-        R_t[None],
-        N_t[None],
-        np.zeros(1),
-        qf_v[None],
-        Qf_m[None],
-        temperature=temperature,
+    with np.errstate(all="ignore"):  # overflow is detected below, by step
+        back = _lq.backward_pass(
+            A_t[None],
+            B_t[None],
+            np.zeros((1, horizon)),
+            q_t[None],
+            r_t[None],
+            Q_t[None],
+            R_t[None],
+            N_t[None],
+            np.zeros(1),
+            qf_v[None],
+            Qf_m[None],
+            temperature=temperature,
+        )
+    finite = np.logical_and.reduce(
+        [
+            np.isfinite(back.Vxx[0]).all(axis=(-2, -1)),
+            np.isfinite(back.Vx[0]).all(axis=-1),
+            np.isfinite(back.v[0]),
+        ]
     )
+    if not finite.all():  # the last step (counting down from the horizon) that overflowed
+        raise ValueError(MSG_RICCATI_OVERFLOW.format(step=int(np.flatnonzero(~finite)[-1])))
     if not back.ok[0]:
         raise ValueError(_lq_not_pd_message(int(back.failed_at[0]), float(back.min_eig[0])))
     return SoftLQRResult(
