@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.lib.mixins import NDArrayOperatorsMixin
 from scipy.sparse.csgraph import breadth_first_order
-from scipy.sparse.linalg import MatrixRankWarning, spsolve
+from scipy.sparse.linalg import MatrixRankWarning, splu, spsolve
 
 from ._validation import (
     SUM_TOLERANCE,
@@ -80,6 +80,10 @@ STATIONARY_METHODS = ("value_iteration", "policy_iteration")
 #: Policy iteration falls back to plain backups after this many evaluations in a row that
 #: do not shrink the Bellman residual (Newton's steps shrink it fast near the solution).
 NEWTON_MAX_STALLS = 3
+#: Policy iteration refuses to evaluate a policy that takes more than this many steps on
+#: average to reach a terminal state (the evaluation's condition number): its solve would
+#: be accurate to about ``eps * steps`` relative only.
+POLICY_EVALUATION_MAX_STEPS = 1e9
 #: Below this many bytes, expected_visitation keeps every V_t instead of checkpointing.
 STORE_ALL_VALUES_BYTES = 256 * 2**20
 #: Below this many bytes (``8 H S A``), expected_visitation keeps every ``pi_t`` of the
@@ -450,20 +454,38 @@ def soft_value_iteration(
     )
 
 
-def _policy_settled(new: np.ndarray, old: np.ndarray, tol: float, tau: float) -> bool:
+def _policy_settled(
+    new: np.ndarray,
+    old: np.ndarray,
+    tol: float,
+    tau: float,
+    matrix: sp.csr_array,
+    cost: np.ndarray,
+    gamma: float,
+) -> bool:
     """Whether the last change of the values also leaves the policy settled.
 
     The policy ``exp((V - Q) / tau)`` magnifies an error in ``V`` by ``1 / tau``, so a
     relative change of ``tol`` is not enough at small temperatures (costs 1e6 at
     ``tau = 1e-6`` once stopped with the policy at ``[1, 0]`` for ``[0.618, 0.382]``): the
     absolute change of every state must also be at most ``tol * tau``, or its own
-    rounding floor (4 ulp of its value), below which no iteration can go.  The floor is
-    per state: one expensive state elsewhere (even an unreachable one) must not loosen it
-    for the others.
+    rounding floor, below which no iteration can go: 4 ulp of the largest term its
+    backup adds, ``|V(s)|`` or ``|c(s, a)| + discount sum_s' P(s'|s, a) |V(s')|`` (costs of
+    1e6 that cancel against the next values to a ``V`` of 1e5 leave rounding cycles of
+    several ulp of ``V``, which never settled).  The floor is per state and looks only at
+    the state's successors: one expensive state elsewhere (even an unreachable one) must
+    not loosen it for the others.
     """
     finite = np.isfinite(new) & np.isfinite(old)
     step = np.abs(new[finite] - old[finite])
-    floor = 4.0 * np.finfo(np.float64).eps * np.abs(new[finite])
+    if np.all(step <= tol * tau):
+        return True
+    magnitude = np.where(np.isfinite(old), np.abs(old), 0.0)
+    with np.errstate(invalid="ignore"):
+        terms = np.abs(cost) + gamma * _expected_next(matrix, magnitude, cost.shape)
+    largest = np.where(np.isfinite(cost), terms, 0.0).max(axis=1)
+    scale = np.maximum(np.abs(new), largest)[finite]
+    floor = 4.0 * np.finfo(np.float64).eps * scale
     return bool(np.all(step <= np.maximum(tol * tau, floor)))
 
 
@@ -581,7 +603,7 @@ def _evaluate_policy(
     gamma: float,
     terminal: np.ndarray,
 ) -> np.ndarray | None:
-    """The value ``V^pi`` of the stationary ``policy`` (one backup's), or None if singular.
+    """The value ``V^pi`` of the stationary ``policy`` (one backup's), or None.
 
     ``V^pi = c_pi + discount P_pi V^pi`` with ``c_pi(s) = sum_a pi(a|s) (c(s, a) + tau log
     pi(a|s))``, the expected cost plus ``tau`` times the negative entropy of the policy
@@ -589,13 +611,15 @@ def _evaluate_policy(
     policy comes from the backup that produced ``values`` and ``q_values``, so ``tau log pi
     = values - q_values`` wherever ``pi > 0``.  Solved on the non-terminal states of finite
     value; terminal states keep their terminal cost, and states of infinite value keep it
-    (a backup's policy never moves into them).
+    (a backup's policy never moves into them).  None where the solve cannot be trusted
+    (:func:`_solve_policy_values`).
     """
     with np.errstate(invalid="ignore"):
         entropy = (values[:, None] - q_values) if tau > 0.0 else 0.0
         step = np.where(policy > 0, cost + entropy, 0.0)
     c_pi = (policy * step).sum(axis=1)
-    return _solve_policy_values(matrix, policy, c_pi, values, gamma, terminal)
+    solved = _solve_policy_values(matrix, policy, c_pi, values, gamma, terminal)
+    return None if solved is None else solved[0]
 
 
 def _solve_policy_values(
@@ -605,20 +629,25 @@ def _solve_policy_values(
     values: np.ndarray,
     gamma: float,
     terminal: np.ndarray,
-) -> np.ndarray | None:
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Solve ``V = step_cost + gamma P_pi V`` by sparse LU on the live states.
 
     The live states are the non-terminal ones where ``values`` is finite; every other state
-    keeps its entry of ``values``.  None when the system is singular, its solution is not
-    finite (a first-exit policy with a cycle it never leaves), or the policy moves from a
-    live state into one of infinite value.
+    keeps its entry of ``values``.  Returns ``(V, steps)``, where ``steps`` solves the same
+    system for a unit cost and zero boundary values: the expected number of (discounted)
+    steps before a terminal state, 0 off the live states.  ``steps`` bounds the system's
+    condition (its inverse's infinity norm), so where it exceeds
+    :data:`POLICY_EVALUATION_MAX_STEPS` the solve is refused: a first-exit policy that
+    exits with probability ``1e-18`` per step leaves an LU solution of size 1e30.  None
+    then, and when the system is singular, its solution not finite, or the policy moves
+    from a live state into one of infinite value.
     """
     n_states = values.size
     n_actions = policy.shape[1]
     live = np.isfinite(values) & ~terminal
     index = np.flatnonzero(live)
     if index.size == 0:
-        return values.copy()
+        return values.copy(), np.zeros(n_states)
     rows = np.repeat(np.arange(index.size), n_actions)
     columns = (index[:, None] * n_actions + np.arange(n_actions)).ravel()
     pick = sp.csr_array(
@@ -632,32 +661,34 @@ def _solve_policy_values(
     if not np.isfinite(known_values[into_known.indices]).all():
         return None
     boundary = into_known @ np.where(np.isfinite(known_values), known_values, 0.0)
-    rhs = step_cost[index] + gamma * boundary
+    rhs = np.column_stack([step_cost[index] + gamma * boundary, np.ones(index.size)])
     system = sp.eye_array(index.size, format="csc") - gamma * sp.csc_array(p_pi[:, index])
     with warnings.catch_warnings():
         warnings.simplefilter("error", MatrixRankWarning)
         try:
-            solution = np.atleast_1d(spsolve(system, rhs))
-        except MatrixRankWarning:
+            solution = splu(system).solve(rhs)
+        except (RuntimeError, MatrixRankWarning):  # "Factor is exactly singular"
             return None
     if not np.isfinite(solution).all():
         return None
+    steps = solution[:, 1]
+    if steps.max() > POLICY_EVALUATION_MAX_STEPS or steps.min() < 0.0:
+        return None
     solved = values.copy()
-    solved[index] = solution
-    return solved
+    solved[index] = solution[:, 0]
+    all_steps = np.zeros(n_states)
+    all_steps[index] = steps
+    return solved, all_steps
 
 
 def _exit_times(
     matrix: sp.csr_array, policy: np.ndarray, values: np.ndarray, terminal: np.ndarray
 ) -> np.ndarray:
     """Expected number of steps to a terminal state under ``policy``, from each state of
-    finite value (0 elsewhere; ``+inf`` for all of them if the policy may never exit)."""
-    zero_boundary = np.where(np.isfinite(values) & ~terminal, 0.0, np.inf)
-    zero_boundary[terminal] = 0.0
-    times = _solve_policy_values(matrix, policy, np.ones(values.size), zero_boundary, 1.0, terminal)
-    if times is None:
-        return np.full(values.size, np.inf)
-    return np.where(np.isfinite(times), times, 0.0)
+    finite value (0 elsewhere; ``+inf`` everywhere if the policy may never exit, or takes
+    more than :data:`POLICY_EVALUATION_MAX_STEPS` steps on average)."""
+    solved = _solve_policy_values(matrix, policy, np.zeros(values.size), values, 1.0, terminal)
+    return np.full(values.size, np.inf) if solved is None else solved[1]
 
 
 def _stationary_soft_value_iteration(
@@ -689,10 +720,14 @@ def _stationary_soft_value_iteration(
             matrix, cost, values, tau, gamma, terminal_index, c_term
         )
         residual = _relative_change(new_values, values)
-        settled = residual <= tol and (tau == 0.0 or _policy_settled(new_values, values, tol, tau))
-        if iteration % STALL_CHECK_EVERY == 0:
+        settled = residual <= tol and (
+            tau == 0.0 or _policy_settled(new_values, values, tol, tau, matrix, cost, gamma)
+        )
+        if gamma == 1.0 and iteration % STALL_CHECK_EVERY == 0:
             # A contraction shrinks the absolute change geometrically; a soft first-exit
             # problem with cheap cycles drifts *down* to -inf at a constant rate instead.
+            # (With a discount below 1 the backup contracts: nothing can diverge, and a
+            # change that stays constant is a rounding cycle, reported as not converged.)
             # Values that climb at a constant rate (from V = 0, through cheap cycles in
             # front of an expensive exit) are still converging: only a fall counts.
             finite = np.isfinite(new_values) & np.isfinite(values)
@@ -775,9 +810,18 @@ def _stationary_soft_value_iteration(
             stacklevel=3,
         )
     elif not converged and not never_exits and not unsettled:
+        if residual > tol:
+            unmet = f"relative change {residual:.3g} > tol={tol:g}"
+        else:  # the policy's rule: an absolute change of at most tol * temperature
+            finite = np.isfinite(values) & np.isfinite(previous)
+            change = float(np.abs(values[finite] - previous[finite]).max(initial=0.0))
+            unmet = (
+                f"a value still changes by {change:.3g} > tol * temperature = {tol * tau:.3g} "
+                "(the policy magnifies it by 1 / temperature)"
+            )
         warnings.warn(
-            f"soft_value_iteration (horizon=None) did not converge: relative change "
-            f"{residual:.3g} > tol={tol:g} after {iteration} iterations. Raise max_iter "
+            f"soft_value_iteration (horizon=None) did not converge: {unmet} after "
+            f"{iteration} iterations. Raise max_iter "
             f"(now {max_iter}), loosen tol, lower discount, or use "
             "method='policy_iteration' (a few dozen iterations at any discount); with first "
             "exit at a positive temperature the soft values diverge when zero-cost cycles "

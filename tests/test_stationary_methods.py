@@ -185,10 +185,50 @@ def test_policy_iteration_reports_first_exit_values_that_fall_to_minus_infinity(
     V by exp(V)), and Newton's steps ran down that slope to V = -23.6, where the change is
     below tol: it came back as converged."""
     problem = zero_cost_cycle_problem
-    with pytest.warns(mg.ConvergenceWarning, match="not settled"):
+    with pytest.warns(mg.ConvergenceWarning, match="is diverging"):
         sol = mg.soft_value_iteration(problem.mdp(), problem.cost, horizon=None, method=PI)
     assert not sol.converged
-    assert sol.values[0] < -1.0
+    assert sol.values[0] < -20.0
+    with pytest.warns(mg.ConvergenceWarning, match=r"still changes by .* > tol \* temperature"):
+        sol = mg.soft_value_iteration(
+            problem.mdp(), problem.cost, horizon=None, method=PI, max_iter=30
+        )
+    assert not sol.converged
+
+
+def test_policy_iteration_refuses_to_evaluate_a_policy_that_hardly_exits():
+    """A random first-exit MDP (found by a fuzz run): from V = 0 the myopic policy of state
+    3 stays put with probability 1 - 1e-31 (a self-loop of cost 0.29 against exits costing
+    1.0 and more at temperature 0.01), so its evaluation is singular to float64.  The LU
+    solve returned V = -2.3e30 although every cost is positive, and the solver then stopped
+    at 'a fixed point that never exits'.  Such a policy is no longer evaluated (its
+    expected exit time, the system's condition, is beyond 1e9 steps); plain backups take
+    over and reach value iteration's answer."""
+    inf = np.inf
+    P = np.zeros((4, 4, 4))
+    P[0, 0, 3] = P[0, 3, 1] = P[3, 0, 3] = 1.0
+    P[0, 1, [1, 2]] = [0.7821790209810802, 0.2178209790189198]
+    P[0, 2, [1, 3]] = [0.8824798196165838, 0.11752018038341604]
+    P[3, 1, [2, 3]] = [0.6726348457803529, 0.32736515421964696]
+    P[3, 2, [2, 3]] = [0.9152303583156212, 0.08476964168437887]
+    P[3, 3, [0, 2]] = [0.4956915899938756, 0.5043084100061244]
+    P[1, :, 1] = P[2, :, 2] = 1.0  # terminal
+    cost = np.array(
+        [
+            [inf, inf, 0.21440332278512775, 0.7034713776762663],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.2922081228396308, inf, 0.323356723242922, 0.5838014423131838],
+        ]
+    )
+    terminal_cost = [0.19358031812374654, 0.5718811696606189, 0.8182623615763115, 0.2466]
+    mdp = mg.TabularMDP.from_dense(P, np.full(4, 0.25), terminal=[False, True, True, False])
+    kwargs = dict(temperature=0.01, terminal_cost=terminal_cost, tol=1e-12)
+    plain = no_warnings_solve(mdp, cost, **kwargs)
+    newton = no_warnings_solve(mdp, cost, method=PI, **kwargs)
+    assert plain.converged and newton.converged
+    np.testing.assert_allclose(newton.values, plain.values, rtol=1e-11)
+    np.testing.assert_allclose(plain.values[[0, 3]], [0.85675988, 1.17156874], rtol=1e-8)
 
 
 @pytest.mark.parametrize("temperature", [0.0, 1e-6])
@@ -268,3 +308,47 @@ def test_property_both_methods_reach_the_same_discounted_fixed_point(problem):
     backed_up = np.array(backed_up)
     np.testing.assert_array_equal(np.isfinite(backed_up), finite)
     np.testing.assert_allclose(backed_up[finite], newton.values[finite], atol=1e-12 * scale)
+
+
+def test_value_iteration_settles_where_large_costs_cancel_against_the_next_values():
+    """Costs of +-7e5 at discount 0.9 (a fuzz case): ``c`` and ``0.9 P V`` cancel to values
+    whose rounding cycle spans several ulp of ``V`` itself, above the old floor (4 ulp of
+    V), so the iteration never settled, and after 2000 sweeps its stall check called a
+    discounted problem, which cannot diverge, "diverging"."""
+    inf = np.inf
+    successors = {
+        (0, 0): {4: 0.5761582177083732, 5: 0.4238417822916269},
+        (0, 1): {2: 0.39533831088440763, 3: 0.6046616891155925},
+        (1, 0): {2: 0.015655961991339885, 3: 0.9843440380086601},
+        (1, 1): {3: 0.7914385265613055, 4: 0.2085614734386945},
+        (2, 0): {3: 1.0},
+        (2, 1): {0: 1.0},
+        (3, 0): {2: 0.005676039175433877, 4: 0.9943239608245661},
+        (3, 1): {2: 1.0},
+        (4, 0): {4: 1.0},
+        (4, 1): {4: 1.0},
+        (5, 0): {4: 1.0},
+        (5, 1): {0: 0.17369744111959276, 5: 0.8263025588804073},
+    }
+    P = np.zeros((6, 2, 6))
+    for (s, a), row in successors.items():
+        for nxt, p in row.items():
+            P[s, a, nxt] = p
+    cost = np.array(
+        [
+            [-442545.72027180216, 861736.0129489093],
+            [401648.73018516746, 410260.25848548755],
+            [605955.6689795682, inf],
+            [-470488.3867388603, -658832.7572330527],
+            [0.0, 0.0],
+            [-679344.0576396139, -32902.03417586901],
+        ]
+    )
+    terminal = [False, False, False, False, True, False]
+    mdp = mg.TabularMDP.from_dense(P, np.full(6, 1 / 6), terminal=terminal)
+    kwargs = dict(discount=0.9, terminal_cost=np.full(6, 0.8943009043256719), tol=1e-12)
+    plain = no_warnings_solve(mdp, cost, **kwargs)
+    newton = no_warnings_solve(mdp, cost, method=PI, **kwargs)
+    assert plain.converged and plain.n_iterations < 1000
+    np.testing.assert_allclose(plain.values, newton.values, rtol=1e-11)
+    np.testing.assert_allclose(plain.policy, newton.policy, atol=1e-9)
