@@ -42,6 +42,7 @@ intended move (1, or ``sqrt(2)`` for a diagonal).  A linear cost is ``features @
 from __future__ import annotations
 
 import numbers
+import os
 import string
 import textwrap
 from collections.abc import Mapping, Sequence
@@ -59,7 +60,7 @@ from ._validation import (
     linear_cost,
     readonly,
 )
-from .mdp import TabularMDP
+from .mdp import TabularMDP, _FrozenState
 
 __all__ = ["GridWorld", "make_random_map", "ACTIONS_4", "ACTIONS_8", "DEFAULT_PALETTE"]
 
@@ -154,7 +155,7 @@ def _weight(value: Any, key: str) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class GridWorld:
+class GridWorld(_FrozenState):
     """A grid map with its tabular MDP and features.
 
     Build one with :meth:`from_text`, :meth:`from_image`, :func:`make_random_map` or
@@ -187,6 +188,10 @@ class GridWorld:
     state_cells : ndarray of int, shape (n_states, 2)
         ``(row, col)`` of each state.
     name : str or None
+
+    Notes
+    -----
+    A grid world is immutable: its arrays are read-only, in pickles and deep copies too.
     """
 
     cells: np.ndarray
@@ -275,22 +280,38 @@ class GridWorld:
         palette : mapping of (r, g, b) to a map character, optional
             Defaults to :data:`DEFAULT_PALETTE` (black wall, white free, green start, red
             goal, and terrain colours).  Every pixel's colour must be in the palette.
-            Alpha is ignored.  A 16-bit greyscale image is read as 8-bit grey: its values
-            must be multiples of 257 (``v = 257 g`` is the 16-bit form of grey ``g``), so
-            no pixel is rounded into a palette colour it does not have.
+            Alpha is ignored.  A 16-bit image (greyscale, or 16 bits per channel RGB /
+            RGBA) is read as 8-bit: its values must be multiples of 257 (``v = 257 g`` is
+            the 16-bit form of the 8-bit value ``g``), so no pixel is rounded into a
+            palette colour it does not have.
         connectivity, slip, cut_corners, terrain_names, name
             As in :meth:`from_text`.
+
+        Raises
+        ------
+        TypeError
+            If ``path`` is not a str or path-like, or ``palette`` is not a mapping.
+        ValueError
+            If ``path`` is not a readable image, a palette entry is not an ``(r, g, b)``
+            triple of integers in 0..255 mapped to one map character, a pixel's colour is
+            not in the palette, or a 16-bit value is not a multiple of 257.
         """
         try:
             from PIL import Image
         except ImportError as error:  # pragma: no cover - pillow ships with matplotlib
             raise ImportError("GridWorld.from_image needs Pillow: pip install pillow") from error
+        if not isinstance(path, str | os.PathLike):
+            raise TypeError(f"path must be a str or a path-like object, got {type(path).__name__}.")
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"path {str(path)!r} is not a file.")
+        table = _check_palette(palette)
+        wide = None
         try:
             with Image.open(path) as image:
                 mode = image.mode
+                if not mode.startswith("I"):
+                    wide = _wide_rawmode(image)
                 if mode.startswith("I"):
                     grey = np.asarray(image, dtype=np.int64)
                 else:
@@ -303,13 +324,9 @@ class GridWorld:
             )
         if mode.startswith("I"):
             rgb = _rgb_from_wide_grey(grey, str(path))
-        if palette is not None and not isinstance(palette, Mapping):
-            raise TypeError(
-                "palette must be a mapping of (r, g, b) colours to map characters, got "
-                f"{type(palette).__name__}."
-            )
-        palette = dict(DEFAULT_PALETTE if palette is None else palette)
-        cells = _cells_from_rgb(rgb, palette)
+        elif wide is not None:
+            _check_wide_colour(path, rgb, wide)
+        cells = _cells_from_rgb(rgb, table)
         return cls.from_cells(
             cells,
             connectivity=connectivity,
@@ -503,12 +520,20 @@ class GridWorld:
     def state_of(self, row: Any, col: Any) -> Any:
         """The state of cell ``(row, col)``; arrays are converted elementwise.
 
-        Raises ``ValueError`` for a cell off the map or on a wall.
+        Raises ``TypeError`` for non-integer ``row`` / ``col`` and ``ValueError`` for arrays
+        that do not broadcast together, or a cell off the map or on a wall.
         """
         r = np.asarray(row)
         c = np.asarray(col)
         if not (np.issubdtype(r.dtype, np.integer) and np.issubdtype(c.dtype, np.integer)):
             raise TypeError(f"row and col must be integers, got {row!r}, {col!r}.")
+        try:
+            np.broadcast_shapes(r.shape, c.shape)
+        except ValueError:
+            raise ValueError(
+                f"row has shape {r.shape} and col has shape {c.shape}, which do not broadcast "
+                "together; give one row per col (or a scalar for either)."
+            ) from None
         n_rows, n_cols = self.shape
         outside = (r < 0) | (r >= n_rows) | (c < 0) | (c >= n_cols)
         if np.any(outside):
@@ -558,7 +583,8 @@ class GridWorld:
         ----------
         weights : array_like of shape (n_features,), or mapping of feature name to weight
             A mapping may name terrain classes by feature name (``"terrain:water"``) or by
-            terrain name (``"water"``); unnamed features get weight 0.
+            terrain name (``"water"``), not both for one feature (a ``ValueError``); unnamed
+            features get weight 0.
 
         Examples
         --------
@@ -569,6 +595,7 @@ class GridWorld:
         """
         if isinstance(weights, Mapping):
             vector = np.zeros(len(self.feature_names))
+            named_by: dict[str, Any] = {}
             for key, value in weights.items():
                 full = key if key in self.feature_names else f"terrain:{key}"
                 if full not in self.feature_names:
@@ -576,6 +603,12 @@ class GridWorld:
                         f"weights names {key!r}, which is not a feature of this map; the "
                         f"features are {list(self.feature_names)}."
                     )
+                if full in named_by:
+                    raise ValueError(
+                        f"weights names the feature {full!r} twice, as {named_by[full]!r} and "
+                        f"{key!r}; give each feature one weight."
+                    )
+                named_by[full] = key
                 vector[self.feature_names.index(full)] = _weight(value, key)
         else:
             _refuse_booleans(weights, "weights", "a weight is a number (one per feature)")
@@ -594,18 +627,28 @@ class GridWorld:
     ) -> None:
         """Write the map as a PNG, one pixel per cell (the inverse of :meth:`from_image`).
 
-        The file is written to a temporary name and renamed, so a failure leaves no partial
-        file.
+        Parameters
+        ----------
+        path : str or Path
+            A ``.png`` file in an existing, writable directory.
+        palette : mapping of (r, g, b) to a map character, optional
+            Defaults to :data:`DEFAULT_PALETTE`; checked as :meth:`from_image` checks it
+            (``(r, g, b)`` triples of integers in 0..255, each mapped to one map character),
+            and it must have a colour for every character of the map.  A character with
+            several colours is drawn in the last one.
+
+        Raises
+        ------
+        TypeError
+            If ``palette`` is not a mapping.
+        ValueError
+            If a palette entry is malformed, a map character has no colour, or ``path``
+            cannot be written.  Everything is checked before writing; the file is written to
+            a temporary name and renamed, so a failure leaves no (partial) file.
         """
         from PIL import Image
 
-        if palette is not None and not isinstance(palette, Mapping):
-            raise TypeError(
-                "palette must be a mapping of (r, g, b) colours to map characters, got "
-                f"{type(palette).__name__}."
-            )
-        palette = dict(DEFAULT_PALETTE if palette is None else palette)
-        colour_of = {char: colour for colour, char in palette.items()}
+        colour_of = {char: colour for colour, char in _check_palette(palette).items()}
         missing = sorted(set(np.unique(self.cells).tolist()) - set(colour_of))
         if missing:
             raise ValueError(f"palette has no colour for map character(s) {missing}.")
@@ -675,9 +718,20 @@ def _rgb_from_wide_grey(grey: np.ndarray, where: str) -> np.ndarray:
     return np.repeat((grey // 257)[..., None], 3, axis=-1)
 
 
-def _cells_from_rgb(rgb: np.ndarray, palette: Mapping[tuple[int, int, int], str]) -> np.ndarray:
-    keys = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
-    table: dict[int, str] = {}
+def _check_palette(palette: Any) -> dict[tuple[int, int, int], str]:
+    """The validated palette (``None``: :data:`DEFAULT_PALETTE`), keys as tuples of ints.
+
+    Shared by :meth:`GridWorld.from_image` and :meth:`GridWorld.to_image`, so that a palette
+    one of them refuses is refused by the other, with the same message.
+    """
+    if palette is None:
+        palette = DEFAULT_PALETTE
+    elif not isinstance(palette, Mapping):
+        raise TypeError(
+            "palette must be a mapping of (r, g, b) colours to map characters, got "
+            f"{type(palette).__name__}."
+        )
+    table: dict[tuple[int, int, int], str] = {}
     for colour, char in palette.items():
         if (
             isinstance(colour, str)
@@ -696,18 +750,88 @@ def _cells_from_rgb(rgb: np.ndarray, palette: Mapping[tuple[int, int, int], str]
                 f"palette maps {tuple(colour)} to {char!r}; each colour must map to one map "
                 "character (see the legend of GridWorld.from_text)."
             )
-        table[(int(colour[0]) << 16) | (int(colour[1]) << 8) | int(colour[2])] = char
+        table[(int(colour[0]), int(colour[1]), int(colour[2]))] = char
+    return table
+
+
+def _wide_rawmode(image: Any) -> str | None:
+    """The raw mode of an image Pillow decodes to 8 bits from 16 bits per channel
+    (``"RGB;16B"`` for a 16-bit RGB PNG), or ``None`` for any other image.  Read from the
+    not yet loaded image's tiles."""
+    for tile in getattr(image, "tile", None) or ():
+        args = tile[3] if len(tile) > 3 else None
+        rawmode = args if isinstance(args, str) else (args[0] if args else None)
+        if isinstance(rawmode, str) and ";16" in rawmode:
+            return rawmode
+    return None
+
+
+def _low_bytes(path: Path) -> np.ndarray | None:
+    """The low bytes of the RGB channels of a 16-bit-per-channel image, ``(H, W, 3)``.
+
+    Pillow keeps the high byte of each 16-bit value.  Decoding the same data with the raw
+    mode of the opposite byte order (``RGB;16L`` for ``RGB;16B`` data) keeps the other
+    byte.  ``None`` when that is not possible (a raw mode without such a twin, e.g. 16-bit
+    grey with alpha).
+    """
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            swapped = []
+            for tile in image.tile:
+                items = list(tile)
+                rawmode = items[3]
+                if not isinstance(rawmode, str) or not rawmode.endswith((";16B", ";16L")):
+                    return None
+                items[3] = rawmode[:-1] + ("L" if rawmode.endswith("B") else "B")
+                make = getattr(type(tile), "_make", None)
+                swapped.append(make(items) if make is not None else tuple(items))
+            image.tile = swapped
+            return np.asarray(image.convert("RGB"), dtype=np.int64)
+    except (OSError, ValueError):
+        return None
+
+
+def _check_wide_colour(path: Path, high: np.ndarray, rawmode: str) -> None:
+    """Raise unless every RGB value of a 16-bit-per-channel image is a multiple of 257.
+
+    ``high`` holds the high bytes (what Pillow returns); a 16-bit value ``v = 256 h + l`` is
+    the exact 16-bit form of an 8-bit value iff ``v = 257 h``, that is ``l == h``.
+    """
+    low = _low_bytes(path)
+    if low is None or low.shape != high.shape:
+        raise ValueError(
+            f"path {str(path)!r} is an image with 16 bits per channel (raw mode {rawmode!r}), "
+            "which Pillow reads only as 8 bits; palette colours are 8-bit, so save the map as "
+            "an 8-bit PNG."
+        )
+    bad = (low != high).any(axis=-1)
+    if bad.any():
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        value = tuple(int(v) for v in 256 * high[row, col] + low[row, col])
+        raise ValueError(
+            f"path {str(path)!r} is an image with 16 bits per channel whose pixel (row {row}, "
+            f"col {col}) has colour {value}, which is no 8-bit colour (each channel a multiple "
+            "of 257); palette colours are 8-bit, so save the map as an 8-bit PNG."
+        )
+
+
+def _cells_from_rgb(rgb: np.ndarray, table: Mapping[tuple[int, int, int], str]) -> np.ndarray:
+    """Map characters of an ``(H, W, 3)`` 8-bit image under a checked palette ``table``."""
+    keys = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    by_key = {(r << 16) | (g << 8) | b: char for (r, g, b), char in table.items()}
     unique, inverse = np.unique(keys, return_inverse=True)
     chars = []
     for value in unique.tolist():
-        if value not in table:
+        if value not in by_key:
             row, col = (int(i) for i in np.argwhere(keys == value)[0])
             colour = (value >> 16, (value >> 8) & 255, value & 255)
             raise ValueError(
                 f"pixel ({row}, {col}) has colour {colour}, which is not in the palette "
-                f"(known colours: {sorted(palette)})."
+                f"(known colours: {sorted(table)})."
             )
-        chars.append(table[value])
+        chars.append(by_key[value])
     return np.array(chars, dtype="<U1")[inverse.reshape(keys.shape)]
 
 
@@ -737,10 +861,15 @@ def make_random_map(
     wall_density : float in [0, 0.9], default 0.2
         Fraction of cells that are walls (before the path is carved).
     terrain : sequence of str, default ("g", "w")
-        Terrain letters to scatter.
+        Terrain letters to scatter (a string such as ``"gw"`` is its letters; empty for
+        none).
     terrain_density : float in [0, 1], default 0.3
         Fraction of free cells covered by terrain.
-    smoothness : float, default 2.0
+    smoothness : float >= 0, default 2.0
+        Standard deviation, in cells, of the Gaussian blur that makes the blobs (0: no
+        blur).  Along each axis it is capped at the map's length on that axis: a blob as
+        large as the map is as smooth as noise gets on a wrapped map (a larger blur only
+        flattens it further), and the cap keeps the work proportional to the map's size.
     connectivity, slip, name
         As in :meth:`GridWorld.from_text`.
 
@@ -767,14 +896,28 @@ def make_random_map(
         check_scalar(terrain_density, "terrain_density", min_value=0.0, max_value=1.0)
     )
     smoothness = float(check_scalar(smoothness, "smoothness", min_value=0.0))
+    if isinstance(terrain, np.ndarray) and terrain.ndim == 1:
+        terrain = terrain.tolist()
+    if isinstance(terrain, bytes | bytearray) or not isinstance(terrain, Sequence):
+        raise TypeError(
+            "terrain must be a sequence of terrain letters (e.g. ('g', 'w') or 'gw'), got "
+            f"{type(terrain).__name__}."
+        )
+    terrain = tuple(terrain)
     for char in terrain:
+        if not isinstance(char, str):
+            raise TypeError(
+                f"terrain must hold terrain letters (str), got {type(char).__name__} ({char!r})."
+            )
         if char not in TERRAIN_LETTERS:
             raise ValueError(f"terrain letter {char!r} must be a letter other than S and G.")
     n_rows, n_cols = int(shape[0]), int(shape[1])
+    # The blur's standard deviation, capped at the map's length along each axis.
+    sigma = (min(smoothness, float(n_rows)), min(smoothness, float(n_cols)))
 
     def blobs() -> np.ndarray:
         noise = generator.standard_normal((n_rows, n_cols))
-        return ndimage.gaussian_filter(noise, smoothness, mode="wrap") if smoothness else noise
+        return ndimage.gaussian_filter(noise, sigma, mode="wrap") if smoothness else noise
 
     cells = np.full((n_rows, n_cols), FREE, dtype="<U1")
     if wall_density > 0:

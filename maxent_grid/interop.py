@@ -84,7 +84,7 @@ from ._validation import (
     sum_tolerance,
 )
 from .dp import _reached_from
-from .mdp import TabularMDP
+from .mdp import TabularMDP, _FrozenState
 
 __all__ = [
     "GYMNASIUM_ENV_ID",
@@ -123,7 +123,7 @@ MSG_NO_TABLE = (
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True, eq=False)
-class ImportedMDP:
+class ImportedMDP(_FrozenState):
     """An MDP read from another library: the result of :func:`from_gymnasium`.
 
     Attributes
@@ -139,6 +139,10 @@ class ImportedMDP:
         States the environment can ever be in: reachable from the initial distribution
         before the episode ends, plus the terminal states such paths end in.  ``mdp`` and
         ``cost`` are exact on these; elsewhere see the module notes.
+
+    Notes
+    -----
+    The arrays are read-only, in pickles and deep copies too.
     """
 
     mdp: TabularMDP
@@ -154,7 +158,7 @@ class ImportedMDP:
 
 
 @dataclass(frozen=True, eq=False)
-class TabularModel:
+class TabularModel(_FrozenState):
     """Dense tabular model with the attribute layout of imitation and seals.
 
     imitation's ``mce_partition_fh(model)`` and ``mce_occupancy_measures(model)`` read
@@ -180,6 +184,10 @@ class TabularModel:
     ----------
     state_dim, action_dim : int
         seals' names of ``n_states`` and ``n_actions`` (older imitation reads the latter).
+
+    Notes
+    -----
+    The arrays are read-only, in pickles and deep copies too.
     """
 
     transition_matrix: np.ndarray
@@ -356,8 +364,10 @@ def _episode_limit(env: Any, base: Any) -> int | None:
 
 
 def _read_table(table: Any, n_states: int, n_actions: int) -> tuple[np.ndarray, ...]:
-    """Flatten ``P[s][a]`` into arrays ``(source, action, target, prob, reward, terminated)``."""
-    src, act, dst, prob, rew, term = [], [], [], [], [], []
+    """Flatten ``P[s][a]`` into arrays ``(source, action, target, prob, reward, terminated,
+    tolerance)``; ``tolerance`` is each probability's "sums to one" tolerance, dtype-aware
+    (:func:`~maxent_grid._validation.sum_tolerance`: about 1e-6 for a float32)."""
+    src, act, dst, prob, rew, term, tol = [], [], [], [], [], [], []
     for s in range(n_states):
         try:
             row = table[s]
@@ -383,7 +393,8 @@ def _read_table(table: Any, n_states: int, n_actions: int) -> tuple[np.ndarray, 
                     raise ValueError(
                         f"{where}: next_state {int(nxt)} is out of range 0..{n_states - 1}."
                     )
-                if not isinstance(p, numbers.Real) or not 0 <= p <= 1 + SUM_TOLERANCE:
+                p_tol = sum_tolerance(p)
+                if not isinstance(p, numbers.Real) or not 0 <= p <= 1 + p_tol:
                     raise ValueError(f"{where}: prob {p!r} must be a probability in [0, 1].")
                 if not isinstance(r, numbers.Real) or math.isnan(r) or r == math.inf:
                     raise ValueError(f"{where}: reward {r!r} must be a number < +inf.")
@@ -395,6 +406,7 @@ def _read_table(table: Any, n_states: int, n_actions: int) -> tuple[np.ndarray, 
                 prob.append(float(p))
                 rew.append(float(r))
                 term.append(bool(done))
+                tol.append(p_tol)
     return (
         np.array(src, dtype=np.int64),
         np.array(act, dtype=np.int64),
@@ -402,6 +414,7 @@ def _read_table(table: Any, n_states: int, n_actions: int) -> tuple[np.ndarray, 
         np.array(prob, dtype=np.float64),
         np.array(rew, dtype=np.float64),
         np.array(term, dtype=bool),
+        np.array(tol, dtype=np.float64),
     )
 
 
@@ -443,6 +456,11 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
     explained in the module docstring, :mod:`maxent_grid.interop`.  With the costs negated,
     the hard (``temperature=0``) values of :func:`~maxent_grid.soft_value_iteration` are the
     negated optimal returns: ``-values`` is the optimal expected return.
+
+    Probabilities are checked as :meth:`TabularMDP.from_dense` checks them: each
+    ``(s, a)`` row must sum to 1 within ``1e-9``, or within ``8 eps`` of the least precise
+    dtype among its probabilities (about ``1e-6`` for ``numpy.float32``; three float32
+    thirds sum to ``1.00000003``); such rows are renormalised in float64.
 
     Examples
     --------
@@ -507,7 +525,7 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
     else:
         init = check_distribution(initial, n_states, "initial")
 
-    src, act, dst, prob, rew, term = _read_table(table, n_states, n_actions)
+    src, act, dst, prob, rew, term, tol = _read_table(table, n_states, n_actions)
     positive = prob > 0
 
     # Live states: reachable from the initial distribution before the episode ends.
@@ -534,7 +552,11 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
 
     rows = src * n_actions + act
     sums = np.bincount(rows, weights=prob, minlength=n_states * n_actions)
-    bad = (np.abs(sums - 1.0) > SUM_TOLERANCE) & ~np.repeat(terminal, n_actions)
+    # Each row is checked to the precision of its least precise probability, as
+    # TabularMDP.from_dense checks an array: float32 rows to 8 eps, float64 ones to 1e-9.
+    row_tol = np.full(n_states * n_actions, SUM_TOLERANCE)
+    np.maximum.at(row_tol, rows, tol)
+    bad = (np.abs(sums - 1.0) > row_tol) & ~np.repeat(terminal, n_actions)
     if bad.any():
         row = int(np.argmax(bad))
         s, a = divmod(row, n_actions)
@@ -542,6 +564,10 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
             f"env.unwrapped.P[{s}][{a}] has probabilities summing to {float(sums[row])!r}; "
             "the outcomes of each (state, action) must sum to 1."
         )
+    # Less precise rows are renormalised in float64 (the costs below then average over the
+    # distribution the MDP holds).
+    rescale = (row_tol > SUM_TOLERANCE) & (sums > 0)
+    prob = prob / np.where(rescale, sums, 1.0)[rows]
 
     keep = positive & ~terminal[src]
     with np.errstate(invalid="ignore"):

@@ -7,6 +7,7 @@ a path to a PNG map, and returns a :class:`~maxent_grid.GridWorld`.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -53,7 +54,10 @@ def load_map(spec: str | Path = DEFAULT_MAP, **options: Any) -> GridWorld:
         :meth:`GridWorld.from_image`) or any other path (read as a text map).
     **options
         Passed to :meth:`GridWorld.from_text` / :meth:`GridWorld.from_image`
-        (``connectivity``, ``slip``, ``cut_corners``, ``terrain_names``).
+        (``connectivity``, ``slip``, ``cut_corners``, ``terrain_names``, ``name``), for a
+        built-in map as for a file.  A built-in map's own terrain names are kept unless
+        ``terrain_names`` renames them (``None`` keeps them all), and its ``name`` is the
+        built-in name unless ``name`` is given; a file's is the file's stem.
 
     Examples
     --------
@@ -66,13 +70,20 @@ def load_map(spec: str | Path = DEFAULT_MAP, **options: Any) -> GridWorld:
     infos = {info.name: info for info in list_maps()}
     if isinstance(spec, str) and spec in infos:
         info = infos[spec]
-        names = {**info.terrain_names, **options.pop("terrain_names", {})}
+        extra = options.pop("terrain_names", None)
+        if extra is None:
+            names = dict(info.terrain_names)
+        elif isinstance(extra, Mapping):
+            names = {**info.terrain_names, **extra}
+        else:  # GridWorld.from_cells names the type
+            names = extra
+        options.setdefault("name", info.name)
         resource = _maps_dir().joinpath(info.file)
         with resources.as_file(resource) as path:
             if info.file.endswith(".png"):
-                return GridWorld.from_image(path, terrain_names=names, name=info.name, **options)
+                return GridWorld.from_image(path, terrain_names=names, **options)
             return GridWorld.from_text(
-                path.read_text(encoding="utf-8"), terrain_names=names, name=info.name, **options
+                path.read_text(encoding="utf-8"), terrain_names=names, **options
             )
     path = Path(spec)
     if not path.is_file():

@@ -15,6 +15,8 @@ them stays there (CONVENTIONS.md, "Terminal (absorbing) states").
 
 from __future__ import annotations
 
+import numbers
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -34,9 +36,40 @@ from ._validation import (
 
 __all__ = ["TabularMDP"]
 
+MSG_SUCCESSORS_NOT_INDICES = (
+    "successors must hold integer state indices in 0..{last}; successors[{i}, {j}, {k}] == "
+    "{value} is not one."
+)
+MSG_SUCCESSORS_DTYPE = (
+    "successors must hold integer state indices in 0..{last}, got an array of dtype {dtype}."
+)
+
+
+class _FrozenState:
+    """Pickling and copying for frozen dataclasses whose array fields are read-only.
+
+    Derived arrays (sparse operators, kernel layouts) may be cached on an instance under
+    names that start with an underscore.  A pickle or deep copy holds the public fields
+    only: the caches are rebuilt on use (never stale, never trusted from a file), and every
+    array field is made read-only again, as the constructor leaves it.  Without this, an
+    unpickled or deep-copied array would be writeable, and writing into it would silently
+    change a "frozen" object.
+    """
+
+    __slots__ = ()
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(
+                self, name, readonly(value) if isinstance(value, np.ndarray) else value
+            )
+
 
 @dataclass(frozen=True, eq=False)
-class TabularMDP:
+class TabularMDP(_FrozenState):
     """A finite MDP with sparse (padded successor-list) transitions.
 
     Parameters
@@ -61,7 +94,8 @@ class TabularMDP:
     Notes
     -----
     Build small MDPs with :meth:`from_dense` and large ones with :meth:`from_sparse` or this
-    constructor.  All arrays are stored read-only; the object is immutable.
+    constructor.  All arrays are stored read-only; the object is immutable, and so are its
+    pickles and deep copies (which leave out cached derived arrays).
 
     Examples
     --------
@@ -84,25 +118,9 @@ class TabularMDP:
     terminal: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        succ = np.asarray(self.successors)
-        if succ.ndim != 3:
-            raise ValueError(
-                f"successors has shape {succ.shape}, expected (n_states, n_actions, n_successors)."
-            )
-        if not np.issubdtype(succ.dtype, np.integer):
-            if succ.size and not np.all(np.mod(succ, 1) == 0):
-                raise TypeError("successors must hold integer state indices.")
-            succ = succ.astype(np.int64)
-        n_states, n_actions, _ = succ.shape
-        if n_states < 1 or n_actions < 1 or succ.shape[2] < 1:
-            raise ValueError(f"successors has shape {succ.shape}; every dimension must be >= 1.")
+        succ = _check_successors(self.successors)
+        n_states = succ.shape[0]
         index_dtype = np.int32 if n_states < 2**31 - 1 else np.int64
-        if succ.size and (succ.min() < 0 or succ.max() >= n_states):
-            bad = tuple(int(i) for i in np.argwhere((succ < 0) | (succ >= n_states))[0])
-            raise ValueError(
-                f"successors[{bad[0]}, {bad[1]}, {bad[2]}] == {int(succ[bad])}, "
-                f"must be a state index in 0..{n_states - 1}."
-            )
         succ = np.array(succ, dtype=index_dtype, order="C", copy=True)
 
         prob = as_float_array(self.probabilities, "probabilities")
@@ -129,20 +147,6 @@ class TabularMDP:
         object.__setattr__(self, "probabilities", readonly(np.array(prob, order="C", copy=True)))
         object.__setattr__(self, "initial", readonly(np.array(init, dtype=np.float64)))
         object.__setattr__(self, "terminal", readonly(np.array(term, dtype=bool)))
-
-    # --------------------------------------------------------------- pickling
-    # Derived arrays (sparse operators, kernel layouts) are cached on the instance under
-    # names that start with an underscore.  A pickle or deep copy holds the four fields
-    # only: the caches are rebuilt on use (never stale, never trusted from a file), and the
-    # fields are made read-only again, as the constructor leaves them.
-    def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
-
-    def __setstate__(self, state: dict) -> None:
-        for name, value in state.items():
-            object.__setattr__(
-                self, name, readonly(value) if isinstance(value, np.ndarray) else value
-            )
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -238,6 +242,15 @@ class TabularMDP:
             Required for the stacked form; in the sequence form it must equal the number
             of matrices if given.
 
+        Raises
+        ------
+        TypeError
+            If a matrix holds complex (or non-numeric) values, as :meth:`from_dense` does:
+            an imaginary part is never dropped.
+        ValueError
+            If a shape does not fit, a probability is negative or not finite, or a
+            non-terminal row does not sum to 1.
+
         Notes
         -----
         Float32 (or float16) probabilities are checked to their own precision (each row
@@ -249,6 +262,7 @@ class TabularMDP:
                 raise ValueError("transitions is an empty sequence; need one matrix per action.")
             n_states = mats[0].shape[0]
             for a, m in enumerate(mats):
+                _check_real(m, f"transitions[{a}]")
                 if m.shape != (n_states, n_states):
                     raise ValueError(
                         f"transitions[{a}] has shape {m.shape}, expected ({n_states}, {n_states})."
@@ -274,6 +288,7 @@ class TabularMDP:
                 raise TypeError("n_actions is required when transitions is a stacked matrix.")
             n_act = int(check_scalar(n_actions, "n_actions", kind=int, min_value=1))
             stacked = sp.csr_array(transitions)
+            _check_real(stacked, "transitions")
             n_states = stacked.shape[1]
             if stacked.shape[0] != n_states * n_act:
                 raise ValueError(
@@ -341,9 +356,32 @@ class TabularMDP:
         return dense
 
     def transition_probability(self, state: int, action: int, next_state: int) -> float:
-        """``P(next_state | state, action)``."""
-        row = self.successors[state, action] == next_state
-        return float(self.probabilities[state, action][row].sum())
+        """``P(next_state | state, action)``.
+
+        Parameters
+        ----------
+        state, next_state : int
+            State indices in ``0..n_states - 1``.
+        action : int
+            An action index in ``0..n_actions - 1``.
+
+        Returns
+        -------
+        float
+            The probability (the sum over the slots that hold ``next_state``).
+
+        Raises
+        ------
+        TypeError
+            If an index is not an integer (a float, a bool, an array).
+        ValueError
+            If an index is out of range; negative indices do not count from the end.
+        """
+        s = _check_index(state, "state", self.n_states, "a state")
+        a = _check_index(action, "action", self.n_actions, "an action")
+        t = _check_index(next_state, "next_state", self.n_states, "a state")
+        row = self.successors[s, a] == t
+        return float(self.probabilities[s, a][row].sum())
 
     def with_initial(self, initial: Any) -> TabularMDP:
         """A copy of this MDP with another initial distribution."""
@@ -354,6 +392,79 @@ class TabularMDP:
             f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"n_successors={self.n_successors}, n_terminal={int(self.terminal.sum())})"
         )
+
+
+def _check_successors(value: Any) -> np.ndarray:
+    """``successors`` as an integer array of shape ``(S, A, K)`` holding state indices.
+
+    Integer (and boolean) arrays are taken as they are; a float array must hold whole
+    numbers (``2.0``), checked in floating point before any cast, so that ``inf``, ``0.5``
+    or ``1e20`` are named as they were given, without a numpy cast warning.  Anything else
+    (strings, complex numbers) is a ``TypeError``.
+    """
+    try:
+        succ = np.asarray(value)
+    except ValueError:  # a ragged nested sequence
+        raise TypeError(
+            "successors must be an array of shape (n_states, n_actions, n_successors), got a "
+            "ragged nested sequence."
+        ) from None
+    if succ.ndim != 3:
+        raise ValueError(
+            f"successors has shape {succ.shape}, expected (n_states, n_actions, n_successors)."
+        )
+    if 0 in succ.shape:
+        raise ValueError(f"successors has shape {succ.shape}; every dimension must be >= 1.")
+    last = succ.shape[0] - 1
+    if succ.dtype == object:
+        try:
+            succ = succ.astype(np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(MSG_SUCCESSORS_DTYPE.format(last=last, dtype=succ.dtype)) from None
+    if succ.dtype.kind in "biu":
+        bad = (succ < 0) | (succ > last)
+        if bad.any():
+            i, j, k = (int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                MSG_SUCCESSORS_NOT_INDICES.format(
+                    last=last, i=i, j=j, k=k, value=int(succ[i, j, k])
+                )
+            )
+        return succ.astype(np.int64, copy=False)
+    if succ.dtype.kind != "f":
+        raise TypeError(MSG_SUCCESSORS_DTYPE.format(last=last, dtype=succ.dtype))
+    with np.errstate(invalid="ignore"):
+        whole = np.isfinite(succ) & (np.floor(succ) == succ)
+        bad = ~whole | (succ < 0) | (succ > last)
+    if bad.any():
+        i, j, k = (int(i) for i in np.argwhere(bad)[0])
+        message = MSG_SUCCESSORS_NOT_INDICES.format(
+            last=last, i=i, j=j, k=k, value=repr(float(succ[i, j, k]))
+        )
+        raise (TypeError if not whole[i, j, k] else ValueError)(message)
+    return succ.astype(np.int64)
+
+
+def _check_real(matrix: Any, name: str) -> None:
+    """Raise ``TypeError`` unless the sparse ``matrix`` holds real numbers (or booleans)."""
+    kind = matrix.dtype.kind
+    if kind == "c":
+        raise TypeError(f"{name} must be real, got complex values.")
+    if kind not in "biuf":
+        raise TypeError(f"{name} must hold numeric probabilities, got dtype {matrix.dtype}.")
+
+
+def _check_index(value: Any, name: str, size: int, what: str) -> int:
+    """``value`` as an index in ``0..size - 1`` (an integer, not a bool; no wrap-around)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        if not (isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iu"):
+            raise TypeError(
+                f"{name} must be an integer ({what} index), got {type(value).__name__} ({value!r})."
+            )
+    index = operator.index(value)
+    if not 0 <= index < size:
+        raise ValueError(f"{name} == {index}, must be {what} index in 0..{size - 1}.")
+    return index
 
 
 def _terminal_mask(terminal: Any, n_states: int) -> np.ndarray:

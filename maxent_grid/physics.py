@@ -20,6 +20,12 @@ The simulation
   per second); the initial speed is calibrated once, by a rollout in empty space, so that an
   unobstructed push travels exactly the length of the move (1 cell, or ``sqrt(2)`` for a
   diagonal) in ``sim_time`` seconds of fixed ``dt`` steps.
+* Time step: pymunk detects collisions at the end of each step, so a puck that moves its
+  radius or more in one step can pass through a wall (a wall segment has no thickness).
+  :func:`physics_transitions` therefore raises ``ValueError`` unless every push it draws
+  moves less than ``puck_radius`` per step (``speed * dt < puck_radius``); the default
+  ``dt = 1/60`` leaves a wide margin.  Any rollout that still ends outside the free cells
+  is counted in ``n_escaped``, and :func:`from_physics` refuses such an estimate.
 * Noise, per rollout: with probability ``slip`` the executed move is one of the two
   neighbouring actions in the clockwise order (``slip / 2`` each, exactly the slip model of
   :mod:`maxent_grid.grid`); then the push direction is rotated by ``N(0, angle_noise^2)``
@@ -65,7 +71,7 @@ import numpy as np
 
 from ._validation import check_rng, check_scalar, readonly
 from .grid import WALL, GridWorld, _parse_text
-from .mdp import TabularMDP
+from .mdp import TabularMDP, _FrozenState
 
 __all__ = [
     "PhysicsSettings",
@@ -85,6 +91,18 @@ MSG_NO_PYMUNK = (
 
 #: Chebyshev radius (cells) of the walls built around a start cell.
 WALL_RADIUS = 3
+
+MSG_COARSE_DT = (
+    "dt == {dt!r} is too coarse for puck_radius == {radius!r}: the fastest push (state "
+    "{state}, action {action}, {speed:.3g} cells/s) moves the puck {step:.3g} cells in one "
+    "time step, not less than its radius, so it can pass through a wall between two steps; "
+    "use dt < {limit:.3g} (or lower speed_noise, or a larger puck_radius)."
+)
+MSG_ESCAPED = (
+    "{n_escaped} of {n_total} rollouts ended outside the free cells (the puck passed through "
+    "a wall or left the map), so the estimate is no model of the map, where a push into a "
+    "wall stays put; lower dt (now {dt!r}) or the push noise."
+)
 
 #: Built-in maps with cached physics estimates in ``assets/physics`` and their settings.
 CACHED_MAPS: dict[str, dict[str, Any]] = {
@@ -165,7 +183,7 @@ class PhysicsSettings:
 
 
 @dataclass(frozen=True, eq=False)
-class PhysicsTransitions:
+class PhysicsTransitions(_FrozenState):
     """Estimated transitions of a grid world (the result of :func:`physics_transitions`).
 
     Attributes
@@ -181,8 +199,14 @@ class PhysicsTransitions:
         The states simulated (all non-terminal states unless a subset was asked for);
         other rows stay put with probability 1.
     n_escaped : int
-        Rollouts whose puck ended outside the free cells (should be 0; counted as staying).
+        Rollouts whose puck ended outside the free cells (counted as staying).  It is 0
+        unless the simulation failed; :func:`from_physics` and :func:`write_physics_cache`
+        refuse an estimate with escapes.
     pymunk_version : str
+
+    Notes
+    -----
+    The arrays are read-only, in pickles and deep copies too.
     """
 
     successors: np.ndarray
@@ -273,6 +297,58 @@ class _Simulator:
         return float(px), float(py)
 
 
+def _push_noise(
+    seed: int, state: int, action: int, settings: PhysicsSettings, n_actions: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The executed actions, angle offsets and speed scales of the rollouts of one
+    ``(state, action)``, drawn from its own stream ``default_rng([seed, state, action])``."""
+    n = settings.n_rollouts
+    stream = np.random.default_rng([seed, state, action])
+    u = stream.random(n)
+    angle = stream.standard_normal(n) * settings.angle_noise
+    scale = np.clip(1.0 + stream.standard_normal(n) * settings.speed_noise, 0.0, 2.0)
+    executed = np.where(
+        u < settings.slip / 2,
+        (action - 1) % n_actions,
+        np.where(u < settings.slip, (action + 1) % n_actions, action),
+    )
+    return executed, angle, scale
+
+
+def _check_time_step(
+    seed: int,
+    states: np.ndarray,
+    n_actions: int,
+    settings: PhysicsSettings,
+    speeds: np.ndarray,
+) -> None:
+    """Raise ``ValueError`` if any push drawn moves ``puck_radius`` or more in one ``dt``.
+
+    ``speeds[e]`` is the unscaled initial speed of executed action ``e`` (cells/s).  The
+    first step moves at most ``speed * dt``: below the radius, the puck's centre cannot
+    cross a wall segment between two collision checks, so it cannot tunnel.
+    """
+    fastest, where = 0.0, (0, 0)
+    for s in states.tolist():
+        for a in range(n_actions):
+            executed, _, scale = _push_noise(seed, s, a, settings, n_actions)
+            top = float(np.max(speeds[executed] * scale))
+            if top > fastest:
+                fastest, where = top, (s, a)
+    if fastest * settings.dt >= settings.puck_radius:
+        raise ValueError(
+            MSG_COARSE_DT.format(
+                dt=settings.dt,
+                radius=settings.puck_radius,
+                state=where[0],
+                action=where[1],
+                speed=fastest,
+                step=fastest * settings.dt,
+                limit=settings.puck_radius / fastest,
+            )
+        )
+
+
 def _check_grid(grid: Any) -> GridWorld:
     if isinstance(grid, GridWorld):
         return grid
@@ -310,6 +386,9 @@ def physics_transitions(
     ------
     ImportError
         If pymunk is not installed (with the ``pip install pymunk`` hint).
+    ValueError
+        If ``dt`` is too coarse: a push drawn moves the puck ``puck_radius`` or more in one
+        step, so it could pass through a wall (see the module docstring).
     """
     grid = _check_grid(grid)
     if settings is None:
@@ -342,6 +421,7 @@ def physics_transitions(
     sim = _Simulator(pymunk, settings)
     moves = np.asarray(grid.actions, dtype=np.float64)  # (A, 2) as (d_row, d_col)
     lengths = np.hypot(moves[:, 0], moves[:, 1])
+    _check_time_step(seed, todo, n_actions, settings, sim.speed_per_cell * lengths)
     all_edges = _wall_edges(free)
     edge_array = np.array(all_edges, dtype=np.float64).reshape(-1, 4)
     rows: dict[tuple[int, int], dict[int, int]] = {}
@@ -359,15 +439,7 @@ def physics_transitions(
         else:
             edges = []
         for a in range(n_actions):
-            stream = np.random.default_rng([seed, s, a])
-            u = stream.random(n)
-            angle = stream.standard_normal(n) * settings.angle_noise
-            scale = np.clip(1.0 + stream.standard_normal(n) * settings.speed_noise, 0.0, 2.0)
-            executed = np.where(
-                u < settings.slip / 2,
-                (a - 1) % n_actions,
-                np.where(u < settings.slip, (a + 1) % n_actions, a),
-            )
+            executed, angle, scale = _push_noise(seed, s, a, settings, n_actions)
             tally: dict[int, int] = {}
             for e, th, sc in zip(executed.tolist(), angle.tolist(), scale.tolist(), strict=True):
                 d_row, d_col = moves[e]
@@ -408,6 +480,16 @@ def physics_transitions(
         n_escaped=escaped,
         pymunk_version=str(getattr(pymunk, "version", "unknown")),
     )
+
+
+def _check_no_escapes(estimate: PhysicsTransitions) -> None:
+    """Raise ``ValueError`` (:data:`MSG_ESCAPED`) if any rollout escaped the free cells."""
+    if estimate.n_escaped:
+        settings = estimate.settings
+        n_total = settings.n_rollouts * estimate.counts.shape[1] * int(estimate.states.size)
+        raise ValueError(
+            MSG_ESCAPED.format(n_escaped=estimate.n_escaped, n_total=n_total, dt=settings.dt)
+        )
 
 
 def _with_transitions(grid: GridWorld, successors, probabilities, slip: float) -> GridWorld:
@@ -470,6 +552,10 @@ def from_physics(
     ------
     ImportError
         If pymunk is not installed.
+    ValueError
+        If ``dt`` is too coarse for the pushes drawn (see :func:`physics_transitions`), or
+        a rollout ended outside the free cells (``n_escaped > 0``): the estimate would not
+        keep a push into a wall in place.
 
     Examples
     --------
@@ -483,6 +569,7 @@ def from_physics(
     """
     grid = _as_grid(map, connectivity, cut_corners, terrain_names, name)
     estimate = physics_transitions(grid, rng=rng, **options)
+    _check_no_escapes(estimate)
     return _with_transitions(
         grid, estimate.successors, estimate.probabilities, estimate.settings.slip
     )
@@ -529,6 +616,12 @@ def write_physics_cache(name: str, path: str | Path | None = None) -> Path:
     Returns
     -------
     Path
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not cached, or a rollout ended outside the free cells (nothing is
+        written then).
     """
     from .maps import load_map
 
@@ -541,6 +634,7 @@ def write_physics_cache(name: str, path: str | Path | None = None) -> Path:
     connectivity = spec.pop("connectivity")
     grid = load_map(name, connectivity=connectivity)
     estimate = physics_transitions(grid, rng=seed, **spec)
+    _check_no_escapes(estimate)
     payload = _cache_payload(grid, estimate, name)
     if path is None:
         path = Path(__file__).resolve().parent.parent / "assets" / "physics" / f"{name}.npz"
@@ -601,6 +695,12 @@ def load_physics_map(name: str) -> GridWorld:
         raise ValueError(
             f"the physics cache of {name!r} was built for a different map; regenerate it with "
             "python assets/physics/generate_physics.py"
+        )
+    if int(meta.get("n_escaped", 0)):
+        raise ValueError(
+            f"the physics cache of {name!r} records {int(meta['n_escaped'])} rollouts that "
+            "ended outside the free cells; regenerate it with python "
+            "assets/physics/generate_physics.py"
         )
     n = int(meta["settings"]["n_rollouts"])
     return _with_transitions(grid, successors, counts / float(n), meta["settings"]["slip"])

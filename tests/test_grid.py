@@ -746,3 +746,186 @@ def test_goals_are_absorbing_self_loops(connectivity, slip):
     right = 1 if connectivity == 4 else 2
     here, goal = grid.state_of(0, 1), grid.state_of(0, 2)
     assert dense[here, right, goal] == pytest.approx(1.0 - slip)  # the others still move
+
+
+# ------------------------------------------------------- pickles, palettes and messages
+
+
+def _writeable_arrays(obj) -> list[str]:
+    return [
+        name
+        for name, value in vars(obj).items()
+        if isinstance(value, np.ndarray) and value.flags.writeable
+    ]
+
+
+def test_pickles_and_deep_copies_of_a_grid_stay_read_only():
+    """A grid's arrays are read-only; an unpickled or deep-copied grid's were writeable,
+    and writing into them silently changed cost() and state_of()."""
+    import copy
+    import pickle
+
+    grid = mg.GridWorld.from_text("S.w\n..G", terrain_names={"w": "water"})
+    cost = grid.cost({"step_length": 1.0, "water": 2.0})
+    for twin in (pickle.loads(pickle.dumps(grid)), copy.deepcopy(grid)):
+        assert _writeable_arrays(twin) == [] and _writeable_arrays(twin.mdp) == []
+        for name in ("cells", "features", "terrain", "state_index", "state_cells"):
+            np.testing.assert_array_equal(getattr(twin, name), getattr(grid, name))
+        with pytest.raises(ValueError, match="read-only"):
+            twin.features[0, 0, -1] = 100.0
+        with pytest.raises(ValueError, match="read-only"):
+            twin.state_index[0, 0] = 3
+        np.testing.assert_array_equal(twin.cost({"step_length": 1.0, "water": 2.0}), cost)
+        assert twin.state_of(0, 0) == 0 and twin.text == grid.text
+
+
+@pytest.mark.parametrize(
+    ("colour", "match"),
+    [
+        ((300, 0, 0), r"palette key \(300, 0, 0\) must be an \(r, g, b\) triple of integers"),
+        ((-1, 0, 0), r"palette key \(-1, 0, 0\) must be an \(r, g, b\) triple of integers"),
+        ("#dc0000", r"palette key '#dc0000' must be an \(r, g, b\) triple"),
+        ((220.7, 0, 0), r"palette key \(220\.7, 0, 0\) must be .*integers in 0\.\.255"),
+        ((True, 0, 0), r"palette key \(True, 0, 0\) must be .*integers in 0\.\.255"),
+    ],
+)
+def test_to_image_checks_the_palette_as_from_image_does_and_writes_nothing(tmp_path, colour, match):
+    """to_image raised OverflowError for 300 or -1, int()'s error for a hex string, and
+    silently truncated 220.7 to 220 and wrote the file."""
+    grid = mg.GridWorld.from_text("S.G")
+    good = tmp_path / "good.png"
+    base = {(0, 200, 0): "S", (255, 255, 255): ".", (220, 0, 0): "G"}
+    grid.to_image(good, base)
+    palette = {(0, 200, 0): "S", (255, 255, 255): ".", colour: "G"}
+    path = tmp_path / "bad.png"
+    with pytest.raises(ValueError, match=match):
+        grid.to_image(path, palette)
+    assert not path.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
+    with pytest.raises(ValueError, match=match):
+        mg.GridWorld.from_image(good, palette)
+
+
+def test_to_image_palette_must_map_colours_to_map_characters(tmp_path):
+    grid = mg.GridWorld.from_text("S.G")
+    path = tmp_path / "bad.png"
+    with pytest.raises(TypeError, match="palette must be a mapping of .* got list"):
+        grid.to_image(path, [(0, 0, 0)])
+    with pytest.raises(ValueError, match=r"maps \(1, 2, 3\) to 'goal'; each colour must map"):
+        grid.to_image(path, {**DEFAULT_PALETTE, (1, 2, 3): "goal"})
+    assert list(tmp_path.iterdir()) == []
+
+
+def _write_png16(path, values: np.ndarray, colour_type: int) -> None:
+    """A 16-bit-per-channel PNG written by hand (Pillow cannot write 16-bit colour):
+    colour type 2 is RGB, 4 grey with alpha, 6 RGBA."""
+    import struct
+    import zlib
+
+    height, width = values.shape[:2]
+    raw = b"".join(b"\x00" + values[r].astype(">u2").tobytes() for r in range(height))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(kind + data) & 0xFFFFFFFF
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    header = struct.pack(">IIBBBBB", width, height, 16, colour_type, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(raw))
+        + chunk(b"IEND", b"")
+    )
+
+
+def test_from_image_reads_16_bit_colour_exactly_or_refuses(tmp_path):
+    """Pillow keeps the high byte of each 16-bit channel, so the 16-bit colour
+    (0, 51203, 0) was read as (0, 200, 0), the start colour: 16-bit colour images are now
+    read only when every channel is a multiple of 257 (as 16-bit grey is)."""
+    exact = np.array([[[0, 200 * 257, 0], [65535] * 3, [220 * 257, 0, 0]]], dtype=np.uint16)
+    path = tmp_path / "rgb16.png"
+    _write_png16(path, exact, colour_type=2)
+    with Image.open(path) as image:  # what Pillow makes of it
+        assert image.mode == "RGB"
+        assert np.asarray(image).tolist() == [[[0, 200, 0], [255, 255, 255], [220, 0, 0]]]
+    assert mg.GridWorld.from_image(path).text == "S.G"
+    alpha = np.concatenate([exact, np.full((1, 3, 1), 1234, np.uint16)], axis=2)
+    _write_png16(path, alpha, colour_type=6)  # alpha is ignored, exact or not
+    assert mg.GridWorld.from_image(path).text == "S.G"
+
+    off = exact.copy()
+    off[0, 0, 1] = 200 * 256 + 3  # 51203: high byte 200, but no 8-bit value
+    _write_png16(path, off, colour_type=2)
+    with pytest.raises(
+        ValueError,
+        match=r"16 bits per channel whose pixel \(row 0, col 0\) has colour \(0, 51203, 0\)",
+    ):
+        mg.GridWorld.from_image(path)
+    off_alpha = np.concatenate([off, np.full((1, 3, 1), 65535, np.uint16)], axis=2)
+    _write_png16(path, off_alpha, colour_type=6)
+    with pytest.raises(ValueError, match=r"has colour \(0, 51203, 0\), which is no 8-bit"):
+        mg.GridWorld.from_image(path)
+    grey_alpha = np.array([[[200 * 257, 65535], [0, 65535]]], dtype=np.uint16)
+    _write_png16(path, grey_alpha, colour_type=4)  # no way to read its low bytes: refused
+    with pytest.raises(ValueError, match=r"16 bits per channel .*save the map as an 8-bit PNG"):
+        mg.GridWorld.from_image(path)
+
+
+def test_make_random_map_caps_the_blur_at_the_map_size():
+    """smoothness=1e7 took 29 s on a 6x6 map and 1e9 raised MemoryError (a kernel of
+    8e9 cells); the blur is now capped at the map's length along each axis."""
+    capped = mg.make_random_map((6, 6), 0, smoothness=6.0)
+    for smoothness in (1e7, 1e9, 1e300):
+        assert mg.make_random_map((6, 6), 0, smoothness=smoothness).text == capped.text
+    wide = mg.make_random_map((4, 9), 5, smoothness=9.0)  # rows capped at 4, columns at 9
+    assert mg.make_random_map((4, 9), 5, smoothness=1e9).text == wide.text
+
+
+def test_cost_refuses_two_names_for_one_feature():
+    """{"water": 1, "terrain:water": 5} silently used the last weight."""
+    grid = mg.GridWorld.from_text("S.wG", terrain_names={"w": "water"})
+    for weights in ({"water": 1.0, "terrain:water": 5.0}, {"terrain:water": 5.0, "water": 1.0}):
+        first, second = list(weights)
+        with pytest.raises(
+            ValueError,
+            match=rf"weights names the feature 'terrain:water' twice, as '{first}' and "
+            rf"'{second}'",
+        ):
+            grid.cost(weights)
+    assert grid.cost({"water": 5.0})[2, 0] == grid.cost({"terrain:water": 5.0})[2, 0] == 5.0
+
+
+@pytest.mark.parametrize("path", [None, 3, 2.5, b"map.png"])
+def test_from_image_path_must_be_a_path(path):
+    with pytest.raises(TypeError, match=r"path must be a str or a path-like object, got"):
+        mg.GridWorld.from_image(path)
+
+
+@pytest.mark.parametrize(
+    ("terrain", "error", "match"),
+    [
+        (None, TypeError, r"terrain must be a sequence of terrain letters .* got NoneType"),
+        (5, TypeError, r"terrain must be a sequence of terrain letters .* got int"),
+        (b"gw", TypeError, r"terrain must be a sequence of terrain letters .* got bytes"),
+        ([1, "w"], TypeError, r"terrain must hold terrain letters \(str\), got int \(1\)"),
+        (["gw"], ValueError, r"terrain letter 'gw' must be a letter other than S and G"),
+    ],
+)
+def test_make_random_map_names_a_bad_terrain(terrain, error, match):
+    with pytest.raises(error, match=match):
+        mg.make_random_map((4, 4), 0, terrain=terrain)
+
+
+def test_make_random_map_takes_terrain_as_letters_in_any_sequence():
+    expected = mg.make_random_map((8, 8), 2, terrain=("f", "s")).text
+    for terrain in (["f", "s"], "fs", np.array(["f", "s"])):
+        assert mg.make_random_map((8, 8), 2, terrain=terrain).text == expected
+    assert set(mg.make_random_map((8, 8), 2, terrain=()).text) <= {"#", ".", "S", "G", "\n"}
+
+
+def test_state_of_names_rows_and_cols_that_do_not_broadcast():
+    grid = mg.GridWorld.from_text("S.#\n.wG")
+    with pytest.raises(
+        ValueError, match=r"row has shape \(2,\) and col has shape \(3,\), which do not broadcast"
+    ):
+        grid.state_of(np.array([0, 1]), np.array([0, 1, 0]))
+    np.testing.assert_array_equal(grid.state_of(np.array([0, 1]), 1), [1, 3])

@@ -694,3 +694,68 @@ def test_reads_a_seals_like_model():
         )
     with pytest.raises(TypeError, match="transition_matrix and reward_matrix attributes"):
         interop.from_tabular_model(SimpleNamespace(transition_matrix=T))
+
+
+# ----------------------------------------------------------------- probe 3 regressions
+
+
+def test_imported_mdps_and_tabular_models_stay_read_only_when_pickled_or_copied():
+    """An unpickled or deep-copied ImportedMDP.cost or TabularModel.transition_matrix was
+    writeable; the originals are read-only."""
+    import copy
+    import pickle
+
+    imported = mg.from_gymnasium(gym.make("FrozenLake-v1"))
+    grid = mg.GridWorld.from_text("S.w\n..G")
+    model = interop.to_tabular_model(grid, grid.cost({"step_length": 1.0}), horizon=5)
+    for original, names in (
+        (imported, ("cost", "reachable")),
+        (model, ("transition_matrix", "reward_matrix", "initial_state_dist", "terminal")),
+    ):
+        for twin in (pickle.loads(pickle.dumps(original)), copy.deepcopy(original)):
+            for name in names:
+                array = getattr(twin, name)
+                np.testing.assert_array_equal(array, getattr(original, name))
+                assert not array.flags.writeable, name
+                with pytest.raises(ValueError, match="read-only"):
+                    array.flat[0] = 7
+    twin = pickle.loads(pickle.dumps(imported))
+    assert not twin.mdp.probabilities.flags.writeable and twin.horizon == imported.horizon
+    twin = copy.deepcopy(model)
+    assert (twin.state_dim, twin.action_dim, twin.horizon) == (6, 4, 5)
+
+
+def _thirds_env(probability):
+    """From state 0, one action reaches states 0, 1 and 2 (terminal) with ``probability``
+    each, the last with reward 1."""
+    table = {
+        0: {0: [(probability, 0, 0.0, False), (probability, 1, 0.0, False),
+                (probability, 2, 1.0, True)]},
+        1: {0: [(1.0, 1, 0.0, False)]},
+        2: {0: [(1.0, 2, 0.0, True)]},
+    }  # fmt: skip
+    return FakeEnv(table, [1.0, 0.0, 0.0])
+
+
+def test_from_gymnasium_reads_float32_probabilities_to_float32_precision():
+    """Three float32(1/3) sum to 1.00000003 in float64: from_gymnasium rejected the table
+    at a fixed 1e-9, while TabularMDP.from_dense accepts the same probabilities."""
+    third = np.float32(1 / 3)
+    assert abs(3 * float(third) - 1.0) > 1e-9
+    imported = mg.from_gymnasium(_thirds_env(third))
+    dense = np.zeros((3, 1, 3), np.float32)
+    dense[0, 0] = third
+    dense[1, 0, 1] = dense[2, 0, 2] = 1.0
+    reference = mg.TabularMDP.from_dense(dense, [1.0, 0.0, 0.0], [False, False, True])
+    np.testing.assert_allclose(imported.mdp.to_dense(), reference.to_dense(), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(imported.mdp.to_dense()[0, 0], 1 / 3, rtol=0, atol=1e-15)
+    assert imported.cost[0, 0] == pytest.approx(-1 / 3, abs=1e-15)  # renormalised too
+    assert imported.mdp.terminal.tolist() == [False, False, True]
+
+
+def test_from_gymnasium_still_checks_float64_and_float32_rows():
+    off = 1 / 3 + 1e-8  # Python floats: 1e-9, as before
+    with pytest.raises(ValueError, match=r"P\[0\]\[0\] has probabilities summing to 1\.00000"):
+        mg.from_gymnasium(_thirds_env(off))
+    with pytest.raises(ValueError, match=r"P\[0\]\[0\] has probabilities summing to 1\.0000"):
+        mg.from_gymnasium(_thirds_env(np.float32(1 / 3 + 1e-5)))  # beyond 8 float32 eps

@@ -141,3 +141,25 @@ def test_load_map_reports_an_unknown_character_in_a_text_file(tmp_path):
     path.write_text("S.\n.?\n.G", encoding="utf-8")
     with pytest.raises(ValueError, match=r"unknown map character .*'\?'.* at row 1, column 1"):
         mg.load_map(path)
+
+
+@pytest.mark.parametrize("spec", ["classroom", "terrain-64"])
+def test_load_map_takes_name_and_terrain_names_for_built_in_maps_too(spec):
+    """load_map(<built-in>, name=...) raised "got multiple values for keyword argument
+    'name'" and terrain_names=None "'NoneType' object is not a mapping", although both work
+    for a file path and for GridWorld.from_text."""
+    default = mg.load_map(spec)
+    assert default.name == spec
+    named = mg.load_map(spec, name="my-map")
+    assert named.name == "my-map"
+    np.testing.assert_array_equal(named.cells, default.cells)
+    kept = mg.load_map(spec, terrain_names=None)
+    assert kept.feature_names == default.feature_names and kept.name == spec
+    with pytest.raises(TypeError, match="terrain_names must be a mapping .* got int"):
+        mg.load_map(spec, terrain_names=5)
+
+
+def test_load_map_terrain_names_add_to_the_built_in_ones():
+    grid = mg.load_map("campus", terrain_names={"w": "lake"})
+    assert {"terrain:road", "terrain:grass", "terrain:lake"} <= set(grid.feature_names)
+    assert "terrain:water" not in grid.feature_names

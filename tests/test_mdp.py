@@ -373,3 +373,95 @@ def test_pickles_and_copies_hold_the_fields_only_and_stay_frozen():
             assert not getattr(twin, name).flags.writeable
         after = mg.expected_visitation(twin, cost, horizon=4)
         np.testing.assert_array_equal(after.state_actions, before.state_actions)
+
+
+# ------------------------------------------------------------------- bad input (probe 3)
+
+
+def _complex_chain() -> np.ndarray:
+    """A (2 * 1, 2) stacked transition matrix with an imaginary part in row 0."""
+    matrix = np.array([[0.0, 1.0], [0.0, 1.0]], dtype=complex)
+    matrix[0, 1] = 1 + 5j
+    return matrix
+
+
+def test_from_sparse_refuses_complex_matrices_as_from_dense_does():
+    """from_sparse kept the real part with only a ComplexWarning."""
+    import warnings
+
+    matrix = _complex_chain()
+    with pytest.raises(TypeError, match="P must be real, got complex values"):
+        mg.TabularMDP.from_dense(matrix.reshape(2, 1, 2), [1.0, 0.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TypeError, match=r"^transitions must be real, got complex values"):
+            mg.TabularMDP.from_sparse(sp.csr_array(matrix), [1.0, 0.0], n_actions=1)
+        with pytest.raises(TypeError, match=r"^transitions\[1\] must be real, got complex values"):
+            mg.TabularMDP.from_sparse([sp.csr_array(matrix.real), sp.csr_array(matrix)], [1.0, 0.0])
+    # a complex dtype is refused even with zero imaginary parts, as from_dense refuses it
+    with pytest.raises(TypeError, match="must be real"):
+        mg.TabularMDP.from_sparse(sp.csr_array(matrix.real.astype(complex)), [1, 0], n_actions=1)
+
+
+@pytest.mark.parametrize(
+    ("args", "error", "match"),
+    [
+        ((-1, 0, 1), ValueError, r"^state == -1, must be a state index in 0\.\.1\.$"),
+        ((2, 0, 1), ValueError, r"^state == 2, must be a state index in 0\.\.1\.$"),
+        ((0, -1, 1), ValueError, r"^action == -1, must be an action index in 0\.\.1\.$"),
+        ((0, 2, 1), ValueError, r"^action == 2, must be an action index in 0\.\.1\.$"),
+        ((0, 1, 7), ValueError, r"^next_state == 7, must be a state index in 0\.\.1\.$"),
+        ((0, 1, -1), ValueError, r"^next_state == -1, must be a state index in 0\.\.1\.$"),
+        ((0.0, 1, 1), TypeError, r"^state must be an integer \(a state index\), got float"),
+        ((0, 1.0, 1), TypeError, r"^action must be an integer \(an action index\), got float"),
+        ((0, 1, "1"), TypeError, r"^next_state must be an integer \(a state index\), got str"),
+        ((True, 1, 1), TypeError, r"^state must be an integer \(a state index\), got bool"),
+        ((np.array([0]), 1, 1), TypeError, r"^state must be an integer .* got ndarray"),
+    ],
+)
+def test_transition_probability_checks_its_indices(chain, args, error, match):
+    """-1 wrapped around to the last state, an out-of-range next state gave 0.0 and an
+    out-of-range state a bare IndexError."""
+    with pytest.raises(error, match=match):
+        chain.transition_probability(*args)
+
+
+def test_transition_probability_accepts_numpy_integers(chain):
+    assert chain.transition_probability(np.int64(0), np.int32(1), np.uint8(1)) == 1.0
+    assert chain.transition_probability(np.array(0), 1, 0) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("successors", "error", "match"),
+    [
+        (np.full((2, 1, 1), 1e20), ValueError, r"successors\[0, 0, 0\] == 1e\+20 is not one"),
+        (np.full((2, 1, 1), 5.0), ValueError, r"successors\[0, 0, 0\] == 5\.0 is not one"),
+        (np.full((2, 1, 1), -1.0), ValueError, r"successors\[0, 0, 0\] == -1\.0 is not one"),
+        (np.array([[[0.0]], [[np.inf]]]), TypeError, r"successors\[1, 0, 0\] == inf is not"),
+        (np.array([[[0.0]], [[np.nan]]]), TypeError, r"successors\[1, 0, 0\] == nan is not"),
+        (np.array([[[0.0]], [[0.5]]]), TypeError, r"successors\[1, 0, 0\] == 0\.5 is not one"),
+        (np.array([[["0"]], [["1"]]]), TypeError, r", got an array of dtype <U1"),
+        (np.array([[[0j]], [[1j]]]), TypeError, r", got an array of dtype complex"),
+        (np.array([[[0]], [["a"]]], dtype=object), TypeError, r"got an array of dtype object"),
+        (np.array([[[0]], [[2]]]), ValueError, r"successors\[1, 0, 0\] == 2 is not one"),
+    ],
+)
+def test_bad_successors_are_named_without_warnings(successors, error, match):
+    """1e20 was reported as -9223372036854775808 after a cast warning, inf raised a
+    RuntimeWarning before the TypeError, and strings reached a numpy ufunc error."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(
+            error, match=r"^successors must hold integer state indices in 0\.\.1.*" + match
+        ):
+            mg.TabularMDP(successors, np.ones((2, 1, 1)), [1.0, 0.0])
+
+
+def test_whole_float_and_boolean_successors_are_indices():
+    for successors in (np.array([[[0.0]], [[1.0]]]), np.array([[[False]], [[True]]])):
+        mdp = mg.TabularMDP(successors, np.ones((2, 1, 1)), [1.0, 0.0])
+        assert mdp.successors.tolist() == [[[0]], [[1]]]
+    mdp = mg.TabularMDP(np.array([[[0]], [[1]]], dtype=object), np.ones((2, 1, 1)), [1, 0])
+    assert mdp.successors.tolist() == [[[0]], [[1]]]

@@ -225,3 +225,110 @@ def test_simulated_states_must_be_integer_and_non_terminal():
         physics_transitions(ROOM, states=[0.7, 1.9])
     with pytest.raises(ValueError, match=rf"terminal state\(s\) \[{goal}\].*non-terminal"):
         physics_transitions(ROOM, states=[0, goal])
+
+
+# ------------------------------------------------------------- time step and escapes
+
+#: The probe's map: state 0 is S, state 1 the cell beyond the wall.
+BEYOND_A_WALL = "S#..G"
+COARSE = dict(n_rollouts=50, angle_noise=0.0, speed_noise=0.5, rng=0)
+
+
+def test_a_time_step_too_coarse_for_the_puck_is_refused():
+    """With dt=0.5 the puck tunnelled through the wall: P(S -> the cell beyond it) was 0.08,
+    and from_physics returned that model without a word."""
+    grid = mg.GridWorld.from_text(BEYOND_A_WALL)
+    message = r"dt == 0\.5 is too coarse for puck_radius == 0\.25: the fastest push .* use dt <"
+    with pytest.raises(ValueError, match=message):
+        physics_transitions(grid, dt=0.5, **COARSE)
+    with pytest.raises(ValueError, match=message):
+        from_physics(BEYOND_A_WALL, dt=0.5, **COARSE)
+    with pytest.raises(ValueError, match=r"dt == 1\.0 is too coarse"):
+        from_physics(BEYOND_A_WALL, dt=1.0, **COARSE)
+    with pytest.raises(ValueError, match=r"dt == 0\.5 is too coarse for puck_radius == 0\.4"):
+        from_physics(BEYOND_A_WALL, dt=0.5, puck_radius=0.4, **COARSE)
+
+
+def test_the_suggested_time_step_keeps_the_puck_out_of_walls():
+    grid = mg.GridWorld.from_text(BEYOND_A_WALL)
+    with pytest.raises(ValueError, match="use dt <") as info:
+        physics_transitions(grid, dt=0.1, **COARSE)
+    limit = float(str(info.value).split("use dt < ")[1].split(" ")[0])
+    # the calibrated speed depends on dt a little: step below the suggestion until accepted
+    dt = 0.99 * limit
+    while True:
+        try:
+            estimate = physics_transitions(grid, dt=dt, **COARSE)
+            break
+        except ValueError:
+            dt *= 0.9
+    assert estimate.n_escaped == 0
+    P = dense(grid, estimate)
+    assert P[0, :, 1:].max() == 0.0  # S never reaches the cells beyond the wall
+    grid = from_physics(BEYOND_A_WALL, dt=dt, **COARSE)
+    assert grid.mdp.to_dense()[0, :, 1:].max() == 0.0
+
+
+def test_from_physics_refuses_an_estimate_with_escaped_rollouts(monkeypatch):
+    """from_physics ignored n_escaped; with the time-step check switched off, the old
+    tunnelling comes back and from_physics now refuses the estimate."""
+    import maxent_grid.physics as physics
+
+    monkeypatch.setattr(physics, "_check_time_step", lambda *args, **kwargs: None)
+    grid = mg.GridWorld.from_text(BEYOND_A_WALL)
+    estimate = physics_transitions(grid, dt=0.5, **COARSE)
+    assert estimate.n_escaped > 0  # still reported by the estimator
+    with pytest.raises(
+        ValueError,
+        match=rf"{estimate.n_escaped} of 600 rollouts ended outside the free cells .* "
+        r"lower dt \(now 0\.5\)",
+    ):
+        from_physics(BEYOND_A_WALL, dt=0.5, **COARSE)
+
+
+def test_the_cache_refuses_escaped_rollouts(monkeypatch, tmp_path):
+    import json
+
+    import maxent_grid.physics as physics
+
+    monkeypatch.setattr(physics, "_check_time_step", lambda *args, **kwargs: None)
+    spec = dict(CACHED_MAPS["classroom"], n_rollouts=5, speed_noise=0.5, dt=0.5)
+    monkeypatch.setitem(CACHED_MAPS, "classroom", spec)
+    target = tmp_path / "classroom.npz"
+    with pytest.raises(ValueError, match="rollouts ended outside the free cells"):
+        physics.write_physics_cache("classroom", target)
+    assert list(tmp_path.iterdir()) == []
+
+    # a cache file that records escapes is refused on loading
+    with np.load(physics._physics_dir().joinpath("classroom.npz")) as data:
+        arrays = {key: data[key] for key in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["n_escaped"] = 3
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    np.savez_compressed(target, **arrays)
+    monkeypatch.setattr(physics, "_physics_dir", lambda: tmp_path)
+    with pytest.raises(ValueError, match=r"records 3 rollouts that ended outside the free"):
+        load_physics_map("classroom")
+
+
+def test_cached_settings_pass_the_time_step_check_in_both_connectivities():
+    for connectivity in (4, 8):
+        grid = mg.load_map("classroom", connectivity=connectivity)
+        settings = {k: v for k, v in CACHED_MAPS["classroom"].items() if k != "connectivity"}
+        seed = settings.pop("seed")
+        estimate = physics_transitions(grid, rng=seed, states=[0], **settings)
+        assert estimate.n_escaped == 0
+
+
+def test_physics_transitions_stay_read_only_when_pickled_or_copied():
+    import copy
+    import pickle
+
+    estimate = physics_transitions(ROOM, rng=0, n_rollouts=2, states=[0, 1])
+    for twin in (pickle.loads(pickle.dumps(estimate)), copy.deepcopy(estimate)):
+        for name in ("successors", "probabilities", "counts", "states"):
+            np.testing.assert_array_equal(getattr(twin, name), getattr(estimate, name))
+            assert not getattr(twin, name).flags.writeable, name
+        with pytest.raises(ValueError, match="read-only"):
+            twin.probabilities[0, 0, 0] = 0.5
+        assert twin.settings == estimate.settings and twin.n_escaped == estimate.n_escaped
