@@ -43,7 +43,15 @@ from .._validation import (
 from ..dp import expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
 from ..sampling import sample_trajectories
-from .linear import FitHistory, Problem, _as_problems, _require_complete
+from ._checks import check_feature_values
+from .linear import (
+    FitHistory,
+    Problem,
+    _as_problems,
+    _check_feasible,
+    _demo_terminal_costs,
+    _require_complete,
+)
 from .regressors import make_regressor
 
 __all__ = [
@@ -115,10 +123,22 @@ class BoostedCost:
 
     ``additive``: ``cost(x) = base + sum_t alpha_t h_t(x)``;
     ``exponentiated``: ``cost(x) = base * exp(sum_t alpha_t h_t(x))`` (always positive).
-    ``decay`` (from L2 shrinkage) multiplies earlier terms: term ``t`` carries
-    ``prod_{u>t} (1 - decay_u)``.
+    ``shrink`` (from L2 shrinkage) multiplies earlier terms: term ``t`` carries
+    ``prod_{u>t} shrink_u``.
 
-    Call it on an array of feature vectors ``(n, n_features)`` to get ``(n,)`` costs.
+    Call it on feature vectors ``(n, n_features)`` to get ``(n,)`` costs, or on a map's
+    state-action features ``(n_states, n_actions, n_features)`` to get its ``(n_states,
+    n_actions)`` cost (a learned cost applied to a new map).
+
+    Attributes
+    ----------
+    base : float
+    predictors, step_sizes, shrink : tuple
+        The fitted weak learners ``h_t``, their steps ``alpha_t`` and shrink factors.
+    update : {"additive", "exponentiated"}
+    n_features : int or None, default None
+        The width of the feature vectors the predictors were fitted on (set by the
+        learners); ``None`` leaves the width unchecked.
     """
 
     base: float
@@ -126,27 +146,83 @@ class BoostedCost:
     step_sizes: tuple = ()
     update: str = "additive"
     shrink: tuple = ()
+    n_features: int | None = None
 
     def _score(self, X: np.ndarray) -> np.ndarray:
         total = np.zeros(X.shape[0])
-        for h, alpha, keep in zip(self.predictors, self.step_sizes, self.shrink, strict=True):
-            total = keep * total + alpha * np.asarray(h.predict(X), dtype=np.float64)
+        for t, (h, alpha, keep) in enumerate(
+            zip(self.predictors, self.step_sizes, self.shrink, strict=True)
+        ):
+            prediction = np.asarray(h.predict(X), dtype=np.float64)
+            if prediction.size != X.shape[0]:
+                raise ValueError(
+                    f"predictors[{t}].predict returned shape {prediction.shape} for "
+                    f"{X.shape[0]} feature vectors; expected ({X.shape[0]},)."
+                )
+            total = keep * total + alpha * prediction.reshape(X.shape[0])
         return total
 
-    def __call__(self, X: Any) -> np.ndarray:
-        X = as_float_array(X, "X")
+    def _check(self, features: Any) -> np.ndarray:
+        array = as_float_array(features, "features")
+        width = "n_features" if self.n_features is None else str(self.n_features)
+        if array.ndim not in (2, 3):
+            hint = " (for one feature vector x, pass x[None, :])" if array.ndim == 1 else ""
+            raise ValueError(
+                f"features has shape {array.shape}, expected (n, {width}) or (n_states, "
+                f"n_actions, {width}){hint}."
+            )
+        if self.n_features is not None and array.shape[-1] != self.n_features:
+            raise ValueError(
+                f"features has {array.shape[-1]} columns (shape {array.shape}), but this cost "
+                f"was learned on n_features == {self.n_features}; give features built on the "
+                "same list of feature names."
+            )
+        if not np.isfinite(array).all():
+            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
+            raise ValueError(
+                f"features[{', '.join(map(str, bad))}] == {float(array[bad])!r}: features "
+                "must be finite (no NaN or inf)."
+            )
+        check_feature_values(array, "features")
+        return array
+
+    def __call__(self, features: Any) -> np.ndarray:
+        """The learned cost of each feature vector.
+
+        Parameters
+        ----------
+        features : array_like, shape (n, n_features) or (n_states, n_actions, n_features)
+            Finite, within ``+-1e300``.
+
+        Returns
+        -------
+        ndarray, shape ``features.shape[:-1]``
+            ``(n,)``, or ``(n_states, n_actions)``.
+
+        Raises
+        ------
+        ValueError
+            If ``features`` is not 2- or 3-dimensional, has a width other than
+            ``n_features``, or holds NaN, inf or magnitudes beyond ``1e300``.
+        """
+        array = self._check(features)
+        X = array.reshape(-1, array.shape[-1])
         score = self._score(X)
         if self.update == "additive":
-            return self.base + score
-        return self.base * np.exp(np.clip(score, -700, 700))
+            cost = self.base + score
+        else:
+            cost = self.base * np.exp(np.clip(score, -700, 700))
+        return cost.reshape(array.shape[:-1])
 
     def extended(self, h: Any, alpha: float, keep: float = 1.0) -> BoostedCost:
+        """This cost with one more term ``alpha * h``, earlier terms scaled by ``keep``."""
         return BoostedCost(
             self.base,
             self.predictors + (h,),
             self.step_sizes + (alpha,),
             self.update,
             self.shrink + (keep,),
+            self.n_features,
         )
 
 
@@ -160,10 +236,15 @@ class FunctionalFit:
         The learned cost on the problem's states (``(S,)`` for state features) or
         state-actions (``(S, A)``); a tuple for several problems.
     cost_function : BoostedCost
-        The learned cost as a function of feature vectors (apply it to new maps).
+        The learned cost as a function of feature vectors (apply it to new maps):
+        ``cost_function(features)`` of shape ``(n, n_features)`` or
+        ``(n_states, n_actions, n_features)``, validated against the learned width.
     weights : ndarray or None
-        For linear learners (``regressor="linear"`` or ``"gradient"``): the accumulated
-        weight vector, so ``cost == features @ weights + base``; else None.
+        For linear learners (``regressor="linear"`` or ``"gradient"``) with
+        ``update="additive"``: the accumulated weight vector, so
+        ``cost == features @ weights + base``; else None (in particular with
+        ``update="exponentiated"``, whose cost ``base * exp(...)`` is not linear in the
+        features).
     history : FitHistory
         Objective (MaxEnt loss ``L`` at ``temperature > 0``; the margin objective
         ``mean(cost(demo) - min augmented cost)`` at 0), moment gap and step sizes, one entry
@@ -384,17 +465,25 @@ def _functional_fit(
         samples = int(check_scalar(samples, "samples", kind=int, min_value=1))
     generator = check_rng(rng) if samples is not None else None
     schedule = _schedule(step_size)
+    if callback is not None and not callable(callback):
+        raise TypeError(
+            f"callback must be callable as callback(round, objective), got "
+            f"{type(callback).__name__} ({callback!r})."
+        )
+    # weights exist only where cost == features @ weights + base: not for exponentiated
+    linear = linear and update == "additive"
     for k, problem in enumerate(problems):
         try:
             _require_complete(problem, horizon, gamma)
         except ValueError as error:
             raise ValueError(f"problem {k}: {error}" if len(problems) > 1 else str(error)) from None
+    _check_feasible(problems, horizon, gamma)
     prepared = [_prepare(p, gamma) for p in problems]
     n_total = sum(len(p.demonstrations) for p in problems)
     shares = [len(p.demonstrations) / n_total for p in problems]
     d = problems[0].n_features
 
-    cost_function = BoostedCost(base=base, update=update)
+    cost_function = BoostedCost(base=base, update=update, n_features=d)
     weights = np.zeros(d) if linear else None
     record = {"loss": [], "gap_norm": [], "gap_max": [], "step": []}
     converged = False
@@ -409,7 +498,9 @@ def _functional_fit(
                 prep, cost, tau, gamma, horizon, margin, samples, generator, round_index=t
             )
             flat_features = prep.problem.features.reshape(-1, d)
-            demo_cost = float(prep.demo_counts @ cost.ravel()) + _terminal_part(prep, gamma)
+            demo_cost = float(prep.demo_counts @ cost.ravel()) + _terminal_part(
+                prep, horizon, gamma
+            )
             if tau > 0:
                 objective += share * (demo_cost - value_sum) / tau
             else:
@@ -462,10 +553,10 @@ def _functional_fit(
     )
 
 
-def _terminal_part(prep: _Prepared, gamma: float) -> float:
-    demos = prep.problem.demonstrations
-    c_term = prep.problem.terminal_cost
-    return float(np.mean([gamma ** len(xi) * c_term[xi.states[-1]] for xi in demos]))
+def _terminal_part(prep: _Prepared, horizon: int | None, gamma: float) -> float:
+    """The demonstrations' mean terminal cost, where the model counts it (with a finite
+    horizon at every end state, in the stationary forms at terminal states only)."""
+    return float(np.mean(_demo_terminal_costs(prep.problem, horizon, gamma)))
 
 
 _LEARNERS = {"gradient": LinearGradientStep}
@@ -510,7 +601,10 @@ def fit_maxent_learch(
         ``features`` of shape ``(S, d)`` learn a state cost, ``(S, A, d)`` a state-action
         cost.
     horizon, temperature, discount, terminal_cost
-        The planning problem (``horizon=None``: stationary).
+        The planning problem (``horizon=None``: stationary).  ``terminal_cost`` enters the
+        objective as in :func:`~maxent_grid.maxent_loss_and_gradient`: with a finite
+        horizon at every demonstration's end state, in the stationary forms only at
+        terminal states (as the model uses it).
     regressor : {"tree", "linear", "gradient"} or object, default "tree"
         The weak learner: the built-in :class:`~maxent_grid.irl.regressors.RegressionTree`,
         :class:`~maxent_grid.irl.regressors.LinearLeastSquares`, the raw linear gradient
@@ -578,7 +672,7 @@ def fit_maxent_learch(
         tol=tol,
         margin=0.0,
         l2=l2,
-        linear=linear and update == "additive",
+        linear=linear,
         callback=callback,
     )
 
@@ -628,7 +722,10 @@ def fit_max_margin(
     ``c(s, a) - margin * [s not visited by demonstration i]``, one plan per demonstration,
     and each round steps along the structured-hinge subgradient.  The objective recorded in
     ``history.loss`` is ``mean_i [cost(xi_i) - min_xi (cost(xi) - margin * loss_i(xi))]``.
-    With the default ``regressor="gradient"`` the result has linear ``weights``.
+    With the default ``regressor="gradient"`` (or ``"linear"``) and ``update="additive"``
+    the result has linear ``weights`` (``cost == features @ weights + base``); with
+    ``update="exponentiated"`` the cost ``base * exp(...)`` is not linear in the features
+    and ``weights`` is None, as in :func:`fit_maxent_learch`.
 
     As the chapter warns, with sub-optimal demonstrations the optimal plans are cheaper in
     every feature than the demonstrations, so the subgradient keeps shrinking the cost: the

@@ -50,7 +50,6 @@ from scipy import optimize
 from .._validation import (
     as_float_array,
     check_discount,
-    check_features,
     check_horizon,
     check_scalar,
     check_temperature,
@@ -64,6 +63,7 @@ from ..grid import GridWorld
 from ..mdp import TabularMDP
 from ..softmin import _log_policy_entries
 from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
+from ._checks import check_demonstrations_feasible, check_feature_array, refuse_boolean_weights
 
 __all__ = [
     "Problem",
@@ -100,7 +100,7 @@ class Problem:
 
 
 def _check_features(features: Any, mdp: TabularMDP) -> np.ndarray:
-    return check_features(features, mdp.n_states, mdp.n_actions)
+    return check_feature_array(features, mdp.n_states, mdp.n_actions)
 
 
 def make_problem(
@@ -111,19 +111,22 @@ def make_problem(
     horizon: int | None,
     terminal_cost: Any = None,
     label: str = "",
+    what: str = "demonstration",
 ) -> Problem:
     """Validate one ``(mdp, features, demonstrations)`` triple against a horizon.
 
     With a finite horizon every demonstration must have exactly ``horizon`` steps or end in a
     terminal state earlier (a shorter path that stops elsewhere is not a complete sample of
-    the model).
+    the model).  A demonstration may not end where the terminal cost is ``+inf``: with a
+    finite horizon in any state, in the stationary forms (``horizon=None``) in a terminal
+    state (the only states whose terminal cost the stationary model uses).
     """
     mdp = _check_mdp(mdp)
     phi = _check_features(features, mdp)
     demos, _ = _as_trajectory_list(
         getattr(demonstrations, "trajectories", demonstrations), "demonstrations"
     )
-    prefix = f"{label}demonstration"
+    prefix = f"{label}{what}"
     for i, xi in enumerate(demos):
         name = f"{prefix} {i}"
         check_trajectory(mdp, xi, horizon=horizon, name=name)
@@ -136,13 +139,46 @@ def make_problem(
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     for i, xi in enumerate(demos):
         last = int(xi.states[-1])
-        if c_term[last] == np.inf:
+        if c_term[last] == np.inf and (horizon is not None or mdp.terminal[last]):
             raise ValueError(
                 f"{prefix} {i} ends in state {last}, whose terminal_cost is +inf: the model "
                 "gives it probability 0 (a demonstration must end where the terminal cost is "
                 "finite)."
             )
     return Problem(mdp, readonly(phi), tuple(demos), readonly(c_term))
+
+
+def _demo_terminal_costs(problem: Problem, horizon: int | None, gamma: float) -> np.ndarray:
+    """``discount**len(xi) * terminal_cost(s_end)`` of each demonstration, where the model
+    counts it: with a finite horizon at every end state (``V_horizon = terminal_cost``, and a
+    terminal state keeps its terminal cost), in the stationary forms only at terminal states
+    (the stationary model never uses the terminal cost of a non-terminal state; a
+    discounted demonstration that stops elsewhere adds nothing)."""
+    c_term, terminal = problem.terminal_cost, problem.mdp.terminal
+    out = np.zeros(len(problem.demonstrations))
+    for i, xi in enumerate(problem.demonstrations):
+        last = int(xi.states[-1])
+        if horizon is not None or terminal[last]:
+            out[i] = gamma ** len(xi) * c_term[last]
+    return out
+
+
+def _check_feasible(
+    problems: Sequence[Problem], horizon: int | None, gamma: float, what: str = "demonstration"
+) -> None:
+    """Every demonstration of every problem is a path the model can take (probability > 0):
+    see :func:`~maxent_grid.irl._checks.check_demonstrations_feasible`.  Linear costs are
+    finite, so this depends on the problems only, not on the weights."""
+    for k, problem in enumerate(problems):
+        check_demonstrations_feasible(
+            problem.mdp,
+            problem.demonstrations,
+            problem.terminal_cost,
+            horizon=horizon,
+            discount=gamma,
+            label=f"problem {k}: " if len(problems) > 1 else "",
+            what=what,
+        )
 
 
 def _looks_like_demonstrations(value: Any) -> bool:
@@ -356,9 +392,7 @@ def _problem_loss_and_gradient(
     demos = problem.demonstrations
     counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
     ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
-    demo_costs = counts @ weights + np.array(
-        [gamma ** len(xi) * problem.terminal_cost[xi.states[-1]] for xi in demos]
-    )
+    demo_costs = counts @ weights + _demo_terminal_costs(problem, horizon, gamma)
     log_z = -ev.values[starts] / tau
     if not np.isfinite(log_z).all():
         i = int(np.argmax(~np.isfinite(log_z)))
@@ -371,7 +405,8 @@ def _problem_loss_and_gradient(
         expected = ev.state_actions.sum(axis=1) @ phi
     else:
         expected = np.tensordot(ev.state_actions, phi, axes=([0, 1], [0, 1]))
-    grad_sum = (counts.sum(axis=0) - len(demos) * expected) / tau
+    with np.errstate(over="ignore", invalid="ignore"):  # _check_gradient names an overflow
+        grad_sum = (counts.sum(axis=0) - len(demos) * expected) / tau
     return loss_sum, grad_sum, float(len(demos))
 
 
@@ -406,6 +441,11 @@ def maxent_loss_and_gradient(
     discount : float, default 1.0
         Costs and features are discounted by ``discount**t`` on both sides.
     terminal_cost : array_like, shape (n_states,), optional
+        ``c_T``, added to a demonstration's cost (discounted, ``discount**len(xi)``) at the
+        state where it ends.  With a finite horizon it counts at every end state; in the
+        stationary forms (``horizon=None``) only at terminal states, as in the model, which
+        never uses the terminal cost of a non-terminal state (a discounted demonstration
+        that stops in one adds nothing, and ``+inf`` there forbids nothing).
 
     Returns
     -------
@@ -414,6 +454,18 @@ def maxent_loss_and_gradient(
     gradient : ndarray, shape (n_features,)
         ``(mean_i phi(xi_i) - E[sum_t phi])/tau``: the gradient of the loss being minimised,
         the moment gap of Eq. (7.2.1) (Eq. 7.2.8 averaged).
+
+    Raises
+    ------
+    ValueError
+        For a demonstration the model gives probability 0 (a step whose soft Q-value is
+        ``+inf``: the action risks, with positive probability, a state from which every
+        path is forbidden, e.g. by ``terminal_cost = +inf``); the message names the
+        demonstration, the step, the state and the action, as
+        :func:`causal_nll_and_gradient`'s does.  Also for features beyond ``+-1e300``,
+        whose feature counts would overflow.
+    TypeError
+        For boolean ``weights`` (a mask is not a weight vector).
 
     Examples
     --------
@@ -435,18 +487,34 @@ def maxent_loss_and_gradient(
     )
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     theta = _check_weights(weights, problems[0].n_features)
-    return _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+    _check_feasible(problems, horizon, gamma)
+    loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+    return loss, _check_gradient(grad, problems, tau)
 
 
 def _check_weights(weights: Any, n_features: int, name: str = "weights") -> np.ndarray:
     if weights is None:
         raise TypeError(f"{name} is required (shape (n_features,)).")
+    refuse_boolean_weights(weights, name)
     theta = as_float_array(weights, name)
     if theta.shape != (n_features,):
         raise ValueError(f"{name} has shape {theta.shape}, expected ({n_features},) (n_features,).")
     if not np.isfinite(theta).all():
         raise ValueError(f"{name} must be finite (no NaN or inf).")
     return theta
+
+
+def _check_gradient(grad: np.ndarray, problems: Sequence[Problem], tau: float) -> np.ndarray:
+    """The gradient, unless it overflowed: features (within +-1e300) whose moment gap
+    divided by a tiny temperature leaves float64 raise instead of returning inf or NaN."""
+    if np.isfinite(grad).all():
+        return grad
+    largest = max(float(np.abs(p.features).max(initial=0.0)) for p in problems)
+    raise ValueError(
+        f"the gradient overflows float64 (features up to {largest:g} in magnitude, "
+        f"temperature == {tau!r}): the moment gap divided by the temperature is beyond "
+        "float64; rescale the features or raise the temperature."
+    )
 
 
 def _total_loss_and_gradient(problems, theta, horizon, tau, gamma) -> tuple[float, np.ndarray]:
@@ -482,6 +550,16 @@ def causal_nll_and_gradient(
 
     Parameters and returns as in :func:`maxent_loss_and_gradient` (``horizon`` must be an
     integer).  Memory is ``O(horizon * n_states * n_features)``: a classroom-size tool.
+
+    Raises
+    ------
+    ValueError
+        For a demonstration the model gives probability 0 (``log pi_t(a_t | s_t) = -inf``,
+        so the causal NLL is ``+inf`` and has no gradient): the message names the
+        demonstration, the step, the state and the action, the same error as
+        :func:`maxent_loss_and_gradient` raises.
+    TypeError
+        For boolean ``weights``.
     """
     tau = check_temperature(temperature)
     if tau == 0.0:
@@ -493,6 +571,8 @@ def causal_nll_and_gradient(
     )
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     theta = _check_weights(weights, problems[0].n_features)
+    # never an infinite NLL with a finite gradient: a step of probability 0 is an error
+    _check_feasible(problems, horizon, gamma)
     loss, grad, count = 0.0, np.zeros_like(theta), 0
     for problem in problems:
         m, phi = problem.mdp, problem.features
@@ -526,26 +606,39 @@ def causal_nll_and_gradient(
             # log pi in log space from Q (log of the stored policy underflows to -inf
             # for a possible but improbable move at low temperature)
             loss -= float(_log_policy_entries(sol.q_values[t, s], a, tau).sum())
-            grad += (dq[t, s, a] - dv[t, s]).sum(axis=0) / tau
+            with np.errstate(over="ignore", invalid="ignore"):  # see _check_gradient
+                grad += (dq[t, s, a] - dv[t, s]).sum(axis=0) / tau
             count += 1
-    return loss / count, grad / count
+    return loss / count, _check_gradient(grad / count, problems, tau)
 
 
 # --------------------------------------------------------------------------- fitting
 @dataclass(frozen=True, eq=False)
 class FitHistory:
-    """Per-iteration record of a fit.
+    """Record of a fit, one entry per objective evaluation.
+
+    The first entry is at the initial weights.  L-BFGS records every evaluation it makes,
+    line-search trial points included (but not a rejected trial step into a diverging
+    first-exit model), so it has at least ``n_iterations + 1`` entries and usually exactly
+    that many; exponentiated gradient (and Adam, in
+    :func:`~maxent_grid.fit_maxent_parametric`) records the start and the accepted point of
+    each iteration: exactly ``n_iterations + 1`` entries.  (The functional learners'
+    history is one entry per round instead: see :class:`~maxent_grid.irl.FunctionalFit`.)
 
     Attributes
     ----------
-    loss : ndarray, shape (n_iterations,)
+    loss : ndarray, shape (n_evaluations,)
         The objective (``L`` plus regularisation).
-    gap_norm : ndarray, shape (n_iterations,)
+    gap_norm : ndarray, shape (n_evaluations,)
         ``||grad L||_2 * tau``: the L2 norm of the feature-moment gap.
-    gap_max : ndarray, shape (n_iterations,)
+    gap_max : ndarray, shape (n_evaluations,)
         ``max_k |gap_k|``: the moment-matching metric of Eq. (7.2.3) over the linear class
         (features and their negations).
-    step_size : ndarray, shape (n_iterations,)
+    step_size : ndarray, shape (n_evaluations,)
+        :func:`fit_maxent_linear`: with L-BFGS the distance from the previous evaluation's
+        point, with exponentiated gradient the step ``eta`` taken (0 at the first entry of
+        both).  :func:`~maxent_grid.fit_maxent_parametric`: 0 with L-BFGS,
+        ``learning_rate`` with Adam.
     """
 
     loss: np.ndarray
@@ -655,6 +748,7 @@ def fit_maxent_linear(
     # checked whichever method runs (L-BFGS does not use it: a NaN was silently ignored)
     check_scalar(step_size, "step_size", min_value=0.0, include_min=False)
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
+    _check_feasible(problems, horizon, gamma)
     d = problems[0].n_features
     # zero costs make the first-exit partition function infinite (every cycle is free)
     first_exit = horizon is None and gamma == 1.0
@@ -694,6 +788,7 @@ def fit_maxent_linear(
             # gradient, makes its line search step back.
             loss, grad = last_good["loss"], last_good["grad"]
             return loss + DIVERGED_LOSS_WALL * (1.0 + abs(loss)), grad, None
+        grad = _check_gradient(grad, problems, tau)
         gap = grad * tau
         loss += 0.5 * l2 * float(theta @ theta) + l1 * float(np.abs(theta).sum())
         grad = grad + l2 * theta

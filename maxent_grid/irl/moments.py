@@ -21,6 +21,7 @@ from scipy.spatial import distance
 
 from .._validation import as_float_array, check_scalar, readonly
 from ..trajectories import Trajectory, expected_feature_counts, feature_counts
+from ._checks import as_demonstration_list, check_feature_array
 
 __all__ = ["MomentGap", "GradientEstimate", "moment_gap", "mmd_rbf", "gradient_estimate"]
 
@@ -36,7 +37,7 @@ class MomentGap:
 
 def moment_gap(
     features: Any,
-    demonstrations: Sequence[Trajectory],
+    demonstrations: Trajectory | Sequence[Trajectory],
     visitation: Any,
     *,
     discount: float | None = None,
@@ -46,7 +47,8 @@ def moment_gap(
     Parameters
     ----------
     features : array_like, shape (S, d) or (S, A, d)
-    demonstrations : sequence of Trajectory
+        Finite, ``d >= 1``, within ``+-1e300`` (feature counts overflow beyond).
+    demonstrations : Trajectory, sequence of Trajectory, or DemonstrationSet
     visitation : Visitation, ExpectedVisitation or array (S, A) / (H, S, A)
         The model's state-action visitation started from the demonstrations' starts.
     discount : float, optional
@@ -70,8 +72,15 @@ def moment_gap(
             f"discount == {discount!r}, but the visitation was computed with discount "
             f"{own!r}: both sides of the gap must be discounted alike."
         )
-    empirical = feature_counts(features, list(demonstrations), discount=discount).mean(axis=0)
-    gap = empirical - expected_feature_counts(features, visitation)
+    phi = check_feature_array(features)
+    demos = as_demonstration_list(demonstrations)
+    empirical = feature_counts(phi, demos, discount=discount).mean(axis=0)
+    gap = empirical - expected_feature_counts(phi, visitation)
+    if not np.isfinite(gap).all():
+        raise ValueError(
+            "the moment gap overflows float64: visitation (or features) too large; a "
+            "visitation is a (discounted) count of visits per path."
+        )
     return MomentGap(readonly(gap), float(np.abs(gap).max()), float(np.linalg.norm(gap)))
 
 
@@ -93,7 +102,9 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
     bandwidth : float, optional
         ``h``; defaults to the median distance between pairs of distinct points of the
         pooled sample (pairs ``i < j`` at a positive distance: equal feature counts are
-        common with discrete paths), or 1 if all points are equal.
+        common with discrete paths), or 1 if all points are equal.  Distances are computed
+        on the samples divided by a power of 2 near their largest magnitude (exactly), so
+        huge or tiny finite samples neither overflow nor underflow.
 
     Returns
     -------
@@ -121,16 +132,34 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
     for name, array in (("X", X), ("Y", Y)):
         if not np.isfinite(array).all():
             raise ValueError(f"{name} contains NaN or inf; samples must be finite.")
+    if bandwidth is not None:
+        h = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
+    # Distances are computed on the samples divided by a power of 2 near their largest
+    # magnitude (exact), so that huge finite samples do not overflow the squared
+    # distances (and the default bandwidth) to inf; the kernel only sees distance / h.
+    largest = max(float(np.abs(X).max(initial=0.0)), float(np.abs(Y).max(initial=0.0)))
+    scale = float(np.ldexp(1.0, int(np.frexp(largest)[1]) - 1)) if largest > 0 else 1.0
+    X, Y = X / scale, Y / scale
     if bandwidth is None:
         d = distance.pdist(np.vstack([X, Y]))  # each pair i < j once
         positive = d[d > 0]
-        bandwidth = float(np.median(positive)) if positive.size else 1.0
-    h = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
-    if h * h == 0.0:
-        raise ValueError(f"bandwidth == {h!r} is too small: its square underflows to 0.")
-    kxx = np.exp(-_sq_dists(X, X) / (2 * h * h))
-    kyy = np.exp(-_sq_dists(Y, Y) / (2 * h * h))
-    kxy = np.exp(-_sq_dists(X, Y) / (2 * h * h))
+        h_scaled = float(np.median(positive)) if positive.size else 1.0 / scale
+    else:
+        h_scaled = h / scale
+        if h_scaled * h_scaled == 0.0:
+            raise ValueError(
+                f"bandwidth == {h!r} is too small: its square underflows to 0 (relative to "
+                f"the samples' largest magnitude, {largest:g})."
+            )
+
+    def kernel(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        sq = _sq_dists(A, B)
+        with np.errstate(divide="ignore", over="ignore", under="ignore", invalid="ignore"):
+            exponent = sq / (2.0 * h_scaled * h_scaled)
+        exponent[sq == 0.0] = 0.0  # equal points: k = 1, whatever the bandwidth
+        return np.exp(-exponent)
+
+    kxx, kyy, kxy = kernel(X, X), kernel(Y, Y), kernel(X, Y)
     n, m = X.shape[0], Y.shape[0]
     xx = (kxx.sum() - np.trace(kxx)) / (n * (n - 1))
     yy = (kyy.sum() - np.trace(kyy)) / (m * (m - 1))
@@ -155,8 +184,8 @@ class GradientEstimate:
 
 def gradient_estimate(
     features: Any,
-    demonstrations: Sequence[Trajectory],
-    samples: Sequence[Trajectory],
+    demonstrations: Trajectory | Sequence[Trajectory],
+    samples: Trajectory | Sequence[Trajectory],
     *,
     discount: float = 1.0,
 ) -> GradientEstimate:
@@ -166,8 +195,22 @@ def gradient_estimate(
     ``len(demonstrations)``; sample the model from each demonstration's start state).  The
     mean estimates ``tau * grad L`` up to sign convention (empirical minus model), and the
     standard error ``std / sqrt(N)`` shows the ``O(1/sqrt(N))`` rate.
+
+    Parameters
+    ----------
+    features : array_like, shape (S, d) or (S, A, d)
+        Finite, ``d >= 1``, within ``+-1e300``.
+    demonstrations, samples : Trajectory, sequence of Trajectory, or DemonstrationSet
+        As many samples as demonstrations, at least 2 of each.
+    discount : float, default 1.0
+
+    Returns
+    -------
+    GradientEstimate
     """
-    demos, model = list(demonstrations), list(samples)
+    phi = check_feature_array(features)
+    demos = as_demonstration_list(demonstrations, "demonstrations")
+    model = as_demonstration_list(samples, "samples")
     for i, (xi, sample) in enumerate(zip(demos, model, strict=False)):
         if isinstance(xi, Trajectory) and isinstance(sample, Trajectory):
             if int(xi.states[0]) != int(sample.states[0]):
@@ -181,8 +224,8 @@ def gradient_estimate(
             f"need as many samples as demonstrations (at least 2); got {len(demos)} "
             f"demonstrations and {len(model)} samples."
         )
-    diff = feature_counts(features, demos, discount=discount) - feature_counts(
-        features, model, discount=discount
+    diff = feature_counts(phi, demos, discount=discount) - feature_counts(
+        phi, model, discount=discount
     )
     se = diff.std(axis=0, ddof=1) / np.sqrt(len(demos))
     return GradientEstimate(readonly(diff.mean(axis=0)), readonly(se), len(demos), readonly(diff))

@@ -35,6 +35,7 @@ from .._validation import (
     readonly,
 )
 from ..exceptions import ConvergenceWarning
+from ._checks import check_demonstrations_feasible, refuse_boolean_weights
 from .linear import (
     DIVERGED_LOSS_WALL,
     MSG_TEMPERATURE_ZERO,
@@ -42,6 +43,8 @@ from .linear import (
     FitHistory,
     _advice,
     _as_problems,
+    _check_feasible,
+    _demo_terminal_costs,
     _first_exit_start,
     _model_visitation,
     _require_complete,
@@ -128,6 +131,27 @@ class MLPCost:
         sizes = (self.n_features, *self.hidden, 1)
         return [(sizes[i], sizes[i + 1]) for i in range(len(sizes) - 1)]
 
+    @property
+    def n_params(self) -> int:
+        """The number of parameters (weights and biases of every layer)."""
+        return sum(fan_in * fan_out + fan_out for fan_in, fan_out in self._shapes())
+
+    def _check_inputs(self, params: Any, X: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``params`` of shape ``(n_params,)`` and ``X`` of shape ``(n, n_features)``."""
+        theta = as_float_array(params, "params")
+        if theta.shape != (self.n_params,):
+            raise ValueError(
+                f"params has shape {theta.shape}, expected ({self.n_params},): this MLPCost's "
+                "parameter count (the size of init_params())."
+            )
+        X = as_float_array(X, "X")
+        if X.ndim != 2 or X.shape[1] != self.n_features:
+            raise ValueError(
+                f"X has shape {X.shape}, expected (n, {self.n_features}): one row of "
+                f"n_features == {self.n_features} features per point."
+            )
+        return theta, X
+
     def _unpack(self, params: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         layers, at = [], 0
         for fan_in, fan_out in self._shapes():
@@ -169,11 +193,44 @@ class MLPCost:
         return layers, activations, z
 
     def value(self, params: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """The cost of each row of ``X``.
+
+        Parameters
+        ----------
+        params : array_like, shape (n_params,)
+        X : array_like, shape (n, n_features)
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Raises
+        ------
+        ValueError
+            If ``params`` or ``X`` has the wrong shape (the message names which).
+        """
+        params, X = self._check_inputs(params, X)
         _, _, z = self._forward(params, X)
         return _softplus(z) if self.positive else z
 
     def vjp(self, params: np.ndarray, X: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """Backpropagation of ``g`` (one weight per row of ``X``) to the parameters."""
+        """Backpropagation of ``g`` (one weight per row of ``X``) to the parameters.
+
+        Parameters
+        ----------
+        params : array_like, shape (n_params,)
+        X : array_like, shape (n, n_features)
+        g : array_like, shape (n,)
+
+        Returns
+        -------
+        ndarray, shape (n_params,)
+            The gradient of ``sum_i g_i value(params, X)_i``.
+        """
+        params, X = self._check_inputs(params, X)
+        g = as_float_array(g, "g")
+        if g.shape != (X.shape[0],):
+            raise ValueError(f"g has shape {g.shape}, expected ({X.shape[0]},): one per row of X.")
         layers, activations, z = self._forward(params, X)
         delta = (g * _sigmoid(z) if self.positive else g)[:, None]  # d/dz
         grads = []
@@ -220,16 +277,19 @@ def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
         mdp = problem.mdp
         cost = np.asarray(model.value(params, rows), dtype=np.float64)[inverse].reshape(shape)
         demos = problem.demonstrations
+        if not np.isfinite(cost).all():  # a model's +inf forbids actions: recheck the demos
+            check_demonstrations_feasible(
+                mdp, demos, problem.terminal_cost, horizon=horizon, discount=gamma, cost=cost
+            )
         ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
         counts = np.zeros(inverse.size)
-        demo_cost = 0.0
+        demo_cost = float(_demo_terminal_costs(problem, horizon, gamma).sum())
         for xi in demos:
             s = xi.states[:-1]
             index = s if len(shape) == 1 else s * mdp.n_actions + xi.actions
             weights = gamma ** np.arange(len(xi))
             np.add.at(counts, index, weights)
             demo_cost += float(weights @ cost.ravel()[index])
-            demo_cost += gamma ** len(xi) * float(problem.terminal_cost[xi.states[-1]])
         model_counts = ev.state_actions.sum(axis=1) if len(shape) == 1 else ev.state_actions.ravel()
         log_z = -ev.values[starts] / tau
         if not np.isfinite(log_z).all():
@@ -256,6 +316,7 @@ def _check_model(model: Any, n_features: int) -> None:
 
 def _check_params(params: Any, model: Any, name: str) -> np.ndarray:
     """Finite 1-D parameters of the size ``model.init_params`` gives."""
+    refuse_boolean_weights(params, name)
     theta = as_float_array(params, name)
     expected = np.asarray(model.init_params(0)).size
     if theta.ndim != 1 or theta.size != expected:
@@ -288,8 +349,10 @@ def parametric_loss_and_gradient(
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     _check_model(model, problems[0].n_features)
     theta = _check_params(params, model, "params")
+    gamma = check_discount(discount)
+    _check_feasible(problems, horizon, gamma)
     loss, grad, _ = _loss_grad(
-        problems, [_rows(p) for p in problems], model, theta, horizon, tau, check_discount(discount)
+        problems, [_rows(p) for p in problems], model, theta, horizon, tau, gamma
     )
     return loss, grad
 
@@ -345,6 +408,7 @@ def fit_maxent_parametric(
     if method not in ("lbfgs", "adam"):
         raise ValueError(f"method == {method!r}, must be 'lbfgs' or 'adam'.")
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
+    _check_feasible(problems, horizon, gamma)
     d = problems[0].n_features
     model = MLPCost(d) if model is None else model
     _check_model(model, d)
@@ -427,6 +491,12 @@ def fit_maxent_parametric(
             m = 0.9 * m + 0.1 * grad
             v = 0.999 * v + 0.001 * grad**2
             params = params - lr * (m / (1 - 0.9**k)) / (np.sqrt(v / (1 - 0.999**k)) + 1e-8)
+        if not converged:  # the point reached by the last step: n_iterations + 1 entries
+            loss, _, gap = objective(params)
+            record["loss"].append(loss)
+            record["gap_norm"].append(float(np.linalg.norm(gap)))
+            record["gap_max"].append(float(np.abs(gap).max()))
+            record["step"].append(lr)
     if not converged:
         warnings.warn(
             f"fit_maxent_parametric did not reach tol={tol:g}: {message}; "

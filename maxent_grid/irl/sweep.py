@@ -9,11 +9,13 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_horizon, check_temperature, readonly
-from ..dp import expected_visitation, soft_value_iteration
+from ..dp import _check_mdp, expected_visitation, soft_value_iteration
+from ..grid import GridWorld
 from ..sampling import trajectory_log_likelihood
-from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory
+from ..trajectories import Trajectory, _as_trajectory_list
+from ._checks import as_demonstration_list
 from .functional import fit_max_margin
-from .linear import fit_maxent_linear
+from .linear import _check_feasible, _looks_like_demonstrations, fit_maxent_linear, make_problem
 
 __all__ = ["TemperatureSweep", "temperature_sweep", "empirical_visits"]
 
@@ -56,12 +58,12 @@ class TemperatureSweep:
 
 def temperature_sweep(
     mdp: Any,
-    features: Any,
-    demonstrations: Sequence[Trajectory],
-    temperatures: Sequence[float],
+    features: Any = None,
+    demonstrations: Any = None,
+    temperatures: Sequence[float] | None = None,
     *,
     horizon: int,
-    held_out: Sequence[Trajectory],
+    held_out: Any,
     terminal_cost: Any = None,
     margin: float = 1.0,
     n_rounds: int = 60,
@@ -72,11 +74,50 @@ def temperature_sweep(
     sub-optimal demonstrations the ``temperature -> 0`` limit collapses the cost and explains
     held-out behaviour poorly, while MaxEnt stays well fitted.
 
-    ``horizon`` is a finite number of actions: the sweep compares the forms on one
-    finite-horizon problem (the stationary forms have their own failure modes at
-    temperature 0, e.g. zero-cost cycles of max-margin's collapsed cost).
+    Parameters
+    ----------
+    mdp : TabularMDP or GridWorld
+        A :class:`~maxent_grid.GridWorld` brings its own features, as in the learners:
+        ``temperature_sweep(grid, demonstrations, temperatures, ...)``.
+    features : array_like, shape (n_states, n_features) or (n_states, n_actions, n_features)
+    demonstrations : Trajectory, sequence of Trajectory, or DemonstrationSet
+        The training demonstrations, validated as by
+        :func:`~maxent_grid.fit_maxent_linear`.
+    temperatures : sequence of float
+        Each ``>= 0``; ``0`` runs :func:`~maxent_grid.fit_max_margin`.
+    horizon : int
+        A finite number of actions: the sweep compares the forms on one finite-horizon
+        problem (the stationary forms have their own failure modes at temperature 0, e.g.
+        zero-cost cycles of max-margin's collapsed cost).
+    held_out : Trajectory, sequence of Trajectory, or DemonstrationSet
+        Validated as the demonstrations are (each has ``horizon`` steps or ends in a
+        terminal state earlier, ends where ``terminal_cost`` is finite, and is a path the
+        model can take); the messages name ``held_out``.
+    terminal_cost : array_like, shape (n_states,), optional
+    margin : float, default 1.0
+    n_rounds : int, default 60
+        Options of the max-margin fit.
+
+    Returns
+    -------
+    TemperatureSweep
+
+    Raises
+    ------
+    TypeError
+        If ``mdp`` is neither a TabularMDP nor a GridWorld, or ``temperatures`` is not a
+        sequence.
+    ValueError
+        For invalid demonstrations or held-out paths (the message names which).
     """
+    if isinstance(mdp, GridWorld):
+        if temperatures is None and _looks_like_demonstrations(features):
+            features, demonstrations, temperatures = None, features, demonstrations
+        mdp, features = mdp.mdp, mdp.features if features is None else features
+    mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    if temperatures is None:
+        raise TypeError("temperatures is required: a sequence of temperatures, e.g. [1.0, 0.0].")
     if np.ndim(temperatures) != 1:
         raise TypeError(
             f"temperatures must be a sequence of temperatures, got {temperatures!r}; "
@@ -85,9 +126,17 @@ def temperature_sweep(
     temps = np.array([check_temperature(t) for t in temperatures], dtype=np.float64)
     if temps.size == 0:
         raise ValueError("temperatures is empty.")
-    held, _ = _as_trajectory_list(list(held_out), "held_out")
-    for i, xi in enumerate(held):
-        check_trajectory(mdp, xi, horizon=horizon, name=f"held_out {i}")
+    problem = make_problem(
+        mdp, features, demonstrations, horizon=horizon, terminal_cost=terminal_cost
+    )
+    _check_feasible([problem], horizon, 1.0)
+    # the held-out paths are checked exactly as the demonstrations are, named held_out
+    held = as_demonstration_list(held_out, "held_out")
+    held_problem = make_problem(
+        mdp, problem.features, held, horizon=horizon, terminal_cost=terminal_cost, what="held_out"
+    )
+    _check_feasible([held_problem], horizon, 1.0, what="held_out")
+    terminal_cost = problem.terminal_cost
     empirical = empirical_visits(mdp.n_states, held)
     # the model is compared with the held-out paths from where they start
     starts = np.bincount([int(xi.states[0]) for xi in held], minlength=mdp.n_states)
@@ -96,25 +145,10 @@ def temperature_sweep(
     live = ~mdp.terminal
     for tau in temps:
         if tau == 0.0:
-            fit = fit_max_margin(
-                mdp,
-                features,
-                demonstrations,
-                horizon=horizon,
-                terminal_cost=terminal_cost,
-                margin=margin,
-                n_rounds=n_rounds,
-            )
+            fit = fit_max_margin([problem], horizon=horizon, margin=margin, n_rounds=n_rounds)
             nll = np.inf
         else:
-            fit = fit_maxent_linear(
-                mdp,
-                features,
-                demonstrations,
-                horizon=horizon,
-                temperature=float(tau),
-                terminal_cost=terminal_cost,
-            )
+            fit = fit_maxent_linear([problem], horizon=horizon, temperature=float(tau))
             sol = soft_value_iteration(
                 mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost
             )
