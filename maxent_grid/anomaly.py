@@ -77,7 +77,13 @@ from .grid import GridWorld
 from .mdp import TabularMDP
 from .sampling import sample_trajectories
 from .softmin import _log_policy_entries, _softmin_rows
-from .trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
+from .trajectories import (
+    Trajectory,
+    _as_trajectory_list,
+    _check_flag,
+    check_trajectory,
+    feature_counts,
+)
 
 __all__ = [
     "METHODS",
@@ -113,6 +119,7 @@ MSG_INCOMPLETE = (
     "{horizon} every demonstration must have {horizon} steps or end in a terminal state."
 )
 MSG_CONTAMINATION = "contamination == {value!r}, must lie in (0, 0.5]."
+MSG_LABELS = "is_anomaly must be a boolean mask (or 0/1 values), got {value!r}."
 MSG_AUC_CLASSES = (
     "is_anomaly must contain both classes (some True and some False), got {n_anomalies} "
     "anomalies out of {n}."
@@ -499,6 +506,7 @@ def score_demonstrations(
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
     tau = _check_positive_temperature(temperature)
+    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
@@ -507,7 +515,7 @@ def score_demonstrations(
     complete = (steps.lengths == horizon) | mdp.terminal[steps.last]
     costs = _running_costs(cost_arr, steps) + np.where(complete, c_term[steps.last], 0.0)
     return AnomalyScores(
-        log_likelihood=readonly(_exact(mdp, soft, steps, bool(include_dynamics))),
+        log_likelihood=readonly(_exact(mdp, soft, steps, include_dynamics)),
         min_cost_score=readonly(_min_cost(hard, cost_arr, steps, tau)),
         lengths=readonly(steps.lengths),
         complete=readonly(complete),
@@ -516,7 +524,7 @@ def score_demonstrations(
         log_partition=readonly(np.array(soft.log_partition[steps.first])),
         temperature=tau,
         horizon=horizon,
-        include_dynamics=bool(include_dynamics),
+        include_dynamics=include_dynamics,
     )
 
 
@@ -600,14 +608,14 @@ def anomaly_scores(
     horizon = check_horizon(horizon)
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
+    per_step = _check_flag(per_step, "per_step")
+    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
     # the min-cost method needs only the optimal (temperature-0) planner
     solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term, steps)
-    return _score(
-        mdp, solution, cost_arr, steps, method, tau, bool(include_dynamics), bool(per_step)
-    )
+    return _score(mdp, solution, cost_arr, steps, method, tau, include_dynamics, per_step)
 
 
 def step_surprise(
@@ -679,7 +687,46 @@ def _check_contamination(contamination: Any) -> float:
     return float(value)
 
 
+def _reject_booleans(values: Any, name: str) -> None:
+    """Raise ``TypeError`` for booleans where numbers are expected (``True`` is no score 1)."""
+    if isinstance(values, np.ndarray):
+        boolean = values.dtype == bool
+    elif isinstance(values, list | tuple):
+        boolean = any(isinstance(v, bool | np.bool_) for v in values)
+    else:
+        boolean = isinstance(values, bool | np.bool_)
+    if boolean:
+        raise TypeError(f"{name} must hold numbers, got booleans.")
+
+
+def _check_labels(is_anomaly: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``is_anomaly`` as a boolean array of ``shape``: booleans, or the numbers 0 and 1.
+
+    Truthiness is not a label: ``"no"``, ``2`` and ``nan`` are refused, not read as True.
+    Shared by :func:`anomaly_roc_auc` and :func:`~maxent_grid.plot_anomaly.plot_anomaly_scores`.
+    """
+    labels = np.asarray(is_anomaly)
+    if labels.shape != shape:
+        raise ValueError(
+            f"is_anomaly has shape {labels.shape}, expected {shape} (one label per score)."
+        )
+    if labels.dtype == bool:
+        return labels
+    if labels.dtype.kind in "iuf":  # 0/1 numbers (NaN is neither)
+        bad = ~np.isin(labels, (0, 1))
+        if bad.any():
+            raise ValueError(MSG_LABELS.format(value=labels[bad][0].item()))
+        return labels != 0
+    flat = labels.ravel().tolist()  # strings, objects: each must be a bool or 0/1
+    for value in flat:
+        is_bool = isinstance(value, bool | np.bool_)
+        if not is_bool and not (isinstance(value, numbers.Real) and value in (0, 1)):
+            raise ValueError(MSG_LABELS.format(value=value))
+    return np.array([bool(v) for v in flat], dtype=bool).reshape(shape)
+
+
 def _check_scores(scores: Any, name: str = "scores") -> np.ndarray:
+    _reject_booleans(scores, name)
     array = as_float_array(scores, name)
     if array.ndim != 1 or array.size == 0:
         raise ValueError(f"{name} has shape {array.shape}, expected a non-empty 1-D array.")
@@ -844,15 +891,15 @@ def fit_anomaly_detector(
     horizon = check_horizon(horizon)
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
+    per_step = _check_flag(per_step, "per_step")
+    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
     q = _check_contamination(contamination)
     cost_arr = readonly(np.array(check_cost(cost, mdp.n_states, mdp.n_actions)))
     c_term = readonly(np.array(check_terminal_cost(terminal_cost, mdp.n_states)))
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
     # in full: the detector keeps it to score new demonstrations
     solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term)
-    scores = _score(
-        mdp, solution, cost_arr, steps, method, tau, bool(include_dynamics), bool(per_step)
-    )
+    scores = _score(mdp, solution, cost_arr, steps, method, tau, include_dynamics, per_step)
     return AnomalyDetector(
         mdp=mdp,
         cost=cost_arr,
@@ -860,8 +907,8 @@ def fit_anomaly_detector(
         horizon=horizon,
         temperature=tau,
         method=method,
-        per_step=bool(per_step),
-        include_dynamics=bool(include_dynamics),
+        per_step=per_step,
+        include_dynamics=include_dynamics,
         contamination=q,
         offset=contamination_offset(scores, q),
         training_scores=readonly(scores),
@@ -877,7 +924,8 @@ def anomaly_roc_auc(scores: Any, is_anomaly: Any) -> float:
     scores : array_like, shape (n,)
         E.g. :func:`anomaly_scores`; ``-inf`` allowed.
     is_anomaly : array_like of bool, shape (n,)
-        The known labels; both classes must occur.
+        The known labels: booleans, or the numbers 0 and 1 (``"no"``, ``2`` or NaN are
+        refused, not read by truthiness); both classes must occur.
 
     Returns
     -------
@@ -895,15 +943,7 @@ def anomaly_roc_auc(scores: Any, is_anomaly: Any) -> float:
     0.5
     """
     array = _check_scores(scores)
-    labels = np.asarray(is_anomaly)
-    if labels.shape != array.shape:
-        raise ValueError(
-            f"is_anomaly has shape {labels.shape}, expected {array.shape} (the shape of scores)."
-        )
-    if labels.dtype != bool:
-        if not np.isin(labels, (0, 1)).all():
-            raise ValueError("is_anomaly must be a boolean mask (or 0/1 values).")
-        labels = labels.astype(bool)
+    labels = _check_labels(is_anomaly, array.shape)
     n_anomalies = int(labels.sum())
     n_normal = labels.size - n_anomalies
     if n_anomalies == 0 or n_normal == 0:
@@ -1000,10 +1040,14 @@ class AxisDeviations:
         return "\n".join(lines)
 
     def for_trajectory(self, i: int) -> np.ndarray:
-        """``z`` of demonstration ``i``, shape ``(L_i, 2)``."""
-        if not 0 <= int(i) < self.n_trajectories:
+        """``z`` of demonstration ``i``, shape ``(L_i, 2)``.
+
+        ``i`` is an integer in ``0..n_trajectories - 1`` (not a bool, float or string).
+        """
+        i = int(check_scalar(i, "i", kind=int))
+        if not 0 <= i < self.n_trajectories:
             raise ValueError(f"i == {i!r}, must lie in 0..{self.n_trajectories - 1}.")
-        return readonly(self.z[self.trajectory == int(i)])
+        return readonly(self.z[self.trajectory == i])
 
 
 def axis_deviations(
@@ -1138,7 +1182,8 @@ class GradientDiagnostics:
         Two-sided p-value of ``z`` under Student's t with ``n_demonstrations - 1`` degrees
         of freedom (the standard error is estimated from the same differences).
     significant : ndarray of bool, shape (n_features,)
-        ``p_value < alpha / n_features`` (Bonferroni over the features).
+        ``p_value < alpha / n_features`` (Bonferroni over the features); equivalently
+        ``|z| > critical_value``.
     feature_names : tuple of str
     alpha : float
     method : {"exact", "sampled"}
@@ -1155,6 +1200,24 @@ class GradientDiagnostics:
     alpha: float
     method: str
     temperature: float
+
+    @property
+    def degrees_of_freedom(self) -> int:
+        """Degrees of freedom of the t test: ``n_demonstrations - 1`` (at least 1)."""
+        return _t_degrees_of_freedom(self.differences.shape[0])
+
+    @property
+    def critical_value(self) -> float:
+        """The two-sided Bonferroni critical value of ``|z|``.
+
+        ``t.isf(alpha / (2 * n_features), degrees_of_freedom)`` (Student's t, as
+        ``p_value``): a feature is significant exactly when ``|z|`` exceeds it, i.e. when
+        ``mean +- critical_value * standard_error`` does not contain 0.
+        """
+        from scipy import stats
+
+        n_features = len(self.feature_names)
+        return float(stats.t.isf(self.alpha / (2 * n_features), self.degrees_of_freedom))
 
     @property
     def flagged_features(self) -> tuple[str, ...]:
@@ -1200,6 +1263,11 @@ class GradientDiagnostics:
             "(its cost is too high); < 0: less (its cost is too low)."
         )
         return "\n".join(lines)
+
+
+def _t_degrees_of_freedom(n_demonstrations: int) -> int:
+    """Degrees of freedom of the gap test: the standard error comes from ``N`` differences."""
+    return max(int(n_demonstrations) - 1, 1)
 
 
 def _check_features(features: Any, mdp: TabularMDP) -> np.ndarray:
@@ -1374,7 +1442,7 @@ def gradient_diagnostics(
     # Student's t with N - 1 degrees of freedom: the standard error is estimated from the
     # N differences, and normal p-values from few demonstrations flagged 3.75 times as
     # often as alpha promises at N = 3, 2.1 times at N = 5.
-    p_value = 2.0 * stats.t.sf(np.abs(z), df=max(steps.n - 1, 1))
+    p_value = 2.0 * stats.t.sf(np.abs(z), df=_t_degrees_of_freedom(steps.n))
     significant = p_value < alpha / d
     return GradientDiagnostics(
         differences=readonly(differences),

@@ -229,6 +229,22 @@ def parse_cost_spec(spec: str) -> dict[str, float]:
     return weights
 
 
+def _non_number(value: Any) -> str | None:
+    """The first entry of a nested JSON list that is not a number (as JSON), or None.
+
+    Booleans are not numbers here (``true`` is not a cost of 1), nor are strings.
+    """
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, list):
+            if not {type(v) for v in item} <= {int, float}:  # (a row of numbers: done)
+                stack.extend(reversed(item))
+        elif isinstance(item, bool) or not isinstance(item, int | float):
+            return "an object" if isinstance(item, dict) else json.dumps(item)[:40]
+    return None
+
+
 def read_weights_file(path: str) -> dict[str, float] | list[float] | np.ndarray:
     """Read ``{"weights": {name: value}}``, ``{"weights": [v0, ...]}`` or ``{"cost": table}``.
 
@@ -247,8 +263,15 @@ def read_weights_file(path: str) -> dict[str, float] | list[float] | np.ndarray:
             f"--weights: {path!r} is not valid JSON ({error.msg} at line {error.lineno}, "
             f"column {error.colno})"
         ) from None
+    except (ValueError, RecursionError) as error:  # an integer of > 4300 digits, deep nesting
+        raise CLIError(f"--weights: {path!r} is not readable JSON ({error})") from None
     shape_hint = 'expected {"weights": {"name": value, ...}} or {"weights": [value, ...]}'
     if isinstance(data, dict) and "weights" not in data and "cost" in data:
+        # JSON true/false and "1.5" are not costs (np.asarray would read them as 1.0, 1.5),
+        # as they are not weights below
+        bad = _non_number(data["cost"])
+        if bad is not None:
+            raise CLIError(f'--weights: "cost" in {path!r} holds {bad}, not a number')
         try:
             table = np.asarray(data["cost"], dtype=np.float64)
         except (TypeError, ValueError):
@@ -749,11 +772,12 @@ def _json_bytes(document: Mapping[str, Any]) -> bytes:
 
 
 def _load_demos(path: str, grid: Any) -> Any:
+    """``load_demonstrations(path, grid)``, any problem with the file a :class:`CLIError`."""
     import maxent_grid as mg
 
     try:
         return mg.load_demonstrations(path, grid)
-    except (ValueError, TypeError) as error:
+    except (ValueError, TypeError, OSError) as error:  # all the loaders raise for a bad file
         raise CLIError(f"{path}: {_one_line(str(error))}") from None
 
 

@@ -37,7 +37,13 @@ import numpy as np
 
 from .grid import GridWorld
 from .mdp import TabularMDP
-from .trajectories import Trajectory, _as_index_array, check_trajectory
+from .trajectories import (
+    Trajectory,
+    _as_index_array,
+    _as_trajectory_list,
+    _out_of_int64,
+    check_trajectory,
+)
 
 __all__ = [
     "DemonstrationSet",
@@ -235,14 +241,23 @@ def load_demonstrations(path: str | Path, world: GridWorld | TabularMDP) -> Demo
     Raises
     ------
     ValueError
-        For a file that is not a demonstration set, an empty set, or an impossible step (the
-        message names the demonstration and the step).
+        For a file that is missing, unreadable or not a demonstration set, an empty set, a
+        truncated CSV file, or an impossible step (the message names the demonstration and
+        the step).  Problems with the file are always a ``ValueError``, never an
+        ``OSError``, ``OverflowError`` or ``csv.Error``.
+    TypeError
+        If ``world`` is neither a GridWorld nor a TabularMDP.
     """
     mdp, grid = _split(world)
     path = Path(path)
-    if path.is_dir():
+    try:
+        is_dir, is_file = path.is_dir(), path.is_file()
+    except OSError as error:  # e.g. a name too long for the file system
+        reason = error.strerror or str(error)
+        raise ValueError(f"cannot read demonstration file {str(path)!r}: {reason}.") from None
+    if is_dir:
         raise ValueError(f"demonstration file {str(path)!r} is a directory, not a file.")
-    if not path.is_file():
+    if not is_file:
         raise ValueError(f"demonstration file {str(path)!r} does not exist.")
     suffix = path.suffix.lower()
     try:
@@ -264,6 +279,10 @@ def _load_json(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -
         data = json.loads(text)
     except json.JSONDecodeError as error:
         raise ValueError(f"{where!r} is not a demonstration set: invalid JSON ({error}).") from None
+    except (ValueError, RecursionError) as error:  # an integer of > 4300 digits, deep nesting
+        raise ValueError(
+            f"{where!r} is not a demonstration set: unreadable JSON ({error})."
+        ) from None
     if not isinstance(data, Mapping) or not isinstance(data.get("trajectories"), list):
         raise ValueError(f"{where!r} is not a demonstration set: no 'trajectories' list.")
     if data.get("format", FORMAT_NAME) != FORMAT_NAME:
@@ -297,24 +316,53 @@ def _load_json(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -
     return DemonstrationSet(tuple(trajectories), recorded, dict(metadata))
 
 
+def _blank(value: str | None) -> bool:
+    return value is None or not value.strip()
+
+
+def _csv_integer(row: Mapping, column: str, name: str) -> int:
+    """The integer in ``row[column]``, or a ``ValueError`` naming the line and the column."""
+    text = row.get(column)
+    where = f"{name}, line {row['_line']}"
+    if text is None:  # a short row: the column is missing altogether
+        raise ValueError(f"{where}: no {column!r} field (the row has too few fields).")
+    try:
+        value = int(text)
+    except ValueError:
+        digits = text.strip().lstrip("+-")
+        if digits.isdigit():  # beyond Python's limit on integer strings (4300 digits)
+            raise _out_of_int64(f"{where}: column {column!r}", f"{digits[:12]}...") from None
+        raise ValueError(f"{where}: column {column!r} holds {text!r}, not an integer.") from None
+    if not -(2**63) <= value < 2**63:
+        raise _out_of_int64(f"{where}: column {column!r}", value)
+    return value
+
+
 def _load_csv(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) -> DemonstrationSet:
     reader = csv.DictReader(io.StringIO(text))
-    fields = set(reader.fieldnames or ())
-    by_cells = {"row", "col"} <= fields
-    if "demo" not in fields or not (by_cells or "state" in fields):
-        raise ValueError(
-            f"{where!r} is not a demonstration set: the CSV header needs 'demo' and either "
-            "'row','col' or 'state' (and optionally 't', 'action')."
-        )
-    if by_cells and "state" in fields:
-        raise ValueError(f"{where!r} has both 'row','col' and 'state' columns; give one of them.")
-    if by_cells and grid is None:
-        raise ValueError(f"{where!r} gives grid cells, which need a GridWorld to load.")
     groups: dict[str, list[dict]] = {}
-    for line, row in enumerate(reader, start=2):
-        if row.get("demo") in (None, ""):
-            raise ValueError(f"{where!r}, line {line}: empty 'demo' field.")
-        groups.setdefault(row["demo"], []).append({**row, "_line": line})
+    try:
+        fields = set(reader.fieldnames or ())
+        by_cells = {"row", "col"} <= fields
+        if "demo" not in fields or not (by_cells or "state" in fields):
+            raise ValueError(
+                f"{where!r} is not a demonstration set: the CSV header needs 'demo' and either "
+                "'row','col' or 'state' (and optionally 't', 'action')."
+            )
+        if by_cells and "state" in fields:
+            raise ValueError(
+                f"{where!r} has both 'row','col' and 'state' columns; give one of them."
+            )
+        if by_cells and grid is None:
+            raise ValueError(f"{where!r} gives grid cells, which need a GridWorld to load.")
+        for row in reader:
+            line = reader.line_num  # physical lines: blank lines and quoted newlines count
+            if row.get("demo") in (None, ""):
+                raise ValueError(f"{where!r}, line {line}: empty 'demo' field.")
+            groups.setdefault(row["demo"], []).append({**row, "_line": line})
+    except csv.Error as error:  # e.g. a field beyond csv.field_size_limit()
+        # (no line number: csv's line_num is not reliably that of the bad line here)
+        raise ValueError(f"{where!r} is not a readable CSV file: {error}.") from None
     if not groups:
         raise ValueError(f"{where!r} holds no demonstrations.")
     trajectories = []
@@ -333,18 +381,22 @@ def _load_csv(text: str, where: str, mdp: TabularMDP, grid: GridWorld | None) ->
                     "column 't' numbers each demonstration's rows 0, 1, 2, ... with no repeat "
                     "or gap."
                 )
-        try:
-            if by_cells:
-                cells = [[int(r["row"]), int(r["col"])] for r in rows]
-                states = _states_from_entry({"cells": cells}, grid, name)
-            else:
-                states = np.array([int(r["state"]) for r in rows], dtype=np.int64)
-        except (TypeError, ValueError) as error:
-            if isinstance(error, ValueError) and "step" in str(error):
-                raise
-            raise ValueError(f"{name}: non-integer cell or state in {where!r}.") from None
+        if "action" in fields and not _blank(rows[-1].get("action")):
+            # The last state of a demonstration takes no action: an action there means the
+            # state it leads to is missing (the file was cut off after this row).
+            last = rows[-1]
+            raise ValueError(
+                f"{name} in {where!r} looks truncated: its last row (line {last['_line']}) has "
+                f"action {last['action'].strip()!r}, but a demonstration's last state has no "
+                "action, so the state that action leads to is missing."
+            )
+        if by_cells:
+            cells = [[_csv_integer(r, "row", name), _csv_integer(r, "col", name)] for r in rows]
+            states = _states_from_entry({"cells": cells}, grid, name)
+        else:
+            states = np.array([_csv_integer(r, "state", name) for r in rows], dtype=np.int64)
         actions = None
-        if "action" in fields and any(r.get("action") not in (None, "") for r in rows[:-1]):
+        if "action" in fields and any(not _blank(r.get("action")) for r in rows[:-1]):
             try:
                 actions = [int(r["action"]) for r in rows[:-1]]
             except (TypeError, ValueError):
@@ -362,9 +414,15 @@ def _atomic_write_text(path: Path, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def _check_map_name(map_name: Any) -> None:
+    # load_demonstrations refuses a map name that is not a string: refuse it when saving
+    if map_name is not None and not isinstance(map_name, str):
+        raise TypeError(f"map_name must be a str or None, got {map_name!r}.")
+
+
 def save_demonstrations(
     path: str | Path,
-    trajectories: Sequence[Trajectory] | DemonstrationSet,
+    trajectories: Trajectory | Sequence[Trajectory] | DemonstrationSet,
     *,
     grid: GridWorld | None = None,
     map_name: str | None = None,
@@ -372,30 +430,57 @@ def save_demonstrations(
 ) -> None:
     """Write demonstrations as JSON or CSV (by extension), atomically.
 
-    With ``grid`` the file stores grid cells ``(row, col)``, after checking every
-    trajectory against the grid's MDP; otherwise state ids.  Actions are always stored.
-    ``metadata`` must be strict JSON (no NaN or inf) and needs a ``.json`` file (a ``.csv``
-    file holds trajectories only: the metadata and map name of a DemonstrationSet are not
-    written there).
+    Everything is checked before anything is written, so a file is either written whole
+    and readable by :func:`load_demonstrations`, or not at all.
+
+    Parameters
+    ----------
+    path : str or Path
+        Ends in ``.json`` or ``.csv``.
+    trajectories : Trajectory, sequence of Trajectory, or DemonstrationSet
+        A DemonstrationSet also supplies its ``map_name`` and ``metadata`` (``metadata``
+        given here updates them; ``map_name`` given here replaces it).
+    grid : GridWorld, optional
+        Store grid cells ``(row, col)``, after checking every trajectory against the grid's
+        MDP; otherwise state ids.  Actions are always stored.
+    map_name : str, optional
+        The map the demonstrations were taken on (defaults to ``grid.name``); JSON only.
+    metadata : mapping, optional
+        Strict JSON (no NaN or inf); needs a ``.json`` file (a ``.csv`` file holds
+        trajectories only: the metadata and map name of a DemonstrationSet are not written
+        there).
+
+    Raises
+    ------
+    TypeError
+        For a ``map_name`` that is not a string, ``metadata`` that is not a mapping, a
+        ``grid`` that is not a GridWorld, or items that are not Trajectory.
+    ValueError
+        For an empty set, a trajectory the grid makes impossible, metadata that is not
+        JSON, metadata for a ``.csv`` file, or another extension.
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if metadata is not None and not isinstance(metadata, Mapping):
+        raise TypeError(f"metadata must be a mapping (a dict), got {type(metadata).__name__}.")
     if suffix == ".csv" and metadata:
         raise ValueError(
             "a .csv demonstration file holds trajectories only: save metadata as .json."
         )
+    if grid is not None and not isinstance(grid, GridWorld):
+        raise TypeError(f"grid must be a GridWorld or None, got {type(grid).__name__}.")
+    _check_map_name(map_name)
     if isinstance(trajectories, DemonstrationSet):
         metadata = {**trajectories.metadata, **(metadata or {})}
         map_name = map_name or trajectories.map_name
         trajectories = trajectories.trajectories
-    items = list(trajectories)
-    if not items or not all(isinstance(t, Trajectory) for t in items):
-        raise ValueError("trajectories must be a non-empty sequence of Trajectory.")
+    if grid is not None and map_name is None:
+        map_name = grid.name
+    _check_map_name(map_name)  # (a DemonstrationSet built by hand may hold anything)
+    items, _ = _as_trajectory_list(trajectories, "trajectories")
     if grid is not None:  # what load_demonstrations will check, checked before writing
         for i, xi in enumerate(items):
             check_trajectory(grid.mdp, xi, name=f"demonstration {i}")
-    if grid is not None and map_name is None:
-        map_name = grid.name
     if suffix == ".json":
         entries = []
         for xi in items:
@@ -426,7 +511,9 @@ def save_demonstrations(
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(
-            ["demo", "t", "row", "col", "action"] if grid else ["demo", "t", "state", "action"]
+            ["demo", "t", "row", "col", "action"]
+            if grid is not None
+            else ["demo", "t", "state", "action"]
         )
         for i, xi in enumerate(items):
             for t, state in enumerate(xi.states.tolist()):

@@ -34,10 +34,15 @@ from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
-from scipy import stats
 
 from ._validation import as_float_array, check_scalar
-from .anomaly import AxisDeviations, GoalForecast, GradientDiagnostics
+from .anomaly import (
+    AxisDeviations,
+    GoalForecast,
+    GradientDiagnostics,
+    _check_labels,
+    _reject_booleans,
+)
 from .grid import GridWorld
 from .plot import (
     BACKGROUND_COLOR,
@@ -50,7 +55,7 @@ from .plot import (
     plot_trajectories,
     plot_visitation,
 )
-from .trajectories import Trajectory, check_trajectory
+from .trajectories import Trajectory, _check_flag, check_trajectory
 
 __all__ = [
     "plot_anomaly_scores",
@@ -102,8 +107,9 @@ def plot_anomaly_scores(
         (probability 0) is drawn as a bar to the bottom of the axes, hatched.
     ax : matplotlib.axes.Axes, optional
     is_anomaly : array_like of bool, shape (n,), optional
-        Known labels: anomalies in :data:`ANOMALY_COLOR`, normal ones in
-        :data:`NORMAL_COLOR`, with a legend.
+        Known labels (booleans, or the numbers 0 and 1, as
+        :func:`~maxent_grid.anomaly.anomaly_roc_auc` takes): anomalies in
+        :data:`ANOMALY_COLOR`, normal ones in :data:`NORMAL_COLOR`, with a legend.
     offset : float, optional
         The detector's threshold (``AnomalyDetector.offset``), drawn as a dashed line.
     label : str, default "score (log-likelihood)"
@@ -123,20 +129,13 @@ def plot_anomaly_scores(
     >>> [bar.get_gid() for bar in ax.containers[0]]
     ['demo 1', 'demo 2', 'demo 0']
     """
+    _reject_booleans(scores, "scores")
     values = as_float_array(scores, "scores")
     if values.ndim != 1 or values.size == 0:
         raise ValueError(f"scores has shape {values.shape}, expected a non-empty 1-D array.")
     if np.isnan(values).any() or np.isposinf(values).any():
         raise ValueError("scores must not contain NaN or +inf.")
-    if is_anomaly is not None:
-        labels = np.asarray(is_anomaly)
-        if labels.shape != values.shape:
-            raise ValueError(
-                f"is_anomaly has shape {labels.shape}, expected {values.shape} (one per score)."
-            )
-        labels = labels.astype(bool)
-    else:
-        labels = None
+    labels = None if is_anomaly is None else _check_labels(is_anomaly, values.shape)
     if offset is not None:
         if isinstance(offset, numbers.Real) and offset == -math.inf:
             offset = None  # every score is above a threshold of -inf: nothing to draw
@@ -259,6 +258,7 @@ def plot_step_surprise(
         )
     if np.isnan(values).any() or (values < 0).any():
         raise ValueError("surprise must be non-negative (no NaN).")
+    colorbar = _check_flag(colorbar, "colorbar")
     finite = values[np.isfinite(values)]
     top = float(finite.max()) if finite.size else 1.0
     if vmax is not None:
@@ -411,8 +411,12 @@ def plot_gradient_diagnostics(
     matplotlib.axes.Axes
         ``ax.containers[-1]`` (a :class:`~matplotlib.container.BarContainer`) holds one bar
         per feature (``mean``), top to bottom in feature order; its ``errorbar`` spans
-        ``+- z_crit * standard_error`` with ``z_crit`` the Bonferroni-corrected critical
-        value, so a bar is significant exactly when its error bar does not cross 0.
+        ``+- critical_value * standard_error`` with
+        :attr:`~maxent_grid.anomaly.GradientDiagnostics.critical_value` the
+        Bonferroni-corrected Student's t critical value the significance test uses, so a
+        bar is significant exactly when its error bar does not cross 0.  (Where the test
+        treats the standard error as 0, ``z`` is 0 or ``+-inf``: the bar is drawn at 0,
+        respectively without an error bar.)
         Significant features are coloured :data:`ANOMALY_COLOR` and their tick labels end
         with ``" *"``.
 
@@ -436,13 +440,28 @@ def plot_gradient_diagnostics(
     ['terrain:free *', 'terrain:water *', 'step_length']
     """
     _check_type(diagnostics, GradientDiagnostics, "diagnostics")
+    distribution = _check_flag(distribution, "distribution")
     d = len(diagnostics.feature_names)
     _check_ax(ax)
     if ax is None:
         ax = new_axes(figsize=(7.0, 1.2 + 0.45 * d))
-    critical = float(stats.norm.isf(diagnostics.alpha / (2 * d)))
+    # The critical value of the test itself (Student's t on N - 1 degrees of freedom,
+    # Bonferroni over the features), not the normal one: with few demonstrations the
+    # normal bars were too short and missed 0 for features the test did not flag.
+    critical = diagnostics.critical_value
+    z = np.asarray(diagnostics.z)
+    significant = np.asarray(diagnostics.significant, dtype=bool)
+    # Where the test rounded the standard error to 0, draw what it decided on: a gap of 0
+    # (z == 0) or a gap with no error (z == +-inf).  At |z| == critical, where rounding
+    # could put the end of a bar on the other side of 0 from the test's verdict, move it
+    # to 0 (not significant) or just short of 0 (significant).
+    means = np.where(z == 0.0, 0.0, diagnostics.mean)
+    half_widths = np.where(np.isinf(z), 0.0, critical * np.asarray(diagnostics.standard_error))
+    gap = np.abs(means)
+    half_widths = np.where(~significant & (half_widths < gap), gap, half_widths)
+    half_widths = np.where(significant & (half_widths >= gap), np.nextafter(gap, 0.0), half_widths)
     y = np.arange(d)
-    colours = [ANOMALY_COLOR if s else NORMAL_COLOR for s in diagnostics.significant]
+    colours = [ANOMALY_COLOR if s else NORMAL_COLOR for s in significant]
     if distribution:
         rng = np.random.default_rng(0)  # fixed jitter: reproducible figures
         n = diagnostics.differences.shape[0]
@@ -458,10 +477,10 @@ def plot_gradient_diagnostics(
             )
     ax.barh(
         y,
-        diagnostics.mean,
+        means,
         height=0.6,
         color=colours,
-        xerr=critical * diagnostics.standard_error,
+        xerr=half_widths,
         error_kw={"ecolor": "black", "capsize": 3, "linewidth": 1.0},
         zorder=2,
     )
@@ -479,7 +498,7 @@ def plot_gradient_diagnostics(
     ax.invert_yaxis()
     ax.set_xlabel(
         f"mean of phi(demo) - phi(sample)  (error bars: {critical:.2f} std err, "
-        f"alpha={diagnostics.alpha:g} Bonferroni)"
+        f"t with {diagnostics.degrees_of_freedom} dof, alpha={diagnostics.alpha:g} Bonferroni)"
     )
     ax.grid(True, axis="x", alpha=0.3)
     return ax
@@ -542,6 +561,7 @@ def plot_forecast(
         )
     if prefix is not None:
         _check_type(prefix, Trajectory, "prefix")
+    log = _check_flag(log, "log")
     start = [] if prefix is None else [int(prefix.states[0])]
     ax = plot_visitation(
         grid,

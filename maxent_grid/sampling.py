@@ -33,7 +33,13 @@ from .dp import (
 )
 from .mdp import TabularMDP
 from .softmin import _log_policy_entries
-from .trajectories import Trajectory, _as_trajectory_list, check_trajectory, step_probabilities
+from .trajectories import (
+    Trajectory,
+    _as_trajectory_list,
+    _check_flag,
+    check_trajectory,
+    step_probabilities,
+)
 
 __all__ = ["sample_from_cost", "sample_trajectories", "trajectory_log_likelihood"]
 
@@ -273,7 +279,8 @@ def trajectory_log_likelihood(
     trajectory : Trajectory or sequence of Trajectory
     include_dynamics : bool, default True
         Whether to add the transition log-probabilities (``False`` gives the policy part
-        ``sum_t log pi_t(a_t|s_t)`` only).
+        ``sum_t log pi_t(a_t|s_t)`` only).  ``True`` or ``False``: the string ``"False"``
+        is refused, not read as true.
 
     Returns
     -------
@@ -300,6 +307,7 @@ def trajectory_log_likelihood(
             f"solution has policy shape {solution.policy.shape}, which does not match the MDP "
             f"({mdp.n_states} states, {mdp.n_actions} actions)."
         )
+    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
     items, single = _as_trajectory_list(trajectory, "trajectory")
     out = np.empty(len(items))
     for i, xi in enumerate(items):

@@ -32,6 +32,25 @@ __all__ = [
 ]
 
 
+#: Indices are stored as int64: values outside ``[-2**63, 2**63)`` cannot be indices.
+_INT64_BOUND = 2**63
+
+
+def _check_flag(value: Any, name: str) -> bool:
+    """``value`` as a bool; anything but ``True``/``False`` (or a numpy bool) is refused.
+
+    Truthiness is not a flag: the string ``"False"`` is truthy, and ``2`` or ``nan`` say
+    nothing.  The message matches the one of ``GridWorld``'s ``cut_corners``.
+    """
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"{name} must be True or False, got {value!r}.")
+    return bool(value)
+
+
+def _out_of_int64(name: str, value: Any) -> ValueError:
+    return ValueError(f"{name} holds {value!r}, beyond the int64 range of indices.")
+
+
 def _as_index_array(value: Any, name: str) -> np.ndarray:
     # booleans are not indices: [True, False] would silently become states [1, 0]
     if isinstance(value, list | tuple) and any(isinstance(v, bool | np.bool_) for v in value):
@@ -43,11 +62,27 @@ def _as_index_array(value: Any, name: str) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     if array.dtype == bool:
         raise TypeError(f"{name} must hold integers, got dtype bool.")
+    if array.dtype == object:
+        # numpy keeps Python integers beyond int64 (and mixtures) as objects
+        items = array.tolist()
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in items):
+            raise TypeError(f"{name} must hold integers, got dtype object.")
+        big = [v for v in items if not -_INT64_BOUND <= v < _INT64_BOUND]
+        if big:
+            raise _out_of_int64(name, big[0])
+        return np.array(items, dtype=np.int64)
     if not np.issubdtype(array.dtype, np.integer):
         if array.dtype.kind != "f" or not np.all(np.isfinite(array)):
             raise TypeError(f"{name} must hold integers, got dtype {array.dtype}.")
         if not np.all(np.mod(array, 1) == 0):
             raise TypeError(f"{name} must hold integers, got non-integral values.")
+        # an integral float such as 1e20 (or 2**63, which [0, 2**63] becomes) overflows the
+        # cast to int64: numpy warns and makes it negative
+        big = (array < -_INT64_BOUND) | (array >= _INT64_BOUND)
+        if big.any():
+            raise _out_of_int64(name, float(array[np.argmax(big)]))
+    elif array.dtype == np.uint64 and (array >= _INT64_BOUND).any():
+        raise _out_of_int64(name, int(array[np.argmax(array >= _INT64_BOUND)]))
     return array.astype(np.int64)
 
 
@@ -79,8 +114,12 @@ class Trajectory:
                 f"a trajectory needs len(states) == len(actions) + 1, got {states.size} states "
                 f"and {actions.size} actions."
             )
-        if (states < 0).any() or (actions < 0).any():
-            raise ValueError("states and actions must be non-negative indices.")
+        for which, values in (("states", states), ("actions", actions)):
+            if (values < 0).any():
+                t = int(np.argmax(values < 0))
+                raise ValueError(
+                    f"{which} must be non-negative indices, got {int(values[t])} at position {t}."
+                )
         object.__setattr__(self, "states", readonly(states))
         object.__setattr__(self, "actions", readonly(actions))
 

@@ -989,3 +989,124 @@ def test_scores_read_only_the_steps_they_need_and_get_the_same_bits(temperature)
         scores = mg.score_demonstrations(grid.mdp, cost, demos, horizon=7)
         reference = mg.trajectory_log_likelihood(grid.mdp, sol, demos)  # (own summation)
         np.testing.assert_allclose(scores.log_likelihood, reference, rtol=1e-14, atol=0)
+
+
+# ------------------------------------------------------ review probe 2: flags and labels
+NOT_FLAGS = ["False", "True", 0, 1, 2, None, np.nan, [False]]
+
+
+@pytest.mark.parametrize("value", NOT_FLAGS, ids=repr)
+@pytest.mark.parametrize(
+    ("name", "call"),
+    [
+        ("per_step", lambda v: an.anomaly_scores(GRID.mdp, COST, [GOOD], horizon=4, per_step=v)),
+        (
+            "include_dynamics",
+            lambda v: an.anomaly_scores(GRID.mdp, COST, [GOOD], horizon=4, include_dynamics=v),
+        ),
+        (
+            "include_dynamics",
+            lambda v: an.score_demonstrations(
+                GRID.mdp, COST, [GOOD], horizon=4, include_dynamics=v
+            ),
+        ),
+        (
+            "per_step",
+            lambda v: an.fit_anomaly_detector(GRID.mdp, COST, [GOOD], horizon=4, per_step=v),
+        ),
+        (
+            "include_dynamics",
+            lambda v: an.fit_anomaly_detector(
+                GRID.mdp, COST, [GOOD], horizon=4, include_dynamics=v
+            ),
+        ),
+    ],
+)
+def test_flags_must_be_true_or_false(name, call, value):
+    """``per_step="False"`` was truthy: the scores were silently divided by the length."""
+    with pytest.raises(TypeError, match=rf"^{name} must be True or False, got "):
+        call(value)
+
+
+def test_numpy_booleans_are_flags():
+    wet = mg.Trajectory([0, 1, 4, 5, 8], [1, 2, 1, 2])
+    for flag in (False, True):
+        np.testing.assert_array_equal(
+            an.anomaly_scores(GRID.mdp, COST, [GOOD, wet], horizon=4, per_step=np.bool_(flag)),
+            an.anomaly_scores(GRID.mdp, COST, [GOOD, wet], horizon=4, per_step=flag),
+        )
+    detector = an.fit_anomaly_detector(
+        GRID.mdp, COST, [GOOD, wet], horizon=4, include_dynamics=np.bool_(False)
+    )
+    assert detector.include_dynamics is False
+
+
+@pytest.mark.parametrize(
+    ("labels", "shown"),
+    [(["no", "yes"], "'no'"), ([2, 0], "2"), ([np.nan, 1.0], "nan"), ([None, True], "None")],
+)
+def test_labels_are_booleans_or_zero_one(labels, shown):
+    message = rf"^is_anomaly must be a boolean mask \(or 0/1 values\), got {shown}\.$"
+    with pytest.raises(ValueError, match=message):
+        an.anomaly_roc_auc([-1.0, -2.0], labels)
+
+
+@pytest.mark.parametrize(
+    "labels",
+    [[False, True], [0, 1], [0.0, 1.0], np.array([False, True]), np.array([0, 1], np.uint8)],
+    ids=repr,
+)
+def test_accepted_labels_give_the_same_auc(labels):
+    assert an.anomaly_roc_auc([-1.0, -2.0], labels) == 1.0
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: an.contamination_offset([True, False]),
+        lambda: an.contamination_offset(np.array([True, False, True])),
+        lambda: an.anomaly_roc_auc([True, False], [True, False]),
+    ],
+)
+def test_booleans_are_not_scores(call):
+    """``contamination_offset([True, False])`` returned a threshold of 0.1."""
+    with pytest.raises(TypeError, match="^scores must hold numbers, got booleans"):
+        call()
+
+
+@pytest.mark.parametrize(
+    ("i", "error", "match"),
+    [
+        ("a", TypeError, r"^i must be an integer, got str \('a'\)"),
+        (True, TypeError, r"^i must be an integer, got bool \(True\)"),
+        (1.5, TypeError, r"^i must be an integer, got float \(1\.5\)"),
+        (1.0, TypeError, r"^i must be an integer, got float"),
+        (2, ValueError, r"^i == 2, must lie in 0\.\.1"),
+        (-1, ValueError, r"^i == -1, must lie in 0\.\.1"),
+    ],
+)
+def test_for_trajectory_takes_an_integer_index(i, error, match):
+    """``True`` and ``1.5`` silently selected demonstration 1; ``"a"`` gave int()'s message."""
+    dev = an.axis_deviations(GRID, COST, [GOOD, GOOD], horizon=4)
+    with pytest.raises(error, match=match):
+        dev.for_trajectory(i)
+    np.testing.assert_array_equal(dev.for_trajectory(np.int64(1)), dev.for_trajectory(1))
+
+
+@pytest.mark.parametrize("n_demonstrations", [2, 3, 4, 6, 10, 40])
+def test_critical_value_is_the_threshold_of_the_t_test(n_demonstrations):
+    """``|z| > critical_value`` exactly when ``p_value < alpha / d``: Student's t on N - 1
+    degrees of freedom, Bonferroni over the d features."""
+    from scipy import stats
+
+    wet = mg.Trajectory([0, 1, 4, 5, 8], [1, 2, 1, 2])
+    demos = [wet] * (n_demonstrations - 1) + [GOOD]
+    diag = an.gradient_diagnostics(GRID.mdp, COST, GRID.features, demos, horizon=4, alpha=0.1)
+    d = len(diag.feature_names)
+    assert diag.degrees_of_freedom == n_demonstrations - 1
+    expected = stats.t.isf(0.1 / (2 * d), n_demonstrations - 1)
+    assert diag.critical_value == pytest.approx(expected, rel=1e-12)
+    assert diag.critical_value > stats.norm.isf(0.1 / (2 * d))  # wider than the normal one
+    for z in (0.5, 0.999, 1.001, 2.0):
+        p = 2.0 * stats.t.sf(z * diag.critical_value, n_demonstrations - 1)
+        assert (p < diag.alpha / d) == (z > 1.0)

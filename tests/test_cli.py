@@ -427,3 +427,95 @@ def test_render_refuses_impossible_demonstrations_and_its_own_map_as_output(tmp_
     assert result.returncode == 2 and "output 'm.png' is also an input file" in result.stderr
     assert (tmp_path / "m.png").read_bytes() == before
     assert not (tmp_path / "x.png").exists()
+
+
+# ------------------------------------------------------ review probe 2: bad input files
+def _one_error_line(capsys, status):
+    captured = capsys.readouterr()
+    assert status == cli.EXIT_USAGE, captured.err
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(ERROR_PREFIX), captured.err
+    assert captured.out == ""
+    return lines[0]
+
+
+def test_render_refuses_a_truncated_or_overflowing_csv(tmp_path, capsys):
+    """A CSV cut inside a demonstration was drawn as a shorter path; a state id beyond
+    int64 escaped as OverflowError (a traceback, exit status 1)."""
+    grid = mg.load_map("classroom")
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=12)
+    mg.save_demonstrations(tmp_path / "d.csv", mg.sample_trajectories(grid.mdp, sol, 2, rng=0))
+    rows = (tmp_path / "d.csv").read_text().splitlines(keepends=True)
+    (tmp_path / "cut.csv").write_text("".join(rows[:3]))
+    (tmp_path / "big.csv").write_text("demo,state\n0,99999999999999999999999\n")
+    (tmp_path / "d.csv").unlink()
+    out = tmp_path / "out.png"
+    for name, problem in [
+        ("cut.csv", "demonstration 0 (demo '0') in"),
+        ("big.csv", "column 'state' holds 99999999999999999999999, beyond the int64 range"),
+    ]:
+        demos = str(tmp_path / name)
+        line = _one_error_line(
+            capsys, cli.main(["render", "classroom", "--demos", demos, "-o", str(out)])
+        )
+        assert line.startswith(f"{ERROR_PREFIX}{demos}: ") and problem in line
+        if name == "cut.csv":
+            action = rows[2].strip().split(",")[-1]
+            assert f"looks truncated: its last row (line 3) has action {action!r}, " in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.csv", "cut.csv"]
+
+
+@pytest.mark.parametrize("error", [OSError(5, "Input/output error"), TypeError("bad world")])
+def test_any_error_the_loader_raises_is_one_line(tmp_path, capsys, monkeypatch, error):
+    def fail(path, world):
+        raise error
+
+    monkeypatch.setattr(mg, "load_demonstrations", fail)
+    (tmp_path / "d.json").write_text("{}")
+    out = tmp_path / "out.png"
+    status = cli.main(["render", "classroom", "--demos", str(tmp_path / "d.json"), "-o", str(out)])
+    line = _one_error_line(capsys, status)
+    assert str(error) in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("table", "shown"),
+    [
+        ([True, 1.0, 1.0], "true"),
+        ([[1.0, 1.0], [1.0, False]], "false"),
+        ([1.0, "1.5"], '"1.5"'),
+        ([1.0, None], "null"),
+        ([1.0, {"a": 1}], "an object"),
+        ([[1.0] * 3, [1.0, 2, [3.0, True]]], "true"),
+    ],
+)
+def test_a_cost_table_holds_numbers_only(tmp_path, capsys, table, shown):
+    """``{"cost": [true, ...]}`` was read as cost 1 (and "1.5" as 1.5), while
+    ``{"weights": {...: true}}`` was refused."""
+    weights = tmp_path / "w.json"
+    weights.write_text(json.dumps({"cost": table}))
+    out = tmp_path / "out.png"
+    status = cli.main(["render", "classroom", "--weights", str(weights), "-o", str(out)])
+    line = _one_error_line(capsys, status)
+    assert (
+        line == f'{ERROR_PREFIX}--weights: "cost" in {str(weights)!r} holds {shown}, not a number'
+    )
+    assert not out.exists()
+    weights.write_text(json.dumps({"weights": {"water": True}}))
+    line = _one_error_line(
+        capsys, cli.main(["render", "classroom", "--weights", str(weights), "-o", str(out)])
+    )
+    assert "weight of 'water' is True, not a number" in line
+
+
+def test_a_weights_file_json_cannot_hold_is_one_line(tmp_path, capsys):
+    weights = tmp_path / "w.json"
+    out = tmp_path / "out.png"
+    for text in ("[" * 100_000 + "]" * 100_000, '{"cost": [' + "9" * 5000 + "]}"):
+        weights.write_text(text)
+        line = _one_error_line(
+            capsys, cli.main(["render", "classroom", "--weights", str(weights), "-o", str(out)])
+        )
+        assert line.startswith(f"{ERROR_PREFIX}--weights: {str(weights)!r} is not readable JSON")
+    assert not out.exists()

@@ -45,6 +45,12 @@ def workdir(tmp_path_factory):
     (path / "single.json").write_text('{"trajectories": [{"cells": [[1, 1]]}]}')
     mg.load_map("classroom").to_image(path / "m.png")
     (path / "m.csv").write_text(mg.load_map("classroom").text)  # a text map named .csv
+    grid = mg.load_map("classroom")
+    mg.save_demonstrations(path / "full.csv", mg.load_demonstrations(path / "demos.json", grid))
+    rows = (path / "full.csv").read_text().splitlines(keepends=True)
+    (path / "truncated.csv").write_text("".join(rows[:4]))  # cut inside demonstration 0
+    (path / "full.csv").unlink()
+    (path / "big_state.csv").write_text("demo,state\n0,99999999999999999999999\n")
     return path
 
 
@@ -169,14 +175,24 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
             ("sample", "--map", "m.csv", "-o", "m.csv"),
             "output 'm.csv' is also an input file",
         ),
+        (
+            ("fit", "truncated.csv", "--map", "classroom", "-o", "x.json"),
+            "truncated.csv: demonstration 0 (demo '0') in 'truncated.csv' looks truncated",
+        ),
+        (
+            ("fit", "big_state.csv", "--map", "classroom", "-o", "x.json"),
+            "big_state.csv: demonstration 0 (demo '0'), line 2: column 'state' holds "
+            "99999999999999999999999, beyond the int64 range",
+        ),
     ],
 )
 def test_user_errors_exit_2_with_one_line_and_no_file(workdir, args, problem):
     before = set(p.name for p in workdir.iterdir())
     result = run(*args, cwd=workdir)
-    assert result.returncode == 2
+    assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and problem in lines[0], result.stderr
+    assert lines[0].startswith("maxent-grid: error: ")
     assert set(p.name for p in workdir.iterdir()) == before
 
 

@@ -263,3 +263,134 @@ def test_a_csv_with_cells_and_states_is_refused(tmp_path, grid):
     path.write_text("demo,t,row,col,state\n0,0,0,0,5\n0,1,0,1,6\n")
     with pytest.raises(ValueError, match="has both 'row','col' and 'state' columns"):
         mg.load_demonstrations(path, grid)
+
+
+# ------------------------------------------------------ review probe 2
+def _saved_csv(tmp_path, grid, demos, with_grid=True):
+    path = tmp_path / "full.csv"
+    mg.save_demonstrations(path, demos, grid=grid if with_grid else None)
+    return path.read_text().splitlines(keepends=True)
+
+
+@pytest.mark.parametrize("with_grid", [True, False])
+def test_a_csv_cut_off_inside_a_demonstration_is_refused(tmp_path, grid, demos, with_grid):
+    """The file stopped after a row that still had an action, and loaded as a shorter
+    demonstration without a word."""
+    lines = _saved_csv(tmp_path, grid, demos, with_grid)
+    assert len(demos[0]) >= 3
+    path = tmp_path / "cut.csv"
+    path.write_text("".join(lines[:3]))  # the header and two rows of demonstration 0
+    world = grid if with_grid else grid.mdp
+    message = (
+        r"^demonstration 0 \(demo '0'\) in '.*cut\.csv' looks truncated: its last row "
+        r"\(line 3\) has action '\d', but a demonstration's last state has no action"
+    )
+    with pytest.raises(ValueError, match=message):
+        mg.load_demonstrations(path, world)
+    # cut after the complete demonstration 0: a whole (shorter) set, no error
+    path.write_text("".join(lines[: len(demos[0]) + 2]))
+    (only,) = mg.load_demonstrations(path, world)
+    assert only == demos[0]
+
+
+def test_the_last_row_of_any_demonstration_takes_no_action(tmp_path, grid):
+    path = tmp_path / "d.csv"
+    path.write_text("demo,t,row,col,action\n0,0,0,0,1\n0,1,0,1,\n1,0,0,0,1\n1,1,0,1,2\n")
+    with pytest.raises(ValueError, match=r"demonstration 1 \(demo '1'\) .* looks truncated"):
+        mg.load_demonstrations(path, grid)
+    path.write_text("demo,t,row,col,action\n0,0,0,0,1\n0,1,0,1, \n")  # a blank is no action
+    assert mg.load_demonstrations(path, grid)[0].actions.tolist() == [1]
+
+
+@pytest.mark.parametrize(
+    ("header", "row", "match"),
+    [
+        ("demo,state", "0,99999999999999999999999", r"column 'state' holds 999+, beyond int64"),
+        ("demo,state", "0,-99999999999999999999999", r"column 'state' holds -999+, beyond"),
+        ("demo,state", "0," + "9" * 5000, r"column 'state' holds '9{12}\.\.\.', beyond"),
+        ("demo,row,col", "0,0,99999999999999999999999", r"column 'col' holds 999+, beyond"),
+        ("demo,state", "0,x", r"column 'state' holds 'x', not an integer"),
+        ("demo,row,col", "0,1.0,0", r"column 'row' holds '1.0', not an integer"),
+        ("demo,row,col", "0,0", r"no 'col' field \(the row has too few fields\)"),
+    ],
+)
+def test_csv_values_are_checked_and_named_by_line(tmp_path, grid, header, row, match):
+    """A state id beyond int64 raised OverflowError (and the CLI printed a traceback)."""
+    path = tmp_path / "d.csv"
+    path.write_text(f"{header}\n{row}\n")
+    match = match.replace("beyond int64", "beyond the int64 range")
+    with pytest.raises(ValueError, match=r"^demonstration 0 \(demo '0'\), line 2: " + match):
+        mg.load_demonstrations(path, grid)
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "match"),
+    [
+        (
+            "d.csv",
+            "demo,state\n0," + "1" * 200_000 + "\n",
+            r"d\.csv' is not a readable CSV file: field larger",
+        ),
+        ("d.json", '{"trajectories": ' + "[" * 100_000 + "]" * 100_000 + "}", "unreadable"),
+        ("d.json", '{"trajectories": [{"states": [' + "9" * 5000 + "]}]}", "unreadable JSON"),
+    ],
+    ids=["csv field too large", "json nested too deep", "json integer too long"],
+)
+def test_what_the_parsers_raise_becomes_a_value_error(tmp_path, grid, name, content, match):
+    """csv.Error and RecursionError escaped the loader (a traceback from the CLI)."""
+    path = tmp_path / name
+    path.write_text(content)
+    with pytest.raises(ValueError, match=match):
+        mg.load_demonstrations(path, grid)
+
+
+def test_a_path_the_file_system_refuses_is_a_value_error(tmp_path, grid):
+    with pytest.raises(ValueError, match="cannot read demonstration file .*File name too long"):
+        mg.load_demonstrations(tmp_path / ("x" * 5000 + ".json"), grid)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".csv"])
+@pytest.mark.parametrize("map_name", [3, ["classroom"], b"classroom", True])
+def test_a_map_name_that_is_not_a_string_is_refused_before_writing(tmp_path, suffix, map_name):
+    """``map_name=3`` was written, and load_demonstrations then refused the file."""
+    with pytest.raises(TypeError, match=r"^map_name must be a str or None, got "):
+        mg.save_demonstrations(
+            tmp_path / f"d{suffix}", [mg.Trajectory([0, 1], [1])], map_name=map_name
+        )
+    assert list(tmp_path.iterdir()) == []
+    tiny = mg.DemonstrationSet((mg.Trajectory([0, 1], [1]),), map_name="tiny")
+    with pytest.raises(TypeError, match=r"^map_name must be a str or None, got 0\."):
+        mg.save_demonstrations(tmp_path / f"d{suffix}", tiny, map_name=0)  # not falsy "none"
+    odd = mg.DemonstrationSet((mg.Trajectory([0, 1], [1]),), map_name=map_name)
+    with pytest.raises(TypeError, match=r"^map_name must be a str or None, got "):
+        mg.save_demonstrations(tmp_path / f"d{suffix}", odd)
+    assert list(tmp_path.iterdir()) == []
+    path = tmp_path / "d.json"
+    mg.save_demonstrations(path, [mg.Trajectory([0, 1], [1])], map_name="tiny")
+    assert mg.load_demonstrations(path, mg.GridWorld.from_text("S.G").mdp).map_name == "tiny"
+
+
+@pytest.mark.parametrize("suffix", [".json", ".csv"])
+def test_save_takes_a_single_trajectory(tmp_path, grid, demos, suffix):
+    path = tmp_path / f"one{suffix}"
+    mg.save_demonstrations(path, demos[0], grid=grid)
+    (loaded,) = mg.load_demonstrations(path, grid)
+    assert loaded == demos[0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        (dict(trajectories=[]), ValueError, "trajectories is empty"),
+        (dict(trajectories=[[0, 1]]), TypeError, r"trajectories\[0\] must be a Trajectory"),
+        (dict(trajectories="01"), TypeError, "trajectories must be a Trajectory or a sequence"),
+        (dict(metadata=[("seed", 1)]), TypeError, "metadata must be a mapping"),
+        (dict(metadata="seed"), TypeError, "metadata must be a mapping"),
+        (dict(grid="S.G"), TypeError, "grid must be a GridWorld or None, got str"),
+    ],
+)
+def test_save_names_what_it_refuses(tmp_path, kwargs, error, match):
+    arguments = {"trajectories": [mg.Trajectory([0, 1], [1])], **kwargs}
+    with pytest.raises(error, match=match):
+        mg.save_demonstrations(tmp_path / "d.json", arguments.pop("trajectories"), **arguments)
+    assert list(tmp_path.iterdir()) == []

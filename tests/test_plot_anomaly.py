@@ -160,13 +160,13 @@ def test_diagnostics_bars_name_the_significant_features():
     assert any(t.endswith("*") for t in ticks)
     colours = [mcolors.to_hex(b.get_facecolor()) for b in bars]
     assert colours == [pa.ANOMALY_COLOR if s else pa.NORMAL_COLOR for s in diag.significant]
-    # error bars: +- z_crit * se around each mean
+    # error bars: +- t_crit * se around each mean, t on N - 1 degrees of freedom as the test
     error = container.errorbar
     assert error is not None
     segments = error.lines[2][0].get_segments()
     from scipy import stats
 
-    critical = stats.norm.isf(diag.alpha / (2 * len(diag.mean)))
+    critical = stats.t.isf(diag.alpha / (2 * len(diag.mean)), len(diag.differences) - 1)
     for k, segment in enumerate(segments):
         np.testing.assert_allclose(
             sorted(segment[:, 0]),
@@ -181,6 +181,72 @@ def test_diagnostics_bars_name_the_significant_features():
         assert low > 0 or high < 0
     assert len(ax.collections) >= len(diag.mean)  # the per-demonstration dots
     render(ax)
+
+
+def _error_bar_crosses_zero(ax):
+    """Per bar of ``ax.containers[-1]``: does its error bar contain 0 (ends included)?"""
+    segments = ax.containers[-1].errorbar.lines[2][0].get_segments()
+    return [bool(min(seg[:, 0]) <= 0.0 <= max(seg[:, 0])) for seg in segments]
+
+
+SMALL = mg.GridWorld.from_text("S..\n.w.\n..G", terrain_names={"w": "water"})
+SMALL_WET = mg.Trajectory([0, 1, 4, 5, 8], [1, 2, 1, 2])
+SMALL_DRY = mg.Trajectory([0, 3, 6, 7, 8], [2, 2, 1, 1])
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2])
+@pytest.mark.parametrize(
+    ("n_wet", "n_dry"), [(1, 1), (2, 1), (3, 1), (4, 1), (3, 2), (6, 2), (9, 3), (20, 4), (5, 5)]
+)
+def test_a_bar_is_significant_exactly_when_its_error_bar_misses_zero(n_wet, n_dry, alpha):
+    """The bars used the normal critical value and the test Student's t: with 3 wet and 1
+    dry path (N = 4) the water bar missed 0 although p = 0.079 was not significant."""
+    diag = an.gradient_diagnostics(
+        SMALL.mdp,
+        SMALL.cost({"water": 1.0, "step_length": 1.0}),
+        SMALL.features,
+        [SMALL_WET] * n_wet + [SMALL_DRY] * n_dry,
+        horizon=4,
+        alpha=alpha,
+        feature_names=SMALL.feature_names,
+    )
+    ax = pa.plot_gradient_diagnostics(diag)
+    crosses = _error_bar_crosses_zero(ax)
+    assert crosses == [not s for s in diag.significant]
+    np.testing.assert_allclose([b.get_width() for b in ax.containers[-1]], diag.mean, atol=1e-12)
+    assert f"t with {n_wet + n_dry - 1} dof" in ax.get_xlabel()
+
+
+def _diagnostics(mean, standard_error, z, significant, n=5):
+    d = len(mean)
+    return an.GradientDiagnostics(
+        differences=np.zeros((n, d)),
+        mean=np.asarray(mean, dtype=float),
+        standard_error=np.asarray(standard_error, dtype=float),
+        z=np.asarray(z, dtype=float),
+        p_value=np.where(significant, 0.0, 1.0),
+        significant=np.asarray(significant),
+        feature_names=tuple(f"f{k}" for k in range(d)),
+        alpha=0.05,
+        method="exact",
+        temperature=1.0,
+    )
+
+
+def test_the_promise_holds_where_the_test_rounds_the_error_to_zero_and_at_the_boundary():
+    """A gap the test rounded to 0 (z == 0) must not show a bar beside 0, a gap with no
+    error (z == inf) no error bar across 0, and |z| == critical no contradiction."""
+    critical = _diagnostics([0.0] * 5, [1.0] * 5, [0.0] * 5, [False] * 5).critical_value
+    above = np.nextafter(critical, np.inf)
+    diag = _diagnostics(
+        mean=[3e-16, 2e-9, critical, -above, 0.0],
+        standard_error=[1e-17, 1.5e-9, 1.0, 1.0, 0.0],
+        z=[0.0, np.inf, critical, -above, 0.0],
+        significant=[False, True, True, False, False],
+    )
+    ax = pa.plot_gradient_diagnostics(diag)
+    assert _error_bar_crosses_zero(ax) == [not s for s in diag.significant]
+    assert ax.containers[-1][0].get_width() == 0.0  # the gap the test rounded to 0
 
 
 # --------------------------------------------------------------------------- forecast
@@ -246,6 +312,50 @@ def test_forecast_plot_checks_the_grid_matches():
         (lambda: pa.plot_axis_deviations("dev"), TypeError, "deviations must be a"),
         (lambda: pa.plot_gradient_diagnostics(None), TypeError, "diagnostics must be a"),
         (lambda: pa.plot_forecast(GRID, None), TypeError, "forecast must be a GoalForecast"),
+        (
+            lambda: pa.plot_anomaly_scores([-1.0, -2.0], is_anomaly=["no", "no"]),
+            ValueError,
+            r"is_anomaly must be a boolean mask \(or 0/1 values\), got 'no'",
+        ),
+        (
+            lambda: pa.plot_anomaly_scores([-1.0, -2.0], is_anomaly=[2, 0]),
+            ValueError,
+            r"is_anomaly must be a boolean mask \(or 0/1 values\), got 2",
+        ),
+        (
+            lambda: pa.plot_anomaly_scores([-1.0, -2.0], is_anomaly=[np.nan, 0.0]),
+            ValueError,
+            r"is_anomaly must be a boolean mask \(or 0/1 values\), got nan",
+        ),
+        (
+            lambda: pa.plot_anomaly_scores([True, False]),
+            TypeError,
+            "scores must hold numbers, got booleans",
+        ),
+        (
+            lambda: pa.plot_step_surprise(GRID, WET, np.zeros(7), colorbar="no"),
+            TypeError,
+            "colorbar must be True or False, got 'no'",
+        ),
+        (
+            lambda: pa.plot_gradient_diagnostics(
+                an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [WET, DRY], **KWARGS),
+                distribution="False",
+            ),
+            TypeError,
+            "distribution must be True or False, got 'False'",
+        ),
+        (
+            lambda: pa.plot_forecast(
+                GRID,
+                an.forecast_visitation(
+                    GRID.mdp, COST, mg.Trajectory([0], []), [GRID.state_of(3, 4)], horizon=HORIZON
+                ),
+                log=1,
+            ),
+            TypeError,
+            "log must be True or False, got 1",
+        ),
     ],
 )
 def test_bad_input_names_the_argument(call, error, match):
@@ -281,6 +391,20 @@ def test_forecast_prefix_has_a_dark_edge():
     ax = pa.plot_forecast(GRID, fc, prefix=prefix)
     edged = [line for line in ax.lines if line.get_path_effects()]
     assert edged and all(line.get_color() == "white" for line in edged)
+
+
+@pytest.mark.parametrize(
+    "labels", [[False, True, False], [0, 1, 0], [0.0, 1.0, 0.0], np.array([0, 1, 0], np.int8)]
+)
+def test_anomaly_labels_as_anomaly_roc_auc_takes_them(labels):
+    """Labels were cast with astype(bool): "no", 2 and NaN drew anomalies."""
+    ax = pa.plot_anomaly_scores([-2.0, -9.0, -3.0], is_anomaly=labels)
+    colours = {bar.get_gid(): mcolors.to_hex(bar.get_facecolor()) for bar in ax.containers[0]}
+    assert colours == {
+        "demo 0": pa.NORMAL_COLOR,
+        "demo 1": pa.ANOMALY_COLOR,
+        "demo 2": pa.NORMAL_COLOR,
+    }
 
 
 def test_the_threshold_line_is_always_inside_the_plot():

@@ -384,3 +384,55 @@ def test_memory_follows_the_paths_drawn_not_the_horizon_cap():
     no_goal = mg.GridWorld.from_text("S..").mdp  # (the arrays grow past their first width)
     long = mg.sample_trajectories(no_goal, np.full((3, 4), 0.25), 3, rng=0, horizon=300)
     assert [len(xi) for xi in long] == [300] * 3
+
+
+# ------------------------------------------------------ review probe 2
+@pytest.mark.parametrize("value", ["False", "True", 0, 1, None, np.nan], ids=repr)
+def test_include_dynamics_must_be_true_or_false(value):
+    """``include_dynamics="False"`` was truthy: the dynamics were silently included."""
+    grid = mg.GridWorld.from_text("S..\n.w.\n..G", terrain_names={"w": "water"}, slip=0.1)
+    sol = mg.soft_value_iteration(grid.mdp, grid.cost({"step_length": 1.0}), horizon=4)
+    xi = mg.Trajectory([0, 1, 2, 5, 8], [1, 1, 2, 2])
+    with pytest.raises(TypeError, match=r"^include_dynamics must be True or False, got "):
+        mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=value)
+    policy_only = mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=False)
+    both = mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=np.bool_(True))
+    assert both < policy_only  # slip: the dynamics' own log-probabilities are negative
+
+
+@pytest.mark.parametrize(
+    ("states", "shown"),
+    [
+        ([0, 1e20], r"1e\+20"),
+        ([0.0, -1e19], r"-1e\+19"),
+        ([0, 2**63], "9.223372036854776e\\+18"),  # numpy makes this list float64
+        (np.array([0, 2**63], dtype=np.uint64), "9223372036854775808"),
+        (np.array([0, 2**64 - 1], dtype=np.uint64), "18446744073709551615"),
+        ([0, 10**20], "100000000000000000000"),  # numpy keeps it a Python int (object)
+        ([0, -(10**20)], "-100000000000000000000"),
+    ],
+    ids=repr,
+)
+def test_indices_beyond_int64_are_named_without_a_warning(states, shown):
+    """They wrapped to negative numbers in the cast to int64, with a RuntimeWarning and the
+    message "states and actions must be non-negative indices"."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^states holds {shown}, beyond the int64 range"):
+            mg.Trajectory(states, [1])
+        with pytest.raises(ValueError, match=rf"^actions holds {shown}, beyond the int64 range"):
+            mg.Trajectory([0, 1, 2], states)
+
+
+def test_negative_indices_name_the_array_and_position():
+    with pytest.raises(
+        ValueError, match=r"^states must be non-negative indices, got -1 at position 1"
+    ):
+        mg.Trajectory([0, -1], [1])
+    with pytest.raises(
+        ValueError, match=r"^actions must be non-negative indices, got -3 at position 0"
+    ):
+        mg.Trajectory([0, 1], [-3])
+    assert mg.Trajectory(np.array([0, 2**63 - 1], dtype=np.uint64), [1]).states[1] == 2**63 - 1
