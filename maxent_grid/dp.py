@@ -378,11 +378,15 @@ def soft_value_iteration(
         Bellman equation): after each backup it evaluates the backup's policy exactly,
         solving ``(I - discount P_pi) V = sum_a pi (c + tau log pi)`` by sparse LU on the
         states of finite value, so it converges in a few dozen iterations at any discount
-        (each costs a sparse solve, so it pays on slowly contracting problems of up to some
-        hundred thousand states).  Where an evaluation fails (a singular system, as when a
-        first-exit policy never exits) or stops shrinking the Bellman residual, it goes on
-        with plain backups.  Both stop by the same rule on the last backup, so they return
-        the same fixed point to within ``tol``.
+        (each costs a sparse factorisation: on terrain-512, 230,686 states, about 3.5 s).
+        Where an evaluation fails (a singular system, or in the first-exit form a policy
+        that takes more than ``POLICY_EVALUATION_MAX_STEPS`` = 1e9 steps on average to
+        exit, whose solve float64 cannot resolve) or stops shrinking the Bellman residual,
+        it goes on with plain backups.  Both methods stop by the rule above on the last
+        backup and return that backup's ``(V, Q, pi)``; in the first-exit form policy
+        iteration also needs the last change times the expected number of steps to exit
+        within ``tol`` (the error bound of a first-exit fixed point: its jumps could
+        otherwise stop on the ever slower fall of values that diverge to ``-inf``).
 
     Returns
     -------
@@ -478,8 +482,13 @@ def _policy_settled(
     """
     finite = np.isfinite(new) & np.isfinite(old)
     step = np.abs(new[finite] - old[finite])
-    if np.all(step <= tol * tau):
-        return True
+    eps = np.finfo(np.float64).eps
+    if np.all(step <= np.maximum(tol * tau, 4.0 * eps * np.abs(new[finite]))):
+        return True  # within the floor of V itself, never above the full floor
+    bound = np.abs(np.where(np.isfinite(cost), cost, 0.0)).max(initial=0.0)
+    bound += gamma * np.abs(old[np.isfinite(old)]).max(initial=0.0)
+    if np.any(step > max(tol * tau, 4.0 * eps * max(bound, np.abs(new[finite]).max()))):
+        return False  # above the full floor of every state: no need to compute it
     magnitude = np.where(np.isfinite(old), np.abs(old), 0.0)
     with np.errstate(invalid="ignore"):
         terms = np.abs(cost) + gamma * _expected_next(matrix, magnitude, cost.shape)
@@ -622,6 +631,25 @@ def _evaluate_policy(
     return None if solved is None else solved[0]
 
 
+def _policy_matrix(matrix: sp.csr_array, policy: np.ndarray, rows: np.ndarray) -> sp.csr_array:
+    """``P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)`` for the states ``rows`` (in that order),
+    a csr matrix ``(rows.size, S)`` without stored zeros (``matrix`` is ``(S * A, S)``)."""
+    n_actions = policy.shape[1]
+    pick = sp.csr_array(
+        (
+            policy[rows].ravel(),
+            (
+                np.repeat(np.arange(rows.size), n_actions),
+                (rows[:, None] * n_actions + np.arange(n_actions)).ravel(),
+            ),
+        ),
+        shape=(rows.size, matrix.shape[0]),
+    )
+    p_pi = sp.csr_array(pick @ matrix)
+    p_pi.eliminate_zeros()
+    return p_pi
+
+
 def _solve_policy_values(
     matrix: sp.csr_array,
     policy: np.ndarray,
@@ -643,18 +671,11 @@ def _solve_policy_values(
     from a live state into one of infinite value.
     """
     n_states = values.size
-    n_actions = policy.shape[1]
     live = np.isfinite(values) & ~terminal
     index = np.flatnonzero(live)
     if index.size == 0:
         return values.copy(), np.zeros(n_states)
-    rows = np.repeat(np.arange(index.size), n_actions)
-    columns = (index[:, None] * n_actions + np.arange(n_actions)).ravel()
-    pick = sp.csr_array(
-        (policy[index].ravel(), (rows, columns)), shape=(index.size, n_states * n_actions)
-    )
-    p_pi = sp.csr_array(pick @ matrix)  # P_pi[s, s'] for the live rows s
-    p_pi.eliminate_zeros()
+    p_pi = _policy_matrix(matrix, policy, index)
     known = np.flatnonzero(~live)
     into_known = sp.csr_array(p_pi[:, known])
     known_values = values[known]
@@ -672,8 +693,8 @@ def _solve_policy_values(
     if not np.isfinite(solution).all():
         return None
     steps = solution[:, 1]
-    if steps.max() > POLICY_EVALUATION_MAX_STEPS or steps.min() < 0.0:
-        return None
+    if steps.min() < 0.0 or (gamma == 1.0 and steps.max() > POLICY_EVALUATION_MAX_STEPS):
+        return None  # (with a discount, steps <= 1 / (1 - discount) bounds the condition)
     solved = values.copy()
     solved[index] = solution[:, 0]
     all_steps = np.zeros(n_states)
@@ -707,12 +728,13 @@ def _stationary_soft_value_iteration(
     if gamma == 1.0:  # first exit: +inf where no terminal state can be reached for sure
         values[~first_exit_support(matrix, cost, c_term, mdp.terminal)] = np.inf
     residual = np.inf
-    converged = False
-    diverging = False
+    converged = diverging = stalled = never_exits = False
     iteration = 0
-    reference_change = None  # absolute change at the last stall check
+    reference_change = None  # the change at the last stall check
     last_residual = None  # the residual before policy iteration's last evaluation
-    newton_steps = stalls = 0
+    newton_steps = stalls = refusals = 0
+    uncertified = None  # (change, steps to exit) where the last stop was not certified
+    times = None  # expected steps to exit under the last certified policy
     previous = values
     while iteration < max_iter:
         iteration += 1
@@ -723,25 +745,48 @@ def _stationary_soft_value_iteration(
         settled = residual <= tol and (
             tau == 0.0 or _policy_settled(new_values, values, tol, tau, matrix, cost, gamma)
         )
-        if gamma == 1.0 and iteration % STALL_CHECK_EVERY == 0:
-            # A contraction shrinks the absolute change geometrically; a soft first-exit
-            # problem with cheap cycles drifts *down* to -inf at a constant rate instead.
-            # (With a discount below 1 the backup contracts: nothing can diverge, and a
-            # change that stays constant is a rounding cycle, reported as not converged.)
-            # Values that climb at a constant rate (from V = 0, through cheap cycles in
-            # front of an expensive exit) are still converging: only a fall counts.
+        uncertified = None
+        if settled and gamma == 1.0 and newton_steps:
+            # Where cheap cycles make the first-exit values fall to -inf, their fall slows
+            # as it goes (the backup's change is exp(V / tau)-small), and Newton's steps run
+            # down that slope quickly, to where a change below tol no longer means a fixed
+            # point.  The error of V is at most its last change times the expected steps to
+            # exit, so that product must meet tol: else iterate on (Newton's next step
+            # shrinks the change quadratically), and give up after a few refusals.
+            if newton or times is None:  # (plain backups hardly move the policy: reuse)
+                times = _exit_times(matrix, policy, new_values, mdp.terminal)
             finite = np.isfinite(new_values) & np.isfinite(values)
-            change = float((values[finite] - new_values[finite]).max(initial=0.0))
-            if reference_change is not None and change >= 0.999 * reference_change > 0:
-                diverging = True
+            change = float(np.abs(new_values[finite] - values[finite]).max(initial=0.0))
+            scale = np.maximum(1.0, np.abs(np.where(finite, new_values, 0.0)))
+            if np.any(change * times > tol * scale):
+                settled, uncertified = False, (change, float(times.max()))
+                refusals += newton
+        if iteration % STALL_CHECK_EVERY == 0:
+            finite = np.isfinite(new_values) & np.isfinite(values)
+            if gamma == 1.0:
+                # A contraction shrinks the change geometrically; a soft first-exit problem
+                # with cheap cycles drifts *down* to -inf at a constant rate instead.  Values
+                # that climb at a constant rate (from V = 0, through cheap cycles in front of
+                # an expensive exit) are still converging: only a fall counts.
+                change = float((values[finite] - new_values[finite]).max(initial=0.0))
+                diverging = reference_change is not None and change >= 0.999 * reference_change > 0
+            else:
+                # With a discount the backup contracts (the change shrinks by the discount per
+                # sweep), so a change that has not shrunk at all is float64 rounding cycling.
+                change = float(np.abs(values[finite] - new_values[finite]).max(initial=0.0))
+                stalled = reference_change is not None and change >= reference_change > 0
             reference_change = change
         previous, values = values, new_values
         if settled:
             converged = True
             break
-        if diverging or np.isneginf(values).any():
+        if diverging or stalled or np.isneginf(values).any():
             break
-        if newton:
+        if uncertified is not None and not np.isfinite(uncertified[1]):
+            break  # a policy that takes more than 1e9 steps to exit: no fixed point in sight
+        if refusals >= NEWTON_MAX_STALLS:
+            newton = False
+        if newton and iteration < max_iter:  # the last backup's triple is returned as is
             # Newton's step: jump to the value of the backup's policy.  The plain backups
             # resume if the Bellman residual (the change of the backup after a step) stops
             # shrinking.
@@ -763,7 +808,6 @@ def _stationary_soft_value_iteration(
                     newton_steps += 1
                     # the first residual measures the start (V = 0), not a Newton step
                     last_residual = residual if iteration > 1 else None
-    never_exits = False
     if converged and gamma == 1.0:
         stuck = np.flatnonzero(_never_exits(matrix, policy, values, mdp.terminal))
         if stuck.size:
@@ -777,29 +821,9 @@ def _stationary_soft_value_iteration(
                 ConvergenceWarning,
                 stacklevel=3,
             )
-    unsettled = False
-    if converged and gamma == 1.0 and newton_steps:
-        # Where cheap cycles make the first-exit values fall to -inf, their fall slows as it
-        # goes (the backup's change is exp(V / tau)-small), and Newton's steps run down that
-        # slope quickly, to where a change below tol no longer means a fixed point.  The
-        # error of V is at most its last change times the expected steps to exit.
-        times = _exit_times(matrix, policy, values, mdp.terminal)
-        finite = np.isfinite(values) & np.isfinite(previous)
-        change = float(np.abs(values[finite] - previous[finite]).max(initial=0.0))
-        scale = np.maximum(1.0, np.abs(np.where(finite, values, 0.0)))
-        if np.any(change * times > tol * scale):
-            converged, unsettled = False, True
-            warnings.warn(
-                "soft_value_iteration (horizon=None, method='policy_iteration') stopped where "
-                f"the policy takes up to {times.max():.3g} steps to exit: its last change "
-                f"{change:.3g} times that is beyond tol={tol:g}, so the first-exit values "
-                "are not settled (they fall to -inf when cycles are cheap compared with "
-                "temperature * log n_actions). Use a discount < 1, a finite horizon, higher "
-                "costs or a lower temperature.",
-                ConvergenceWarning,
-                stacklevel=3,
-            )
-    if not converged and diverging:
+    if converged or never_exits:
+        pass
+    elif diverging:
         warnings.warn(
             f"soft_value_iteration (horizon=None) is diverging: after {iteration} iterations "
             "the values still change at a constant rate (the soft values of a first-exit "
@@ -809,7 +833,29 @@ def _stationary_soft_value_iteration(
             ConvergenceWarning,
             stacklevel=3,
         )
-    elif not converged and not never_exits and not unsettled:
+    elif stalled:
+        warnings.warn(
+            f"soft_value_iteration (horizon=None) stalled: after {iteration} iterations the "
+            f"values change by {reference_change:.3g} per backup, no less than "
+            f"{STALL_CHECK_EVERY} backups before; float64 rounding keeps them cycling above "
+            f"the stopping rule (tol={tol:g}, relative, and tol * temperature, absolute). "
+            "Loosen tol.",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
+    elif uncertified is not None:
+        change, steps = uncertified
+        warnings.warn(
+            "soft_value_iteration (horizon=None, method='policy_iteration') stopped where "
+            f"the policy takes up to {steps:.3g} steps to exit: its last change {change:.3g} "
+            f"times that is beyond tol={tol:g}, so the first-exit values are not settled "
+            "(they fall to -inf when cycles are cheap compared with temperature * log "
+            "n_actions). Use a discount < 1, a finite horizon, higher costs or a lower "
+            "temperature.",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
+    else:
         if residual > tol:
             unmet = f"relative change {residual:.3g} > tol={tol:g}"
         else:  # the policy's rule: an absolute change of at most tol * temperature
@@ -819,13 +865,15 @@ def _stationary_soft_value_iteration(
                 f"a value still changes by {change:.3g} > tol * temperature = {tol * tau:.3g} "
                 "(the policy magnifies it by 1 / temperature)"
             )
+        other = (
+            "" if method == "policy_iteration" else
+            ", or use method='policy_iteration' (a few dozen iterations at any discount)"
+        )  # fmt: skip
         warnings.warn(
             f"soft_value_iteration (horizon=None) did not converge: {unmet} after "
-            f"{iteration} iterations. Raise max_iter "
-            f"(now {max_iter}), loosen tol, lower discount, or use "
-            "method='policy_iteration' (a few dozen iterations at any discount); with first "
-            "exit at a positive temperature the soft values diverge when zero-cost cycles "
-            "exist.",
+            f"{iteration} iterations. Raise max_iter (now {max_iter}), loosen tol, lower "
+            f"discount{other}; with first exit at a positive temperature the soft values "
+            "diverge when zero-cost cycles exist.",
             ConvergenceWarning,
             stacklevel=3,
         )
@@ -1051,19 +1099,11 @@ def _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter) -> Visi
     gamma = check_discount(discount)
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
     max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
-    n_states, n_actions = mdp.n_states, mdp.n_actions
+    n_states = mdp.n_states
     live_policy = np.array(pol)
     live_policy[terminal_index] = 0.0
     forward, _, _ = _operators(mdp)
-    pick = sp.csr_array(
-        (
-            live_policy.ravel(),
-            (np.repeat(np.arange(n_states), n_actions), np.arange(forward.shape[0])),
-        ),
-        shape=(n_states, forward.shape[0]),
-    )
-    p_pi = sp.csr_array(pick @ forward)  # P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)
-    p_pi.eliminate_zeros()
+    p_pi = _policy_matrix(forward, live_policy, np.arange(n_states))
     reached = _reached_from(p_pi, dist0 > 0)
     dead_end = (live_policy.sum(axis=1) == 0) & ~mdp.terminal
     if gamma == 1.0:

@@ -7,6 +7,7 @@ reaches a terminal state ends there and pays that state's terminal cost.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,14 +38,18 @@ _INT64_BOUND = 2**63
 
 
 def _check_flag(value: Any, name: str) -> bool:
-    """``value`` as a bool; anything but ``True``/``False`` (or a numpy bool) is refused.
+    """``value`` as a bool: ``True``/``False``, a numpy bool, or the integers 0 and 1.
 
-    Truthiness is not a flag: the string ``"False"`` is truthy, and ``2`` or ``nan`` say
-    nothing.  The message matches the one of ``GridWorld``'s ``cut_corners``.
+    Truthiness is not a flag: the string ``"False"`` is truthy, and ``2``, ``None`` or
+    ``nan`` say nothing, so they are refused (the message matches the one of
+    ``GridWorld``'s ``cut_corners``).  The integers 0 and 1 worked before the flags were
+    checked and mean what they say, so they still do.
     """
-    if not isinstance(value, bool | np.bool_):
-        raise TypeError(f"{name} must be True or False, got {value!r}.")
-    return bool(value)
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, numbers.Integral) and value in (0, 1):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}.")
 
 
 def _out_of_int64(name: str, value: Any) -> ValueError:

@@ -28,6 +28,7 @@ What it provides
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, replace
 
@@ -583,3 +584,31 @@ def expected_policy_kl(problem: Problem, policy: np.ndarray, reference: np.ndarr
 
     kl_problem = problem.with_(terminal_cost=np.zeros(problem.n_states))
     return _forward_accumulate(kl_problem, policy, step)
+
+
+def sure_exit_states(problem: Problem) -> np.ndarray:
+    """Reference for the first-exit support: the states from which some stationary
+    deterministic policy of finite-cost actions reaches a finite-cost terminal state with
+    probability 1.  Every such policy (at most 3**5 here) is enumerated, and its
+    reach probabilities solved exactly on the states from which its chain can reach a
+    goal (the others have probability 0)."""
+    S, A = problem.n_states, problem.n_actions
+    goal = problem.terminal & np.isfinite(problem.terminal_cost)
+    live = np.flatnonzero(~problem.terminal)
+    choices = [[a for a in range(A) if np.isfinite(problem.cost[s, a])] or [None] for s in live]
+    best = goal.astype(float)
+    for actions in itertools.product(*choices):
+        chain = np.zeros((S, S))
+        for s, a in zip(live, actions, strict=True):
+            if a is not None:
+                chain[s] = problem.P[s, a]
+        can = goal.copy()  # graph search: states whose chain can reach a goal
+        for _ in range(S):
+            can = can | (~problem.terminal & ((chain > 0) & can[None, :]).any(axis=1))
+        unknown = np.flatnonzero(can & ~problem.terminal)
+        reach = goal.astype(float)
+        if unknown.size:
+            system = np.eye(unknown.size) - chain[np.ix_(unknown, unknown)]
+            reach[unknown] = np.linalg.solve(system, chain[unknown][:, goal].sum(axis=1))
+        best = np.maximum(best, reach)
+    return best > 1.0 - 1e-9

@@ -992,7 +992,7 @@ def test_scores_read_only_the_steps_they_need_and_get_the_same_bits(temperature)
 
 
 # ------------------------------------------------------ review probe 2: flags and labels
-NOT_FLAGS = ["False", "True", 0, 1, 2, None, np.nan, [False]]
+NOT_FLAGS = ["False", "True", 2, -1, None, np.nan, [False]]  # 0 and 1 are flags
 
 
 @pytest.mark.parametrize("value", NOT_FLAGS, ids=repr)

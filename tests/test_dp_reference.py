@@ -34,7 +34,6 @@ effectively taken at a lower temperature.
 
 from __future__ import annotations
 
-import itertools
 import math
 import warnings
 
@@ -56,6 +55,7 @@ from reference import (
     soft_backward,
     soft_bellman_backup,
     stationary_soft_values,
+    sure_exit_states,
     visitation_from_paths,
 )
 
@@ -536,34 +536,6 @@ def test_stationary_occupancy_equals_long_unrolled_sum(kind, seed, stochastic):
     assert_close(ev.values, sol.values, atol=0.0)
 
 
-def _sure_exit_states(problem: Problem) -> np.ndarray:
-    """Reference for the first-exit support: the states from which some stationary
-    deterministic policy of finite-cost actions reaches a finite-cost terminal state with
-    probability 1.  Every such policy (at most 3**5 here) is enumerated, and its
-    reach probabilities solved exactly on the states from which its chain can reach a
-    goal (the others have probability 0)."""
-    S, A = problem.n_states, problem.n_actions
-    goal = problem.terminal & np.isfinite(problem.terminal_cost)
-    live = np.flatnonzero(~problem.terminal)
-    choices = [[a for a in range(A) if np.isfinite(problem.cost[s, a])] or [None] for s in live]
-    best = goal.astype(float)
-    for actions in itertools.product(*choices):
-        chain = np.zeros((S, S))
-        for s, a in zip(live, actions, strict=True):
-            if a is not None:
-                chain[s] = problem.P[s, a]
-        can = goal.copy()  # graph search: states whose chain can reach a goal
-        for _ in range(S):
-            can = can | (~problem.terminal & ((chain > 0) & can[None, :]).any(axis=1))
-        unknown = np.flatnonzero(can & ~problem.terminal)
-        reach = goal.astype(float)
-        if unknown.size:
-            system = np.eye(unknown.size) - chain[np.ix_(unknown, unknown)]
-            reach[unknown] = np.linalg.solve(system, chain[unknown][:, goal].sum(axis=1))
-        best = np.maximum(best, reach)
-    return best > 1.0 - 1e-9
-
-
 @pytest.mark.parametrize("temperature", [0.0, 0.5])
 @pytest.mark.parametrize("seed", range(40))
 def test_first_exit_values_are_infinite_exactly_where_no_exit_is_sure(seed, temperature):
@@ -592,7 +564,7 @@ def test_first_exit_values_are_infinite_exactly_where_no_exit_is_sure(seed, temp
         warnings.simplefilter("error")
         sol = solve(problem, tol=1e-13)
     assert sol.converged
-    expected_finite = _sure_exit_states(problem)
+    expected_finite = sure_exit_states(problem)
     np.testing.assert_array_equal(np.isfinite(sol.values), expected_finite)
     backed_up, _, _ = soft_bellman_backup(problem, list(sol.values))
     assert_close(backed_up, sol.values, atol=1e-9, rtol=1e-9)

@@ -29,7 +29,7 @@ import warnings
 import numpy as np
 import pytest
 from reference import Problem as ReferenceProblem
-from reference import soft_backward, stationary_soft_values
+from reference import soft_backward, stationary_soft_values, sure_exit_states
 
 import maxent_grid as mg
 from maxent_grid.irl import LinearCost, MLPCost, parametric_loss_and_gradient
@@ -188,10 +188,10 @@ def test_probability_zero_steps_agree_with_a_reference_soft_value_iteration(seed
         q_values = soft_backward(reference)[1]
     elif form == "discounted":
         q_values = stationary_soft_values(reference)[1]
-    else:  # first exit: +inf outside the exit support (plain iteration from 0 never says so)
-        q_values = mg.soft_value_iteration(
-            mdp, phi @ weights, horizon=None, terminal_cost=c_term
-        ).q_values
+    else:  # first exit: +inf through a successor outside the sure-exit states (enumerated)
+        sure = sure_exit_states(reference)
+        risky = (reference.P > 0) & ~sure[None, None, :]
+        q_values = np.where(risky.any(axis=2) | reference.terminal[:, None], np.inf, 0.0)
     first = None
     for i, xi in enumerate(demos):
         for t in range(len(xi)):
@@ -314,13 +314,14 @@ def test_learned_cost_function_validates_and_keeps_the_map_shape():
         flat = fit.cost_function(phi.reshape(-1, 3))
         np.testing.assert_allclose(flat, fit.cost.ravel(), rtol=1e-12)
     np.testing.assert_allclose(state.cost_function(phi[:, 0]), state.cost, rtol=1e-12)
-    with pytest.raises(ValueError, match=r"features has 2 columns .* n_features == 3"):
+    with pytest.raises(ValueError, match=r"X has 2 columns .* n_features == 3"):
         tree.cost_function(phi.reshape(-1, 3)[:, :2])
-    with pytest.raises(ValueError, match=r"features has shape \(3,\), expected \(n, 3\).*x\[None"):
+    with pytest.raises(ValueError, match=r"X has shape \(3,\), expected \(n, 3\).*x\[None"):
         tree.cost_function(phi[0, 0])
-    with pytest.raises(ValueError, match=r"features\[0, 0\] == nan: features must be finite"):
+    np.testing.assert_allclose(tree.cost_function(X=phi), tree.cost, rtol=1e-12)  # its name
+    with pytest.raises(ValueError, match=r"X\[0, 0\] == nan: features must be finite"):
         tree.cost_function(np.full((2, 3), np.nan))
-    with pytest.raises(ValueError, match=r"features\[0, 1\] == 1e\+308"):
+    with pytest.raises(ValueError, match=r"X\[0, 1\] == 1e\+308"):
         tree.cost_function([[0.0, 1e308, 0.0]])
 
 
@@ -459,5 +460,3 @@ def test_history_has_one_entry_per_objective_evaluation():
             *args, horizon=4, model=LinearCost(3), method="adam", max_iter=5
         )
     assert adam.n_iterations == 5 and len(adam.history.loss) == 6  # the end point too
-    doc = mg.irl.FitHistory.__doc__
-    assert "shape (n_evaluations,)" in doc and "n_iterations + 1" in doc

@@ -351,10 +351,10 @@ def test_forecast_plot_checks_the_grid_matches():
                 an.forecast_visitation(
                     GRID.mdp, COST, mg.Trajectory([0], []), [GRID.state_of(3, 4)], horizon=HORIZON
                 ),
-                log=1,
+                log=2,
             ),
             TypeError,
-            "log must be True or False, got 1",
+            "log must be True or False, got 2",
         ),
     ],
 )

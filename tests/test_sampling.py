@@ -387,7 +387,7 @@ def test_memory_follows_the_paths_drawn_not_the_horizon_cap():
 
 
 # ------------------------------------------------------ review probe 2
-@pytest.mark.parametrize("value", ["False", "True", 0, 1, None, np.nan], ids=repr)
+@pytest.mark.parametrize("value", ["False", "True", 2, -1, None, np.nan], ids=repr)
 def test_include_dynamics_must_be_true_or_false(value):
     """``include_dynamics="False"`` was truthy: the dynamics were silently included."""
     grid = mg.GridWorld.from_text("S..\n.w.\n..G", terrain_names={"w": "water"}, slip=0.1)
@@ -398,6 +398,9 @@ def test_include_dynamics_must_be_true_or_false(value):
     policy_only = mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=False)
     both = mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=np.bool_(True))
     assert both < policy_only  # slip: the dynamics' own log-probabilities are negative
+    # 0 and 1 worked before the flag was checked, and still mean False and True
+    assert mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=0) == policy_only
+    assert mg.trajectory_log_likelihood(grid.mdp, sol, xi, include_dynamics=1) == both
 
 
 @pytest.mark.parametrize(

@@ -352,3 +352,68 @@ def test_value_iteration_settles_where_large_costs_cancel_against_the_next_value
     assert plain.converged and plain.n_iterations < 1000
     np.testing.assert_allclose(plain.values, newton.values, rtol=1e-11)
     np.testing.assert_allclose(plain.policy, newton.policy, atol=1e-9)
+
+
+def review_fuzz_case(target: int):
+    """Case ``target`` of a review's fuzz of random sparse MDPs (seed 1)."""
+    rng = np.random.default_rng(1)
+    for _ in range(target + 1):
+        S, A, K = int(rng.integers(3, 25)), int(rng.integers(2, 4)), int(rng.integers(1, 4))
+        successors = rng.integers(0, S, size=(S, A, K))
+        weights = rng.random((S, A, K)) ** 3
+        terminal = rng.random(S) < 0.15
+        terminal[0] = False
+        gamma = float(rng.choice([1.0, 1.0, 0.999, 0.99, 0.9]))
+        if gamma == 1.0 and not terminal.any():
+            terminal[-1] = True
+        tau = float(rng.choice([1.0, 0.3, 0.05, 0.0]))
+        cost = rng.random((S, A)) * float(rng.choice([0.5, 2.0, 10.0, 1e3]))
+        if rng.random() < 0.2:
+            cost[rng.random((S, A)) < 0.2] = np.inf
+    initial = np.eye(S)[0]
+    mdp = mg.TabularMDP(successors, weights / weights.sum(-1, keepdims=True), initial, terminal)
+    return mdp, cost, gamma, tau
+
+
+@pytest.mark.parametrize("case", [358, 664])
+def test_a_first_exit_stop_that_the_certificate_refuses_is_iterated_on(case):
+    """The exit-time certificate (last change times the expected steps to exit within tol)
+    used to end the run with converged=False when Newton's last step landed between tol / T
+    and tol; value iteration converged on the same problems.  Now the iteration goes on
+    until the product meets tol."""
+    mdp, cost, gamma, tau = review_fuzz_case(case)
+    assert gamma == 1.0
+    plain = no_warnings_solve(mdp, cost, temperature=tau)  # the default tol, 1e-10
+    newton = no_warnings_solve(mdp, cost, temperature=tau, method=PI)
+    assert plain.converged and newton.converged
+    finite = np.isfinite(plain.values)
+    np.testing.assert_array_equal(np.isfinite(newton.values), finite)
+    np.testing.assert_allclose(newton.values[finite], plain.values[finite], rtol=1e-8, atol=1e-8)
+
+
+def test_policy_iteration_stopped_by_max_iter_returns_one_backup():
+    """Stopped by max_iter, the values came from the last policy evaluation but Q and the
+    policy from the backup before it (|V - softmin Q| = 310 on four-rooms)."""
+    grid = mg.load_map("four-rooms", slip=0.2)
+    cost = grid.cost(np.ones(len(grid.feature_names)))
+    with pytest.warns(mg.ConvergenceWarning, match="did not converge") as caught:
+        sol = mg.soft_value_iteration(
+            grid.mdp, cost, horizon=None, discount=0.999, method=PI, max_iter=2
+        )
+    assert "use method='policy_iteration'" not in str(caught[0].message)  # not itself
+    live = ~grid.mdp.terminal
+    expected_policy = np.exp(sol.values[live, None] - sol.q_values[live])
+    np.testing.assert_allclose(sol.policy[live], expected_policy, rtol=1e-12, atol=1e-300)
+
+
+def test_policy_iteration_works_at_a_discount_a_hair_below_one():
+    """Without terminal states the expected discounted steps are 1 / (1 - discount) = 1e10
+    here; the limit on first-exit exit times (1e9) refused every evaluation, so policy
+    iteration ran as value iteration and stopped at max_iter."""
+    discount = 1.0 - 1e-10
+    sol = no_warnings_solve(
+        self_loop_mdp(), [[1.0, 2.5]], discount=discount, method=PI, max_iter=50
+    )
+    expected = softmin_of(np.array([1.0, 2.5]), 1.0) / (1.0 - discount)
+    assert sol.converged and sol.n_iterations <= 5
+    assert sol.values[0] == pytest.approx(expected, rel=1e-6)

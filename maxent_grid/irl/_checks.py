@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import MAX_ABS_COST, _refuse_booleans, check_features
-from ..dp import first_exit_support
+from ..dp import _operators, first_exit_support
 from ..mdp import TabularMDP
 from ..trajectories import Trajectory, _as_trajectory_list
 
@@ -95,10 +95,10 @@ def as_demonstration_list(demonstrations: Any, name: str = "demonstrations") -> 
 
 
 def _pattern(mdp: TabularMDP):
-    """The transitions' sparsity pattern as a float csr matrix ``(S * A, S)`` of ones."""
-    matrix = mdp.transition_matrix()
-    matrix.data = (matrix.data > 0).astype(np.float64)
-    return matrix
+    """The transitions as a csr matrix ``(S * A, S)``, the one the solvers use (cached on
+    the MDP): ``P @ unsafe > 0`` exactly where a successor of positive probability is
+    unsafe, and :func:`~maxent_grid.dp.first_exit_support` reads the same structure."""
+    return _operators(mdp)[0]
 
 
 def _actions_ok(pattern, allowed: np.ndarray, safe_next: np.ndarray) -> np.ndarray:

@@ -163,49 +163,50 @@ class BoostedCost:
         return total
 
     def _check(self, features: Any) -> np.ndarray:
-        array = as_float_array(features, "features")
+        array = as_float_array(features, "X")
         width = "n_features" if self.n_features is None else str(self.n_features)
         if array.ndim not in (2, 3):
             hint = " (for one feature vector x, pass x[None, :])" if array.ndim == 1 else ""
             raise ValueError(
-                f"features has shape {array.shape}, expected (n, {width}) or (n_states, "
+                f"X has shape {array.shape}, expected (n, {width}) or (n_states, "
                 f"n_actions, {width}){hint}."
             )
         if self.n_features is not None and array.shape[-1] != self.n_features:
             raise ValueError(
-                f"features has {array.shape[-1]} columns (shape {array.shape}), but this cost "
+                f"X has {array.shape[-1]} columns (shape {array.shape}), but this cost "
                 f"was learned on n_features == {self.n_features}; give features built on the "
                 "same list of feature names."
             )
         if not np.isfinite(array).all():
             bad = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
             raise ValueError(
-                f"features[{', '.join(map(str, bad))}] == {float(array[bad])!r}: features "
+                f"X[{', '.join(map(str, bad))}] == {float(array[bad])!r}: features "
                 "must be finite (no NaN or inf)."
             )
-        check_feature_values(array, "features")
+        check_feature_values(array, "X")
         return array
 
-    def __call__(self, features: Any) -> np.ndarray:
+    def __call__(self, X: Any) -> np.ndarray:
         """The learned cost of each feature vector.
 
         Parameters
         ----------
-        features : array_like, shape (n, n_features) or (n_states, n_actions, n_features)
-            Finite, within ``+-1e300``.
+        X : array_like, shape (n, n_features) or (n_states, n_actions, n_features)
+            Feature vectors (e.g. a map's ``GridWorld.features``); finite, within
+            ``+-1e300``.
 
         Returns
         -------
-        ndarray, shape ``features.shape[:-1]``
+        ndarray, shape ``X.shape[:-1]``
             ``(n,)``, or ``(n_states, n_actions)``.
 
         Raises
         ------
         ValueError
-            If ``features`` is not 2- or 3-dimensional, has a width other than
-            ``n_features``, or holds NaN, inf or magnitudes beyond ``1e300``.
+            If ``X`` is not 2- or 3-dimensional, has a width other than ``n_features``, or
+            holds NaN, inf or magnitudes beyond ``1e300``.
         """
-        array = self._check(features)
+        array = self._check(X)
         X = array.reshape(-1, array.shape[-1])
         score = self._score(X)
         if self.update == "additive":

@@ -131,10 +131,11 @@ def make_problem(
         name = f"{prefix} {i}"
         check_trajectory(mdp, xi, horizon=horizon, name=name)
         if horizon is not None and len(xi) < horizon and not mdp.terminal[xi.states[-1]]:
+            paths = what if what != "held_out" else "held_out path"
             raise ValueError(
                 f"{name} has {len(xi)} steps and ends in non-terminal state {int(xi.states[-1])}; "
-                f"with horizon == {horizon} every demonstration must have {horizon} steps or end "
-                "in a terminal state."
+                f"with horizon == {horizon} every {paths} must have {horizon} steps or end in a "
+                "terminal state."
             )
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     for i, xi in enumerate(demos):
