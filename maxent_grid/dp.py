@@ -77,9 +77,12 @@ DEFAULT_MAX_ITER = 100_000
 STALL_CHECK_EVERY = 1000
 #: The solvers of the stationary form (``soft_value_iteration(horizon=None, method=...)``).
 STATIONARY_METHODS = ("value_iteration", "policy_iteration")
-#: Policy iteration falls back to plain backups after this many evaluations in a row that
-#: do not shrink the Bellman residual (Newton's steps shrink it fast near the solution).
+#: Policy iteration falls back to plain backups after this many evaluations that do not
+#: shrink the Bellman residual (Newton's steps shrink it fast near the solution).
 NEWTON_MAX_STALLS = 3
+#: First exit: policy iteration gives up (not converged) after this many stops whose last
+#: change times the expected steps to exit stays above ``tol``.
+NEWTON_MAX_REFUSALS = 10
 #: Policy iteration refuses to evaluate a policy that takes more than this many steps on
 #: average to reach a terminal state (the evaluation's condition number): its solve would
 #: be accurate to about ``eps * steps`` relative only.
@@ -782,18 +785,19 @@ def _stationary_soft_value_iteration(
             break
         if diverging or stalled or np.isneginf(values).any():
             break
-        if uncertified is not None and not np.isfinite(uncertified[1]):
-            break  # a policy that takes more than 1e9 steps to exit: no fixed point in sight
-        if refusals >= NEWTON_MAX_STALLS:
-            newton = False
+        if uncertified is not None and (
+            not np.isfinite(uncertified[1]) or refusals >= NEWTON_MAX_REFUSALS
+        ):
+            # a policy that takes more than 1e9 steps to exit (no fixed point in sight), or
+            # Newton's steps no longer shrink the change below what the exit time needs
+            break
         if newton and iteration < max_iter:  # the last backup's triple is returned as is
             # Newton's step: jump to the value of the backup's policy.  The plain backups
             # resume if the Bellman residual (the change of the backup after a step) stops
             # shrinking.
             if last_residual is not None and residual >= last_residual:
-                stalls += 1
-            elif last_residual is not None:
-                stalls = 0
+                stalls += 1  # (not reset: at temperature 0 near-ties can make Newton's
+                # steps alternate between two policies, every other step a stall)
             if stalls >= NEWTON_MAX_STALLS:
                 newton = False
             else:

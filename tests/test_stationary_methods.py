@@ -417,3 +417,82 @@ def test_policy_iteration_works_at_a_discount_a_hair_below_one():
     expected = softmin_of(np.array([1.0, 2.5]), 1.0) / (1.0 - discount)
     assert sol.converged and sol.n_iterations <= 5
     assert sol.values[0] == pytest.approx(expected, rel=1e-6)
+
+
+def slow_exit_mdp():
+    """A random first-exit MDP of a probe (10 states, 4 terminal): at temperature 100 and
+    costs near 1e-4 the soft policy takes ~1.6e4 steps to exit, and V(3) = -10580.07."""
+    successors = {
+        (0, 0): {3: 1.0}, (0, 1): {2: 0.893048053521217, 8: 0.10695194647878299},
+        (0, 2): {1: 1.0}, (3, 0): {1: 1.0}, (3, 1): {7: 1.0}, (3, 2): {1: 1.0},
+        (4, 0): {0: 1.0}, (4, 1): {1: 0.11445944887311216, 7: 0.8855405511268878},
+        (4, 2): {5: 0.6145237593114717, 6: 0.14819835702469578, 9: 0.23727788366383248},
+        (5, 0): {3: 1.0}, (5, 1): {9: 1.0}, (5, 2): {9: 1.0},
+        (7, 0): {4: 1.0}, (7, 1): {6: 1.0}, (7, 2): {8: 1.0},
+        (8, 0): {2: 1.0}, (8, 1): {8: 1.0},
+        (8, 2): {3: 0.03441867853143682, 4: 0.9655813214685632},
+        (9, 0): {7: 0.056151207079207205, 8: 0.13517802744510943, 9: 0.8086707654756833},
+        (9, 1): {0: 0.7258444424489163, 6: 0.008599008304664564, 7: 0.2655565492464192},
+        (9, 2): {3: 0.32881616410972886, 6: 0.02183601266361611, 8: 0.6493478232266551},
+    }  # fmt: skip
+    terminal = np.zeros(10, bool)
+    terminal[[0, 1, 2, 6]] = True
+    P = np.zeros((10, 3, 10))
+    for s in np.flatnonzero(terminal):
+        P[s, :, s] = 1.0
+    for (s, a), row in successors.items():
+        for nxt, p in row.items():
+            P[s, a, nxt] = p
+    P /= P.sum(axis=2, keepdims=True)
+    cost = np.array(
+        [
+            [0, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+            [4.5730479328408234e-05, 0.00013654588424942305, 0.0009141668311080007],
+            [0.00022108249296092042, 0.00037628181858640733, 0.0003193086025959049],
+            [0.0006210918595038308, 0.0004617186811888543, 8.505352828832691e-06],
+            [0, 0, 0],
+            [np.inf, 0.0007656660563083954, 0.0005318191934478527],
+            [0.0006802394591386178, 0.000879705344594415, 0.000422641707841528],
+            [0.0004792499811012141, 0.0008148684600767125, np.inf],
+        ]
+    )
+    terminal_cost = [
+        0.0009453784850100138, 3.2174572373664944e-05, 0.00018826345800643997, 0.0,
+        0.0, 0.0, 0.0005110924767437999, 0.0, 0.0, 0.0,
+    ]  # fmt: skip
+    mdp = mg.TabularMDP.from_dense(P, np.full(10, 0.1), terminal=terminal)
+    return mdp, cost, terminal_cost
+
+
+@pytest.mark.parametrize("tol", [1e-2, 1e-6, 1e-12])
+def test_a_loose_tol_does_not_turn_newton_off_where_it_is_needed(tol):
+    """At tol = 1e-2 the stops the exit-time certificate refused used to switch Newton's
+    steps off; plain backups then crawled for 100,000 sweeps (4 s) and warned, where
+    tol = 1e-6 converged in 17 iterations."""
+    mdp, cost, terminal_cost = slow_exit_mdp()
+    sol = no_warnings_solve(
+        mdp, cost, temperature=100.0, terminal_cost=terminal_cost, tol=tol, method=PI
+    )
+    assert sol.converged and sol.n_iterations < 30
+    assert sol.values[3] == pytest.approx(-10580.068718, rel=max(tol, 1e-10))
+    backed_up = mg.soft_value_iteration(
+        mdp, cost, horizon=1, temperature=100.0, terminal_cost=sol.values
+    ).values[0]
+    assert np.abs(backed_up - sol.values).max() <= tol * np.abs(sol.values).max()
+
+
+@pytest.mark.parametrize("tol", [1e-13, 1e-15])
+def test_hard_min_policy_iteration_does_not_cycle_between_near_ties(tol):
+    """At temperature 0 near-ties (within TIE_RTOL) flip the evaluated policy: Newton's
+    steps alternated between two policies, every other one a stall, so the stall count kept
+    resetting; after 2000 iterations a 'stalled ... float64 rounding' warning came back
+    where value iteration converges in 44-50."""
+    grid = mg.load_map("campus", slip=0.2)
+    cost = grid.cost({"step_length": 1.0})
+    kwargs = dict(temperature=0.0, discount=0.5, tol=tol)
+    plain = no_warnings_solve(grid.mdp, cost, **kwargs)
+    newton = no_warnings_solve(grid.mdp, cost, method=PI, **kwargs)
+    assert plain.converged and newton.converged and newton.n_iterations < 100
+    np.testing.assert_allclose(newton.values, plain.values, rtol=0, atol=1e-12)
