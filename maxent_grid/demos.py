@@ -477,6 +477,10 @@ def save_demonstrations(
     if grid is not None and map_name is None:
         map_name = grid.name
     _check_map_name(map_name)  # (a DemonstrationSet built by hand may hold anything)
+    if not isinstance(trajectories, Trajectory | list | tuple | str | bytes | Mapping) and (
+        hasattr(trajectories, "__iter__")
+    ):
+        trajectories = list(trajectories)  # a generator or a view: it worked, and still does
     items, _ = _as_trajectory_list(trajectories, "trajectories")
     if grid is not None:  # what load_demonstrations will check, checked before writing
         for i, xi in enumerate(items):

@@ -898,10 +898,18 @@ def make_random_map(
     smoothness = float(check_scalar(smoothness, "smoothness", min_value=0.0))
     if isinstance(terrain, np.ndarray) and terrain.ndim == 1:
         terrain = terrain.tolist()
+    if isinstance(terrain, set | frozenset) and len(terrain) <= 1:
+        terrain = tuple(terrain)  # one letter: no order to lose
     if isinstance(terrain, bytes | bytearray) or not isinstance(terrain, Sequence):
+        hint = (
+            " (a set has no fixed order, and the map of a seed depends on the order: give "
+            "a tuple or a sorted list)"
+            if isinstance(terrain, set | frozenset)
+            else ""
+        )
         raise TypeError(
             "terrain must be a sequence of terrain letters (e.g. ('g', 'w') or 'gw'), got "
-            f"{type(terrain).__name__}."
+            f"{type(terrain).__name__}{hint}."
         )
     terrain = tuple(terrain)
     for char in terrain:

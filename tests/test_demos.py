@@ -394,3 +394,15 @@ def test_save_names_what_it_refuses(tmp_path, kwargs, error, match):
     with pytest.raises(error, match=match):
         mg.save_demonstrations(tmp_path / "d.json", arguments.pop("trajectories"), **arguments)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_save_takes_any_iterable_of_trajectories_as_before(tmp_path):
+    """A generator or a dict's values were saved (the trajectories were listed first); the
+    stricter checks of session 10 refused them for a while."""
+    grid = mg.GridWorld.from_text("S..\n..G")
+    demos = [mg.Trajectory([0, 1, 2], [1, 1]), mg.Trajectory([0, 3], [2])]
+    path = tmp_path / "g.json"
+    mg.save_demonstrations(path, (xi for xi in demos), grid=grid)
+    assert [list(xi.states) for xi in mg.load_demonstrations(path, grid)] == [[0, 1, 2], [0, 3]]
+    mg.save_demonstrations(path, {"a": demos[0]}.values(), grid=grid)
+    assert len(mg.load_demonstrations(path, grid)) == 1

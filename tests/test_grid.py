@@ -929,3 +929,10 @@ def test_state_of_names_rows_and_cols_that_do_not_broadcast():
     ):
         grid.state_of(np.array([0, 1]), np.array([0, 1, 0]))
     np.testing.assert_array_equal(grid.state_of(np.array([0, 1]), 1), [1, 3])
+
+
+def test_make_random_map_terrain_as_a_set_of_one_letter_or_a_clear_refusal():
+    one = mg.make_random_map((6, 6), 0, terrain={"w"})
+    assert one.text == mg.make_random_map((6, 6), 0, terrain=("w",)).text
+    with pytest.raises(TypeError, match=r"got set \(a set has no fixed order"):
+        mg.make_random_map((6, 6), 0, terrain={"w", "g"})

@@ -460,3 +460,16 @@ def test_history_has_one_entry_per_objective_evaluation():
             *args, horizon=4, model=LinearCost(3), method="adam", max_iter=5
         )
     assert adam.n_iterations == 5 and len(adam.history.loss) == 6  # the end point too
+
+
+def test_temperature_sweep_takes_a_grid_with_temperatures_by_name():
+    """sweep(grid, demos, temperatures=[...]) read the demonstrations as features."""
+    grid, demos = small_grid()
+    kwargs = dict(horizon=4, held_out=demos)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)
+        by_name = mg.temperature_sweep(grid, demos, temperatures=[1.0], **kwargs)
+        in_place = mg.temperature_sweep(grid, demos, [1.0], **kwargs)
+    np.testing.assert_array_equal(by_name.visitation_error, in_place.visitation_error)
+    with pytest.raises(TypeError, match="got temperatures twice"):
+        mg.temperature_sweep(grid, demos, [1.0], temperatures=[1.0], **kwargs)

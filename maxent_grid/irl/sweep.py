@@ -111,8 +111,15 @@ def temperature_sweep(
         For invalid demonstrations or held-out paths (the message names which).
     """
     if isinstance(mdp, GridWorld):
-        if temperatures is None and _looks_like_demonstrations(features):
-            features, demonstrations, temperatures = None, features, demonstrations
+        if _looks_like_demonstrations(features):  # sweep(grid, demos, temperatures, ...)
+            if temperatures is not None and demonstrations is not None:
+                raise TypeError(
+                    "temperature_sweep(grid, demonstrations, temperatures, ...) got "
+                    "temperatures twice (positionally and by name)."
+                )
+            shifted = demonstrations
+            features, demonstrations = None, features
+            temperatures = shifted if temperatures is None else temperatures
         mdp, features = mdp.mdp, mdp.features if features is None else features
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
