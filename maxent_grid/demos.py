@@ -420,6 +420,16 @@ def _check_map_name(map_name: Any) -> None:
         raise TypeError(f"map_name must be a str or None, got {map_name!r}.")
 
 
+def _numpy_to_json(value: Any) -> Any:
+    """numpy scalars and arrays in metadata as the JSON numbers and lists they hold (a seed
+    drawn as ``np.int64``, true weights as an array); anything else stays unserialisable."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"Object of type {type(value).__name__} is not JSON serializable")
+
+
 def save_demonstrations(
     path: str | Path,
     trajectories: Trajectory | Sequence[Trajectory] | DemonstrationSet,
@@ -505,7 +515,10 @@ def save_demonstrations(
             # one line per trajectory keeps large sets compact and diff-friendly
             head = {k: v for k, v in document.items() if k != "trajectories"}
             # strict JSON: NaN and inf metadata are errors, not the tokens NaN / Infinity
-            lines = [json.dumps(head, indent=1, allow_nan=False)[:-2] + ',\n "trajectories": [']
+            lines = [
+                json.dumps(head, indent=1, allow_nan=False, default=_numpy_to_json)[:-2]
+                + ',\n "trajectories": ['
+            ]
             lines += [" " + json.dumps(e, separators=(",", ":")) + "," for e in entries]
             lines[-1] = lines[-1].rstrip(",")
             text = "\n".join(lines) + "\n ]\n}\n"

@@ -406,3 +406,20 @@ def test_save_takes_any_iterable_of_trajectories_as_before(tmp_path):
     assert [list(xi.states) for xi in mg.load_demonstrations(path, grid)] == [[0, 1, 2], [0, 3]]
     mg.save_demonstrations(path, {"a": demos[0]}.values(), grid=grid)
     assert len(mg.load_demonstrations(path, grid)) == 1
+
+
+def test_numpy_numbers_in_metadata_are_saved_as_json_numbers(tmp_path):
+    """A seed drawn as np.int64 or weights kept as an array made the metadata 'not
+    JSON-serialisable'; NaN stays refused (strict JSON)."""
+    grid = mg.GridWorld.from_text("S..\n..G")
+    demos = [mg.Trajectory([0, 1, 2], [1, 1])]
+    path = tmp_path / "meta.json"
+    metadata = {"seed": np.int64(3), "weights": np.array([1.0, 2.5]), "ok": np.bool_(True)}
+    mg.save_demonstrations(path, demos, grid=grid, metadata=metadata)
+    loaded = mg.load_demonstrations(path, grid).metadata
+    assert loaded == {"seed": 3, "weights": [1.0, 2.5], "ok": True}
+    with pytest.raises(ValueError, match="metadata is not JSON-serialisable"):
+        mg.save_demonstrations(path, demos, grid=grid, metadata={"w": np.array([np.nan])})
+    with pytest.raises(ValueError, match="metadata is not JSON-serialisable"):
+        mg.save_demonstrations(path, demos, grid=grid, metadata={"f": object()})
+    assert mg.load_demonstrations(path, grid).metadata["seed"] == 3  # the file is intact
