@@ -501,7 +501,13 @@ class _BadOutput(Exception):
 
 class _TimedOut(BaseException):
     """Not an :class:`Exception`: a student's ``except Exception: pass`` inside a loop
-    must not swallow the timer."""
+    must not swallow the timer.
+
+    A bare ``except:`` (or ``except BaseException:``) in an endless loop still does: no
+    Python exception escapes it.  (Re-raising from a trace function does not help: CPython
+    removes a trace function that raises.)  Such a check runs until nbgrader's own cell
+    timeout stops the cell.
+    """
 
 
 @contextmanager
@@ -587,9 +593,9 @@ def _as_outputs(raw: Any, spec: _Spec, expected: tuple) -> tuple[np.ndarray, ...
     for name, item, reference in zip(spec.outputs, items, expected, strict=True):
         if isinstance(item, str | bytes):
             raise _BadOutput(MSG_TEXT.format(name=name, kind=type(item).__name__))
-        if np.iscomplexobj(item):
-            raise _BadOutput(MSG_COMPLEX.format(name=name))
-        try:
+        try:  # (iscomplexobj raises too, on a ragged list: inside the same guard)
+            if np.iscomplexobj(item):
+                raise _BadOutput(MSG_COMPLEX.format(name=name))
             array = np.array(item, dtype=np.float64)
         except (TypeError, ValueError) as error:
             raise _BadOutput(MSG_NOT_NUMERIC.format(name=name, error=error)) from None
@@ -735,7 +741,9 @@ def _run_case(
             return CaseResult(
                 case.name, False, 0.0, 1.0, MSG_CASE_FAILED.format(case=case.name, details=bad)
             )
-        except Exception as error:
+        except KeyboardInterrupt:
+            raise  # the user's own interrupt (Ctrl-C) stops the check
+        except BaseException as error:  # Exception, and GeneratorExit or a student's own
             details = MSG_RAISED.format(
                 function=spec.function, error_type=type(error).__name__, error=error
             )

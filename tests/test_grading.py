@@ -864,3 +864,35 @@ def test_adding_log_z_in_the_likelihood_is_diagnosed():
     mistake matches", though log_z_sign has its explanation."""
     result = grading.check_likelihood_gradient(nll_log_z_added)
     assert result.score == 0 and result.diagnoses[0] == "log_z_sign"
+
+
+def test_a_ragged_answer_is_the_answer_s_fault_not_a_raise():
+    """The grader's own complex-number test raised numpy's 'inhomogeneous shape' error on
+    a ragged list, and the feedback said the student's function had raised it."""
+    result = grading.check_forward_step(lambda *args: [[0.5], [0.25, 0.25]])
+    first = result.cases[0]
+    assert result.score == 0 and first.error_type is None
+    assert "is not an array of numbers" in first.message
+    assert "raised" not in first.message
+
+
+class StudentsOwnSignal(BaseException):
+    pass
+
+
+@pytest.mark.parametrize("error", [GeneratorExit, StudentsOwnSignal])
+def test_base_exceptions_of_the_student_are_case_failures_not_grader_crashes(error):
+    def raises(*args):
+        raise error("stop")
+
+    result = grading.check_combination_gap(raises, cases=grading.case_names("combination_gap")[:2])
+    assert [c.error_type for c in result.cases] == [error.__name__] * 2
+    assert f"raised {error.__name__}" in result.cases[0].message
+
+
+def test_keyboard_interrupt_still_stops_the_check():
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        grading.check_combination_gap(interrupted)
