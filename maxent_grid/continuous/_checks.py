@@ -132,12 +132,18 @@ def frozen(array: Any) -> np.ndarray:
     return out
 
 
-def check_time_index(t: Any, n_steps: int, owner: str) -> np.ndarray:
+def check_time_index(t: Any, n_steps: int, owner: str) -> int | np.ndarray:
     """Integer times ``t`` (an int or an integer array) inside ``0 .. n_steps - 1``.
 
     ``owner`` names what is indexed ("LinearDynamics", "TrackingCost 'lane'").  Without
     the check a negative time would silently wrap around to the last step.
     """
+    if isinstance(t, int | np.integer) and not isinstance(t, bool):  # the common case, fast
+        if not 0 <= t < n_steps:
+            raise ValueError(
+                f"t == {int(t)} is outside the times 0..{n_steps - 1} that {owner} is defined for."
+            )
+        return t
     index = np.asarray(t)
     if index.dtype.kind not in "iu":
         raise TypeError(
