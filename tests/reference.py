@@ -612,3 +612,13 @@ def sure_exit_states(problem: Problem) -> np.ndarray:
             reach[unknown] = np.linalg.solve(system, chain[unknown][:, goal].sum(axis=1))
         best = np.maximum(best, reach)
     return best > 1.0 - 1e-9
+
+
+def central_difference(fun, w: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Central finite differences of the scalar ``fun`` at ``w``, one coordinate at a time."""
+    out = np.empty_like(w)
+    for k in range(w.size):
+        e = np.zeros_like(w)
+        e[k] = eps
+        out[k] = (fun(w + e) - fun(w - e)) / (2 * eps)
+    return out

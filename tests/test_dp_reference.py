@@ -834,24 +834,34 @@ def test_stationary_policy_converges_at_large_costs_and_small_temperatures(scale
     np.testing.assert_allclose(sol.policy[0], [inverse_phi, inverse_phi**2], atol=5e-4)
 
 
+@STATIONARY_METHODS
 @pytest.mark.parametrize("temperature", [0.0, 1e-6])
-def test_first_exit_fixed_point_whose_policy_never_exits_is_flagged(temperature):
+def test_first_exit_fixed_point_whose_policy_never_exits_is_flagged(temperature, method):
     """Staying is free, so V = 0 with a policy that stays forever is a fixed point; it
     used to come back as converged.  With a positive cost on staying the cheapest exiting
-    path is found: V = [2.2, 1.1, 0]."""
+    path is found: V = [2.2, 1.1, 0].  (For policy iteration the myopic first policy, stay,
+    is singular to evaluate: it backs up instead and still finds the cheapest exit.)"""
     P = np.zeros((3, 2, 3))
     P[0, 0, 0] = P[0, 1, 1] = P[1, 0, 1] = P[1, 1, 2] = 1.0
     P[2, :, 2] = 1.0
     mdp = mg.TabularMDP.from_dense(P, initial=[1, 0, 0], terminal=[False, False, True])
     free_stay = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
     with pytest.warns(mg.ConvergenceWarning, match=r"never exits from state\(s\) \[0, 1\]"):
-        sol = mg.soft_value_iteration(mdp, free_stay, horizon=None, temperature=temperature)
+        sol = mg.soft_value_iteration(
+            mdp, free_stay, horizon=None, temperature=temperature, method=method
+        )
     assert not sol.converged
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sol = mg.soft_value_iteration(mdp, free_stay + 0.1, horizon=None, temperature=0.0)
-    np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-12)
-    assert sol.converged and sol.policy[0, 1] == 1.0
+        sol = mg.soft_value_iteration(
+            mdp, free_stay + 0.1, horizon=None, temperature=0.0, method=method
+        )
+        np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-12)
+        assert sol.converged and sol.policy[0, 1] == 1.0
+        sol = mg.soft_value_iteration(
+            mdp, free_stay + 0.1, horizon=None, temperature=temperature, method=method
+        )
+    np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("elsewhere", [0.0, 1e8, 1e12])

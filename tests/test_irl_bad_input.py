@@ -29,7 +29,7 @@ import warnings
 import numpy as np
 import pytest
 from reference import Problem as ReferenceProblem
-from reference import soft_backward, stationary_soft_values, sure_exit_states
+from reference import central_difference, soft_backward, stationary_soft_values, sure_exit_states
 
 import maxent_grid as mg
 from maxent_grid.irl import LinearCost, MLPCost, parametric_loss_and_gradient
@@ -60,15 +60,6 @@ def small_grid():
     grid = mg.GridWorld.from_text("S..\n.w.\n..G", terrain_names={"w": "water"})
     sol = mg.soft_value_iteration(grid.mdp, grid.cost({"water": 2, "step_length": 1}), horizon=4)
     return grid, mg.sample_trajectories(grid.mdp, sol, 10, rng=0)
-
-
-def central(fun, w, eps=1e-6):
-    out = np.empty_like(w)
-    for k in range(w.size):
-        e = np.zeros_like(w)
-        e[k] = eps
-        out[k] = (fun(w + e) - fun(w - e)) / (2 * eps)
-    return out
 
 
 # ----------------------------------------------- bug 1: demonstrations of probability 0
@@ -249,7 +240,7 @@ def test_stationary_terminal_cost_counts_only_at_terminal_states():
         demos = [stop_at_1, to_goal]
         loss, grad = mg.maxent_loss_and_gradient(mdp, phi, demos, w, **kw)
         assert loss == pytest.approx(expected, rel=1e-9)
-        numeric = central(
+        numeric = central_difference(
             lambda v, demos=demos, kw=kw: mg.maxent_loss_and_gradient(mdp, phi, demos, v, **kw)[0],
             w,
         )

@@ -20,6 +20,7 @@ import warnings
 
 import numpy as np
 import pytest
+from reference import central_difference
 
 import maxent_grid as mg
 from maxent_grid.irl.parametric import LinearCost
@@ -42,15 +43,6 @@ def make_grid(slip: float = 0.0, connectivity: int = 4) -> mg.GridWorld:
 def sample_demos(grid, weights, horizon, n, seed, **kw):
     sol = mg.soft_value_iteration(grid.mdp, grid.features @ weights, horizon=horizon, **kw)
     return mg.sample_trajectories(grid.mdp, sol, n, rng=seed)
-
-
-def central_difference(fun, w, eps=1e-5):
-    out = np.empty_like(w)
-    for k in range(w.size):
-        e = np.zeros_like(w)
-        e[k] = eps
-        out[k] = (fun(w + e) - fun(w - e)) / (2 * eps)
-    return out
 
 
 CASES = [
@@ -85,7 +77,7 @@ def test_gradient_matches_central_differences(slip, horizon, discount):
     _, grad = mg.maxent_loss_and_gradient(
         grid.mdp, grid.features, demos, w, horizon=horizon, discount=discount
     )
-    np.testing.assert_allclose(grad, central_difference(loss, w), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(grad, central_difference(loss, w, eps=1e-5), rtol=1e-6, atol=1e-8)
 
 
 @pytest.mark.parametrize("slip", [0.0, 0.2])
@@ -98,7 +90,7 @@ def test_causal_nll_gradient_matches_central_differences(slip):
         return mg.causal_nll_and_gradient(grid.mdp, grid.features, demos, theta, horizon=8)[0]
 
     _, grad = mg.causal_nll_and_gradient(grid.mdp, grid.features, demos, w, horizon=8)
-    np.testing.assert_allclose(grad, central_difference(loss, w), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(grad, central_difference(loss, w, eps=1e-5), rtol=1e-6, atol=1e-8)
 
 
 def test_deterministic_loss_is_the_average_negative_log_likelihood():

@@ -18,6 +18,7 @@ import warnings
 
 import numpy as np
 import pytest
+from reference import central_difference
 
 import maxent_grid as mg
 from maxent_grid.irl import LinearCost, MLPCost, parametric_loss_and_gradient
@@ -34,15 +35,6 @@ def disc_world():
     return grid, features, 0.5 + 4.0 * inside, goal
 
 
-def central(fun, p, eps=1e-6):
-    out = np.empty_like(p)
-    for k in range(p.size):
-        e = np.zeros_like(p)
-        e[k] = eps
-        out[k] = (fun(p + e) - fun(p - e)) / (2 * eps)
-    return out
-
-
 @pytest.mark.parametrize("positive", [True, False])
 def test_mlp_backprop_matches_finite_differences(positive):
     model = MLPCost(3, hidden=(5, 4), positive=positive)
@@ -51,7 +43,7 @@ def test_mlp_backprop_matches_finite_differences(positive):
     g = np.random.default_rng(3).normal(size=7)
     np.testing.assert_allclose(
         model.vjp(params, X, g),
-        central(lambda p: g @ model.value(p, X), params),
+        central_difference(lambda p: g @ model.value(p, X), params),
         rtol=1e-6,
         atol=1e-9,
     )
@@ -72,7 +64,7 @@ def test_parametric_gradient_matches_finite_differences():
     _, grad = parametric_loss_and_gradient(
         grid.mdp, features, demos, model=model, params=params, horizon=18, terminal_cost=goal
     )
-    np.testing.assert_allclose(grad, central(loss, params), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(grad, central_difference(loss, params), rtol=1e-6, atol=1e-8)
 
 
 def test_linear_parametric_model_is_the_linear_objective():

@@ -231,24 +231,6 @@ def test_policy_iteration_refuses_to_evaluate_a_policy_that_hardly_exits():
     np.testing.assert_allclose(plain.values[[0, 3]], [0.85675988, 1.17156874], rtol=1e-8)
 
 
-@pytest.mark.parametrize("temperature", [0.0, 1e-6])
-def test_policy_iteration_flags_a_policy_that_never_exits(temperature):
-    P = np.zeros((3, 2, 3))
-    P[0, 0, 0] = P[0, 1, 1] = P[1, 0, 1] = P[1, 1, 2] = 1.0
-    P[2, :, 2] = 1.0
-    mdp = mg.TabularMDP.from_dense(P, initial=[1, 0, 0], terminal=[False, False, True])
-    free_stay = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
-    with pytest.warns(mg.ConvergenceWarning, match=r"never exits from state\(s\) \[0, 1\]"):
-        sol = mg.soft_value_iteration(
-            mdp, free_stay, horizon=None, temperature=temperature, method=PI
-        )
-    assert not sol.converged
-    # With a cost on staying, the myopic first policy (stay) is singular to evaluate; the
-    # solver backs up instead and still finds the cheapest exit.
-    sol = no_warnings_solve(mdp, free_stay + 0.1, temperature=temperature, method=PI)
-    np.testing.assert_allclose(sol.values, [2.2, 1.1, 0.0], rtol=1e-9)
-
-
 def test_expected_visitation_passes_the_method_on():
     grid = mg.GridWorld.from_text("S....\n.##..\n....G")
     cost = grid.cost({"step_length": 1.0})

@@ -249,26 +249,19 @@ class Cost:
         cost fixes (a ``ValueError`` naming them otherwise: without it a cost built for
         two states silently broadcasts over one)."""
         x = np.asarray(x, dtype=np.float64)
-        if self.n_state is not None and x.shape[-1:] != (self.n_state,):
-            raise ValueError(
-                MSG_INPUT_SIZE.format(
-                    arg="x",
-                    shape=x.shape,
-                    size=self.n_state,
-                    label=self._label(),
-                    what=f"n_state={self.n_state}",
-                )
-            )
-        if u is not None:
-            u = np.asarray(u, dtype=np.float64)
-            if self.n_control is not None and u.shape[-1:] != (self.n_control,):
+        u = None if u is None else np.asarray(u, dtype=np.float64)
+        for arg, array, size, what in (
+            ("x", x, self.n_state, "n_state"),
+            ("u", u, self.n_control, "n_control"),
+        ):
+            if array is not None and size is not None and array.shape[-1:] != (size,):
                 raise ValueError(
                     MSG_INPUT_SIZE.format(
-                        arg="u",
-                        shape=u.shape,
-                        size=self.n_control,
+                        arg=arg,
+                        shape=array.shape,
+                        size=size,
                         label=self._label(),
-                        what=f"n_control={self.n_control}",
+                        what=f"{what}={size}",
                     )
                 )
         return x, u

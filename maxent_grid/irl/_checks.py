@@ -175,15 +175,17 @@ def check_demonstrations_feasible(
             # Every step has one successor: the demonstration's own rest, of finite cost
             # down to a finite terminal cost, keeps each next value finite.
             return
+        by_time = np.argsort(step, kind="stable")  # the steps grouped by time, once
+        starts = np.searchsorted(step[by_time], np.arange(horizon + 1))
         safe_next = finite_term.copy()  # V_horizon = terminal_cost on every state
         for t in range(horizon - 1, -1, -1):
             ok = _actions_ok(pattern, allowed, safe_next)
             safe = np.where(terminal, finite_term, ok.reshape(n_states, n_actions).any(axis=1))
-            record(np.flatnonzero(step == t), ok, safe, REASON_RISKY_ACTION)
+            record(by_time[starts[t] : starts[t + 1]], ok, safe, REASON_RISKY_ACTION)
             if np.array_equal(safe, safe_next):
                 # a fixed point: every earlier time has the same sets (the recursion does
                 # not depend on t), so one more pass records all the earlier steps
-                record(np.flatnonzero(step < t), ok, safe, REASON_RISKY_ACTION)
+                record(by_time[: starts[t]], ok, safe, REASON_RISKY_ACTION)
                 break
             safe_next = safe
     else:
