@@ -45,6 +45,40 @@ def readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _frozen_copy(value: Any) -> Any:
+    """``value`` with every ndarray in it (also inside tuples, lists and dicts) read-only."""
+    if isinstance(value, np.ndarray):
+        return readonly(value)
+    if isinstance(value, tuple) and not hasattr(value, "_fields"):
+        return tuple(_frozen_copy(item) for item in value)
+    if isinstance(value, list):
+        return [_frozen_copy(item) for item in value]
+    if isinstance(value, dict):
+        return {key: _frozen_copy(item) for key, item in value.items()}
+    return value
+
+
+class FrozenArrays:
+    """Pickling and copying for frozen dataclasses whose array fields are read-only.
+
+    Derived arrays (sparse operators, kernel layouts) may be cached on an instance under
+    names that start with an underscore.  A pickle or deep copy holds the public fields
+    only: the caches are rebuilt on use (never stale, never trusted from a file), and every
+    array field (also inside a tuple, list or dict field) is made read-only again, as the
+    constructor leaves it.  Without this, an unpickled or deep-copied array would be
+    writeable, and writing into it would silently change a "frozen" object.
+    """
+
+    __slots__ = ()
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, _frozen_copy(value))
+
+
 def check_scalar(
     value: Any,
     name: str,

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from ._validation import (
+    FrozenArrays,
     _refuse_booleans,
     as_float_array,
     check_rng,
@@ -60,7 +61,7 @@ from ._validation import (
     linear_cost,
     readonly,
 )
-from .mdp import TabularMDP, _FrozenState
+from .mdp import TabularMDP
 
 __all__ = ["GridWorld", "make_random_map", "ACTIONS_4", "ACTIONS_8", "DEFAULT_PALETTE"]
 
@@ -155,7 +156,7 @@ def _weight(value: Any, key: str) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class GridWorld(_FrozenState):
+class GridWorld(FrozenArrays):
     """A grid map with its tabular MDP and features.
 
     Build one with :meth:`from_text`, :meth:`from_image`, :func:`make_random_map` or

@@ -73,6 +73,7 @@ import scipy.sparse as sp
 
 from ._validation import (
     SUM_TOLERANCE,
+    FrozenArrays,
     as_float_array,
     check_cost,
     check_distribution,
@@ -84,7 +85,7 @@ from ._validation import (
     sum_tolerance,
 )
 from .dp import _reached_from
-from .mdp import TabularMDP, _FrozenState
+from .mdp import TabularMDP
 
 __all__ = [
     "GYMNASIUM_ENV_ID",
@@ -123,7 +124,7 @@ MSG_NO_TABLE = (
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True, eq=False)
-class ImportedMDP(_FrozenState):
+class ImportedMDP(FrozenArrays):
     """An MDP read from another library: the result of :func:`from_gymnasium`.
 
     Attributes
@@ -158,7 +159,7 @@ class ImportedMDP(_FrozenState):
 
 
 @dataclass(frozen=True, eq=False)
-class TabularModel(_FrozenState):
+class TabularModel(FrozenArrays):
     """Dense tabular model with the attribute layout of imitation and seals.
 
     imitation's ``mce_partition_fh(model)`` and ``mce_occupancy_measures(model)`` read

@@ -26,6 +26,7 @@ import scipy.sparse as sp
 
 from ._validation import (
     SUM_TOLERANCE,
+    FrozenArrays,
     as_float_array,
     check_distribution,
     check_no_nan,
@@ -45,31 +46,8 @@ MSG_SUCCESSORS_DTYPE = (
 )
 
 
-class _FrozenState:
-    """Pickling and copying for frozen dataclasses whose array fields are read-only.
-
-    Derived arrays (sparse operators, kernel layouts) may be cached on an instance under
-    names that start with an underscore.  A pickle or deep copy holds the public fields
-    only: the caches are rebuilt on use (never stale, never trusted from a file), and every
-    array field is made read-only again, as the constructor leaves it.  Without this, an
-    unpickled or deep-copied array would be writeable, and writing into it would silently
-    change a "frozen" object.
-    """
-
-    __slots__ = ()
-
-    def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
-
-    def __setstate__(self, state: dict) -> None:
-        for name, value in state.items():
-            object.__setattr__(
-                self, name, readonly(value) if isinstance(value, np.ndarray) else value
-            )
-
-
 @dataclass(frozen=True, eq=False)
-class TabularMDP(_FrozenState):
+class TabularMDP(FrozenArrays):
     """A finite MDP with sparse (padded successor-list) transitions.
 
     Parameters

@@ -69,9 +69,9 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_rng, check_scalar, readonly
+from ._validation import FrozenArrays, check_rng, check_scalar, readonly
 from .grid import WALL, GridWorld, _parse_text
-from .mdp import TabularMDP, _FrozenState
+from .mdp import TabularMDP
 
 __all__ = [
     "PhysicsSettings",
@@ -183,7 +183,7 @@ class PhysicsSettings:
 
 
 @dataclass(frozen=True, eq=False)
-class PhysicsTransitions(_FrozenState):
+class PhysicsTransitions(FrozenArrays):
     """Estimated transitions of a grid world (the result of :func:`physics_transitions`).
 
     Attributes
