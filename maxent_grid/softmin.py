@@ -67,8 +67,10 @@ def _softmin_rows(q_values: np.ndarray, temperature: float) -> tuple[np.ndarray,
         counts = _row_sum(weights)
         policy = weights / np.where(counts > 0, counts, 1.0)[:, None]
         return row_min, policy
-    weights = q_values - shift[:, None]
-    weights *= -1.0 / temperature
+    with np.errstate(over="ignore"):  # gaps beyond float64 (1.7e308 - -1.7e308, or a gap
+        # of 1e6 at temperature 2e-308) become -inf here, whose exp is the right 0
+        weights = q_values - shift[:, None]
+        weights *= -1.0 / temperature
     np.exp(weights, out=weights)
     total = _row_sum(weights)
     if all_finite:
