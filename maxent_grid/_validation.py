@@ -9,6 +9,7 @@ the public boundary only; inner kernels trust their inputs.
 from __future__ import annotations
 
 import numbers
+import os
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,8 @@ SUM_TOLERANCE = 1e-9
 MAX_ABS_COST = 1e300
 #: Largest temperature: ``tau * horizon * log(n_actions)`` must stay far from overflow.
 MAX_TEMPERATURE = 1e250
+#: Largest horizon (number of actions): time indices and path lengths are int64.
+MAX_HORIZON = 2**63 - 1
 
 
 def sum_tolerance(value: Any) -> float:
@@ -128,7 +131,7 @@ def check_temperature(temperature: Any) -> float:
     and ``0 * inf`` would make the policy NaN.  So is one above :data:`MAX_TEMPERATURE`,
     where ``V`` itself overflows within a few steps (NaN policies at ``1e307``).
     """
-    tau = float(check_scalar(temperature, "temperature", min_value=0.0))
+    tau = float(check_scalar(temperature, "temperature", min_value=0.0)) + 0.0  # -0.0 -> 0.0
     if tau > MAX_TEMPERATURE:
         raise ValueError(
             f"temperature == {tau!r} is too large: soft values grow by temperature * "
@@ -151,8 +154,13 @@ def check_discount(discount: Any) -> float:
 
 
 def check_horizon(horizon: Any, *, allow_none: bool = False, name: str = "horizon") -> int | None:
-    """Horizon: an integer ``>= 1`` (the number of actions), or ``None`` where allowed;
-    ``name`` is the argument's name in the messages."""
+    """Horizon: an integer in ``1..MAX_HORIZON`` (the number of actions; ``2**63 - 1``, the
+    int64 range of time indices), or ``None`` where allowed; ``name`` is the argument's name
+    in the messages.  A float (even ``10.0``, ``nan`` or ``inf``) is a ``TypeError``.
+
+    Whether the arrays of a horizon fit in memory is the caller's to check
+    (:func:`check_memory`): the fused passes need far less than ``(H, S, A)`` arrays.
+    """
     if horizon is None:
         if allow_none:
             return None
@@ -160,21 +168,116 @@ def check_horizon(horizon: Any, *, allow_none: bool = False, name: str = "horizo
     if isinstance(horizon, numbers.Integral) and not isinstance(horizon, bool):
         if horizon < 1:
             raise ValueError(f"{name} == {horizon}, must be >= 1.")
+        if horizon > MAX_HORIZON:
+            raise ValueError(
+                f"{name} == {horizon} is too large: must be <= 2**63 - 1 (time steps are "
+                "int64), and no computation of that many steps could finish anyway."
+            )
         return int(horizon)
     raise TypeError(f"{name} must be an integer >= 1, got {type(horizon).__name__} ({horizon!r}).")
 
 
+def format_bytes(n_bytes: float) -> str:
+    """``n_bytes`` in human units, e.g. ``"1.5 GiB"``."""
+    value = float(n_bytes)
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"):
+        if value < 1024.0 or unit == "EiB":
+            return f"{value:.0f} bytes" if unit == "bytes" else f"{value:.3g} {unit}"
+        value /= 1024.0
+    return f"{value:.3g} EiB"  # pragma: no cover
+
+
+def physical_memory() -> int:
+    """This machine's physical memory in bytes (the address space where unknown)."""
+    try:
+        total = int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):  # not POSIX
+        total = 0
+    return total if total > 0 else int(np.iinfo(np.intp).max)
+
+
+def check_memory(n_bytes: int, name: str, value: Any, what: str, hint: str = "") -> None:
+    """Raise ``ValueError`` naming the argument ``name == value`` if ``what`` would need
+    ``n_bytes`` (an exact Python integer) beyond this machine's physical memory or the
+    address space: numpy's own errors for such sizes ("Maximum allowed dimension
+    exceeded", an ``OverflowError``) name neither.  ``hint`` ends the message (say what to
+    use instead)."""
+    limit = min(physical_memory(), int(np.iinfo(np.intp).max))
+    if n_bytes > limit:
+        raise memory_error(n_bytes, name, value, what, hint)
+
+
+def memory_error(n_bytes: int, name: str, value: Any, what: str, hint: str = "") -> ValueError:
+    """The ``ValueError`` of :func:`check_memory`; raise it also where an allocation that
+    passed the check fails all the same (a ``MemoryError``: other programs hold memory)."""
+    return ValueError(
+        f"{name} == {value!r} is too large: {what} would need {format_bytes(n_bytes)}, "
+        f"more than this machine's {format_bytes(physical_memory())} of memory (or than is "
+        f"free){hint}."
+    )
+
+
+def check_flag(value: Any, name: str) -> bool:
+    """``value`` as a bool: ``True``/``False``, a numpy bool, or the integers 0 and 1.
+
+    Truthiness is not a flag: the string ``"False"`` is truthy, and ``2``, ``None`` or
+    ``nan`` say nothing, so they are refused with a ``TypeError`` naming ``name``.  The
+    integers 0 and 1 mean what they say, so they are accepted (every flag of the package
+    reads them alike).
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, numbers.Integral) and value in (0, 1):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}.")
+
+
+def check_name(value: Any, name: str = "name") -> str | None:
+    """An optional name: a ``str`` or ``None`` (a ``TypeError`` naming ``name`` otherwise)."""
+    if value is not None and not isinstance(value, str):
+        raise TypeError(f"{name} must be a str or None, got {type(value).__name__} ({value!r}).")
+    return value
+
+
+def _holds_text(array: np.ndarray) -> bool:
+    """Whether ``array`` (``np.asarray`` of the input) holds text: a str or bytes dtype, or
+    str / bytes objects in an object array (a mixture such as ``[1, "2", 10**400]``)."""
+    if array.dtype.kind in "SU":
+        return True
+    if array.dtype == object:
+        return any(isinstance(item, str | bytes) for item in array.ravel().tolist())
+    return False
+
+
 def as_float_array(value: Any, name: str) -> np.ndarray:
-    """Convert to a float64 array, with a clear error for non-numeric input."""
+    """Convert to a float64 array, with a clear error for non-numeric input.
+
+    Text is not a number: a string, or a list holding strings (``[["1", "2"]]``), is a
+    ``TypeError``, although numpy would parse it.  So is a masked array (``numpy.ma``):
+    converting it would silently drop the mask, so give ``value.filled(x)`` with the
+    number the masked entries stand for (``np.inf`` for a forbidden cost, say).
+    """
+    if isinstance(value, np.ma.MaskedArray):
+        raise TypeError(
+            f"{name} is a masked array; its mask would be dropped silently. Give "
+            f"{name}.filled(value) with the number the masked entries stand for (e.g. "
+            "np.inf for a forbidden cost), or np.asarray(...) to ignore the mask."
+        )
     if isinstance(value, np.ndarray) and value.dtype == object:
         raise TypeError(f"{name} must be a numeric array, got an object array.")
-    try:
-        complex_values = np.iscomplexobj(value)
-    except ValueError:  # a ragged nested sequence is no array at all
+    if not isinstance(value, np.ndarray):
+        try:
+            value = np.asarray(value)
+        except ValueError:  # a ragged nested sequence is no array at all
+            raise TypeError(
+                f"{name} must be a numeric array of a regular shape, got a ragged nested "
+                "sequence (rows of different lengths)."
+            ) from None
+    if _holds_text(value):
         raise TypeError(
-            f"{name} must be a numeric array of a regular shape, got a ragged nested "
-            "sequence (rows of different lengths)."
-        ) from None
+            f"{name} must be a numeric array, got text (strings are not parsed as numbers)."
+        )
+    complex_values = np.iscomplexobj(value)
     if complex_values:
         raise TypeError(f"{name} must be real, got complex values.")
     try:

@@ -25,16 +25,18 @@ impossible one (through a wall, off the grid, a zero-probability move) raises a
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._validation import FrozenArrays, _frozen_copy
 from .grid import GridWorld
 from .mdp import TabularMDP
 from .trajectories import (
@@ -60,24 +62,57 @@ FORMAT_VERSION = 1
 
 
 @dataclass(frozen=True, eq=False)
-class DemonstrationSet(Sequence):
+class DemonstrationSet(FrozenArrays, Sequence):
     """Validated demonstrations with the metadata stored beside them.
 
     A sequence of :class:`~maxent_grid.Trajectory`: it goes wherever a list of
-    trajectories does (learners, likelihoods, plots).
+    trajectories does (learners, likelihoods, plots).  The constructor checks its
+    arguments (the loaders build sets through it); the trajectories are checked against
+    an MDP by :func:`load_demonstrations`, not here, since a set does not hold its MDP.
+
+    Parameters
+    ----------
+    trajectories : Trajectory or iterable of Trajectory
+        At least one; stored as a tuple (a list or a generator is read once).
+    map_name : str or None, default None
+        The map named in the file, if any.
+    metadata : mapping, optional
+        Free-form metadata (for the example sets: the true cost and how they were
+        sampled).  Stored as a deep copy in a new dict (numpy arrays in it read-only), so
+        changing the caller's mapping afterwards does not change the set.
 
     Attributes
     ----------
     trajectories : tuple of Trajectory
     map_name : str or None
-        The map named in the file, if any.
     metadata : dict
-        Free-form metadata (for the example sets: the true cost and how they were sampled).
+
+    Raises
+    ------
+    TypeError
+        If an item is not a Trajectory, ``map_name`` is not a str or None, or ``metadata``
+        is not a mapping (or None).
+    ValueError
+        If there is no trajectory.
     """
 
     trajectories: tuple[Trajectory, ...]
     map_name: str | None = None
     metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        given = self.trajectories
+        if isinstance(given, Iterator):
+            given = list(given)  # a generator: read once, kept as a tuple
+        items, _ = _as_trajectory_list(given, "trajectories")
+        _check_map_name(self.map_name)
+        metadata = {} if self.metadata is None else self.metadata
+        if not isinstance(metadata, Mapping):
+            raise TypeError(
+                f"metadata must be a mapping (a dict) or None, got {type(metadata).__name__}."
+            )
+        object.__setattr__(self, "trajectories", tuple(items))
+        object.__setattr__(self, "metadata", _frozen_copy(copy.deepcopy(dict(metadata))))
 
     def __len__(self) -> int:
         return len(self.trajectories)
@@ -486,7 +521,7 @@ def save_demonstrations(
         trajectories = trajectories.trajectories
     if grid is not None and map_name is None:
         map_name = grid.name
-    _check_map_name(map_name)  # (a DemonstrationSet built by hand may hold anything)
+    _check_map_name(map_name)  # (also the one of a DemonstrationSet)
     if not isinstance(trajectories, Trajectory | list | tuple | str | bytes | Mapping) and (
         hasattr(trajectories, "__iter__")
     ):

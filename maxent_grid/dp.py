@@ -23,6 +23,7 @@ forward); nothing here builds a dense ``(S, A, S)`` array.
 from __future__ import annotations
 
 import importlib.util
+import math
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -33,17 +34,21 @@ from numpy.lib.mixins import NDArrayOperatorsMixin
 from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.linalg import MatrixRankWarning, splu, spsolve
 
+from ._auto import compiled_pass_suits
 from ._validation import (
     SUM_TOLERANCE,
+    FrozenArrays,
     as_float_array,
     check_cost,
     check_discount,
     check_distribution,
     check_horizon,
+    check_memory,
     check_no_nan,
     check_scalar,
     check_temperature,
     check_terminal_cost,
+    memory_error,
     readonly,
     sum_tolerance,
 )
@@ -101,7 +106,7 @@ MSG_LOG_PARTITION_AT_ZERO = (
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True, eq=False)
-class SoftSolution:
+class SoftSolution(FrozenArrays):
     """The result of :func:`soft_value_iteration`.
 
     Attributes
@@ -168,7 +173,7 @@ class SoftSolution:
 
 
 @dataclass(frozen=True, eq=False)
-class Visitation:
+class Visitation(FrozenArrays):
     """The result of :func:`forward_visitation`.
 
     Attributes
@@ -193,7 +198,7 @@ class Visitation:
 
 
 @dataclass(frozen=True, eq=False)
-class ExpectedVisitation(NDArrayOperatorsMixin):
+class ExpectedVisitation(FrozenArrays, NDArrayOperatorsMixin):
     """The result of :func:`expected_visitation`: time-summed visitation and ``V_0``.
 
     The result also *is* the summed visitation ``sum_t rho_t`` of shape ``(S, A)``: it
@@ -295,6 +300,52 @@ def _check_mdp(mdp: Any) -> TabularMDP:
     return mdp
 
 
+#: What to use where a horizon's ``(H, S, A)`` arrays do not fit in memory.
+MSG_USE_FUSED = (
+    "; expected_visitation sums the visitation in a fused pass without them (memory about "
+    "sqrt(horizon) * n_states values), and sample_from_cost samples paths in the same way"
+)
+
+
+def _allocate_steps(
+    shapes: tuple[tuple[int, ...], ...], horizon: int, what: str
+) -> tuple[np.ndarray, ...]:
+    """Empty float64 arrays of ``shapes`` (each led by a time axis of about ``horizon``), or
+    a ValueError naming ``horizon`` and the memory they would need (:data:`MSG_USE_FUSED`):
+    numpy's own errors ("Maximum allowed dimension exceeded") name neither."""
+    n_bytes = 8 * sum(int(np.prod(shape, dtype=object)) for shape in shapes)
+    check_memory(n_bytes, "horizon", horizon, what, MSG_USE_FUSED)
+    try:
+        return tuple(np.empty(shape) for shape in shapes)
+    except MemoryError:
+        raise memory_error(n_bytes, "horizon", horizon, what, MSG_USE_FUSED) from None
+
+
+def _check_checkpoint_memory(
+    horizon: int, n_states: int, n_actions: int, checkpoint_every: int | None
+) -> None:
+    """Refuse a fused pass (:func:`_policies_forward`) whose checkpoints of ``V_t`` (every
+    ``k``-th of ``horizon + 1`` vectors) and recomputed segment (``k`` more) would not fit
+    in memory, naming ``horizon`` (and ``checkpoint_every`` if it was given)."""
+    if checkpoint_every is None and horizon * n_states * n_actions * 8 <= STORE_ALL_POLICIES_BYTES:
+        return
+    if checkpoint_every is not None:
+        spacing = checkpoint_every
+    elif (horizon + 1) * n_states * 8 <= STORE_ALL_VALUES_BYTES:
+        return
+    else:
+        spacing = max(1, math.isqrt(horizon - 1) + 1)  # ceil(sqrt(horizon)), exactly
+    vectors = horizon // spacing + 2 + min(spacing, horizon)
+    n_bytes = 8 * (vectors * n_states + 4 * n_states * n_actions)
+    what = f"the fused pass's {vectors} value vectors (checkpoints every {spacing} steps)"
+    hint = (
+        "; a larger checkpoint_every stores fewer"
+        if checkpoint_every is not None and spacing * spacing < horizon
+        else ""
+    )
+    check_memory(n_bytes, "horizon", horizon, what, hint)
+
+
 def _expected_next(matrix: sp.csr_array, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """``sum_s' P(s'|s,a) values[s']`` as an ``(S, A)`` array (inf-safe: zeros are dropped)."""
     return (matrix @ values).reshape(shape)
@@ -363,7 +414,14 @@ def soft_value_iteration(
         Discount in ``(0, 1]`` applied to the next value.
     terminal_cost : array_like, shape (n_states,), optional
         ``c_T``: ``V_H = c_T``, and ``V_t(g) = c_T(g)`` at every ``t`` for a terminal state
-        ``g``.  ``+inf`` forbids ending in a state.  Defaults to 0.
+        ``g``.  ``+inf`` forbids ending in a state.  Defaults to 0.  Finite terminal costs
+        may reach ``+-1e300``, as costs may, but float64 rounding applies: a value of size
+        ``|c_T|`` carries no step costs below about ``|c_T| * 2.2e-16``.  Where that
+        swallows the differences between the actions' ``Q`` (step costs of 1 beside
+        ``c_T = 1e200`` or ``-1e300``), the policy follows rounding, not the costs, and
+        the two ``method`` s may return different policies; shift such a cost (every path
+        of a first-exit problem pays the terminal cost of the goal it reaches, so a
+        common goal cost can be subtracted: the policy is unchanged and ``V`` drops by it).
     tol, max_iter : float, int
         Stationary form only: stop when ``max |V_new - V| <= tol * max(1, |V_new|)`` and,
         at a positive temperature, every state's ``|V_new - V|`` is at most
@@ -432,6 +490,10 @@ def soft_value_iteration(
     gamma = check_discount(discount)
     cost = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
+    max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
+    _check_method(method)
     matrix, _, terminal_index = _operators(mdp)
     shape = (mdp.n_states, mdp.n_actions)
 
@@ -439,11 +501,12 @@ def soft_value_iteration(
         return _stationary_soft_value_iteration(
             matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter, method
         )
-    _check_method(method)  # checked even where unused: a misspelt option must not pass
 
-    values = np.empty((horizon + 1, mdp.n_states))
-    q_values = np.empty((horizon, *shape))
-    policy = np.empty((horizon, *shape))
+    values, q_values, policy = _allocate_steps(
+        ((horizon + 1, mdp.n_states), (horizon, *shape), (horizon, *shape)),
+        horizon,
+        "the solution's values, q_values and policy (horizon, n_states, n_actions)",
+    )
     values[horizon] = c_term
     for t in range(horizon - 1, -1, -1):
         values[t], q_values[t], policy[t] = _backup(
@@ -634,6 +697,39 @@ def _evaluate_policy(
     return None if solved is None else solved[0]
 
 
+def _evaluate_uniform_policy(
+    matrix: sp.csr_array,
+    cost: np.ndarray,
+    values: np.ndarray,
+    q_values: np.ndarray,
+    tau: float,
+    gamma: float,
+    terminal: np.ndarray,
+) -> np.ndarray | None:
+    """The value of the uniform policy over each state's actions of finite ``Q``, or None.
+
+    Policy iteration for first-exit (stochastic shortest path) problems needs a *proper*
+    initial policy, one that exits with probability 1.  The backup's own policy may not be
+    one: from ``V = 0`` with an expensive goal (``terminal_cost = 1e5``) the actions into
+    the goal get probability ``exp(-1e5 / tau)``, which underflows to 0, so the policy never
+    exits and its evaluation is refused.  The uniform policy over the allowed actions (finite
+    ``Q``: finite cost, every successor of finite value) takes every allowed action, so it
+    exits with probability 1 from every state of finite value (:func:`first_exit_support`),
+    and its soft value (cost minus ``tau log(n_allowed)`` per step) bounds ``V*`` from above:
+    Newton's steps from there decrease monotonically to the fixed point.  None where this
+    evaluation is refused too (:func:`_solve_policy_values`).
+    """
+    allowed = np.isfinite(q_values)
+    allowed[terminal] = False
+    counts = allowed.sum(axis=1)
+    policy = allowed / np.maximum(counts, 1)[:, None]
+    with np.errstate(invalid="ignore"):
+        mean_cost = np.where(allowed, cost, 0.0).sum(axis=1) / np.maximum(counts, 1)
+    entropy = tau * np.log(np.maximum(counts, 1)) if tau > 0.0 else 0.0
+    solved = _solve_policy_values(matrix, policy, mean_cost - entropy, values, gamma, terminal)
+    return None if solved is None else solved[0]
+
+
 def _policy_matrix(matrix: sp.csr_array, policy: np.ndarray, rows: np.ndarray) -> sp.csr_array:
     """``P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)`` for the states ``rows`` (in that order),
     a csr matrix ``(rows.size, S)`` without stored zeros (``matrix`` is ``(S * A, S)``)."""
@@ -804,14 +900,24 @@ def _stationary_soft_value_iteration(
                 evaluated = _evaluate_policy(
                     matrix, cost, values, q_values, policy, tau, gamma, mdp.terminal
                 )
+                proper_start = False
+                if evaluated is None and newton_steps == 0:
+                    # No Newton step yet: the backup's policy (from V = 0) may never exit,
+                    # e.g. where an expensive goal makes its entering moves underflow to
+                    # probability 0.  Start Newton from a proper policy instead.
+                    evaluated = _evaluate_uniform_policy(
+                        matrix, cost, values, q_values, tau, gamma, mdp.terminal
+                    )
+                    proper_start = evaluated is not None
                 if evaluated is None:  # singular: a plain backup instead, this once
                     stalls += 1
                     last_residual = None
                 else:
                     values = evaluated
                     newton_steps += 1
-                    # the first residual measures the start (V = 0), not a Newton step
-                    last_residual = residual if iteration > 1 else None
+                    # the first residual measures the start (V = 0), not a Newton step, and
+                    # so does the one before a jump to the uniform policy's value
+                    last_residual = residual if iteration > 1 and not proper_start else None
     if converged and gamma == 1.0:
         stuck = np.flatnonzero(_never_exits(matrix, policy, values, mdp.terminal))
         if stuck.size:
@@ -849,13 +955,24 @@ def _stationary_soft_value_iteration(
         )
     elif uncertified is not None:
         change, steps = uncertified
+        how_long = (
+            f"takes up to {steps:.3g} steps to exit"
+            if np.isfinite(steps)
+            else f"may never exit (or takes over {POLICY_EVALUATION_MAX_STEPS:g} steps)"
+        )
+        also = (
+            ""
+            if np.isfinite(steps)
+            else "; or costs of very different magnitudes (a terminal cost of 1e200 beside "
+            "step costs of 1) leave the values' differences below float64 rounding, and the "
+            "policy follows the rounding"
+        )
         warnings.warn(
             "soft_value_iteration (horizon=None, method='policy_iteration') stopped where "
-            f"the policy takes up to {steps:.3g} steps to exit: its last change {change:.3g} "
-            f"times that is beyond tol={tol:g}, so the first-exit values are not settled "
-            "(they fall to -inf when cycles are cheap compared with temperature * log "
-            "n_actions). Use a discount < 1, a finite horizon, higher costs or a lower "
-            "temperature.",
+            f"the policy {how_long}: its last change {change:.3g} times that is beyond "
+            f"tol={tol:g}, so the first-exit values are not settled (they fall to -inf when "
+            f"cycles are cheap compared with temperature * log n_actions{also}). Use a "
+            "discount < 1, a finite horizon, higher costs or a lower temperature.",
             ConvergenceWarning,
             stacklevel=3,
         )
@@ -873,11 +990,38 @@ def _stationary_soft_value_iteration(
             "" if method == "policy_iteration" else
             ", or use method='policy_iteration' (a few dozen iterations at any discount)"
         )  # fmt: skip
+        finite = np.isfinite(values) & np.isfinite(previous)
+        rise = values[finite] - previous[finite]
+        climb = float(rise.max(initial=0.0))
+        exit_costs = c_term[terminal_index]
+        exit_costs = exit_costs[np.isfinite(exit_costs)]
+        if gamma == 1.0 and climb > 0.0 and rise.min(initial=0.0) >= 0.0:
+            # Value iteration starts at V = 0 and climbs by about one step cost per sweep:
+            # where exiting is expensive (a large terminal cost), it needs ~c_T / c sweeps.
+            target = float(np.abs(exit_costs).max(initial=0.0))
+            sweeps = (
+                f" (about {target / climb:.3g} sweeps in all to climb to the terminal cost "
+                f"{target:.3g})"
+                if target > 0.0
+                else ""
+            )
+            why = (
+                "; the values are still climbing: value iteration starts from V = 0 and "
+                f"climbs towards an expensive exit by only {climb:.3g} per sweep here"
+                f"{sweeps}. method='policy_iteration' starts Newton's method from a proper "
+                "policy and needs a few iterations there"
+            )
+        elif gamma == 1.0 and tau > 0.0:
+            why = (
+                "; with first exit at a positive temperature the soft values diverge when "
+                "zero-cost cycles exist"
+            )
+        else:
+            why = ""
         warnings.warn(
-            f"soft_value_iteration (horizon=None) did not converge: {unmet} after "
-            f"{iteration} iterations. Raise max_iter (now {max_iter}), loosen tol, lower "
-            f"discount{other}; with first exit at a positive temperature the soft values "
-            "diverge when zero-cost cycles exist.",
+            f"soft_value_iteration (horizon=None, method={method!r}) did not converge: "
+            f"{unmet} after {iteration} iterations. Raise max_iter (now {max_iter}), loosen "
+            f"tol, lower discount{other}{why}.",
             ConvergenceWarning,
             stacklevel=3,
         )
@@ -1008,7 +1152,11 @@ def forward_visitation(
         policy it must be ``None`` or equal to ``policy.shape[0]``.
     discount : float, default 1.0
         Occupancy only: ``sum_t discount**t``.  ``discount == 1`` needs every path to reach a
-        terminal state (first exit).
+        terminal state (first exit).  Checked always (a number in ``(0, 1]``); a
+        time-indexed visitation (a time-varying policy, or a ``horizon``) has no discount:
+        each ``D_t`` is a distribution, so a ``discount != 1`` there is a ValueError
+        (weight ``state_actions[t]`` by ``discount**t`` yourself, or use
+        :func:`expected_visitation`, which sums them).
     initial : array_like, shape (n_states,), optional
         Start distribution; defaults to ``mdp.initial``.
     tol, max_iter : float, int
@@ -1046,7 +1194,17 @@ def forward_visitation(
     mdp = _check_mdp(mdp)
     pol = _check_policy(policy, mdp)
     dist0 = _check_initial(initial, mdp)
+    gamma = check_discount(discount)  # checked even where unused, as tol and max_iter
+    check_scalar(tol, "tol", min_value=0.0, include_min=False)
+    check_scalar(max_iter, "max_iter", kind=int, min_value=1)
     _, transpose, terminal_index = _operators(mdp)
+    if gamma != 1.0 and (pol.ndim == 3 or horizon is not None):
+        raise ValueError(
+            f"discount == {gamma!r} applies to the occupancy only (a stationary policy with "
+            "horizon=None); the time-indexed visitation D_t is a distribution at each t, "
+            "with no discount: weight state_actions[t] by discount**t yourself, or use "
+            "expected_visitation(..., discount=...), which returns the discounted sum."
+        )
 
     if pol.ndim == 3:
         if horizon is not None and check_horizon(horizon) != pol.shape[0]:
@@ -1068,8 +1226,11 @@ def forward_visitation(
     dead = pol.sum(axis=-1) == 0
     dead[..., terminal_index] = False
     dead_at = dead.__getitem__ if pol.ndim == 3 else (lambda t: dead)  # noqa: E731
-    states = np.empty((steps + 1, mdp.n_states))
-    state_actions = np.empty((steps, mdp.n_states, mdp.n_actions))
+    states, state_actions = _allocate_steps(
+        ((steps + 1, mdp.n_states), (steps, mdp.n_states, mdp.n_actions)),
+        steps,
+        "the visitation's states and state_actions (horizon, n_states, n_actions)",
+    )
     states[0] = dist0
     for t in range(steps):
         state_actions[t], states[t + 1] = _forward_step(
@@ -1298,9 +1459,12 @@ def expected_visitation(
         ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps and
         ``2**18`` state-action pairs) runs in a single compiled call instead, 2.3-7.7x
         faster than ``"numpy"`` on 10 x 10 to 80 x 80 grids.  ``"auto"`` uses them only
-        when numba is installed and
-        ``n_states * n_actions * horizon >= NUMBA_MIN_WORK``.  ``horizon=None`` always runs
-        the numpy solver.
+        when numba is installed,
+        ``n_states * n_actions * horizon >= NUMBA_MIN_WORK`` and the MDP's dynamics are
+        regular enough for the kernels' compact encoding
+        (:func:`maxent_grid._auto.compiled_pass_suits`: grids are; irregular random
+        dynamics, or one state with many more successors than the rest, run several
+        times faster with numpy).  ``horizon=None`` always runs the numpy solver.
 
     Returns
     -------
@@ -1334,6 +1498,8 @@ def expected_visitation(
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
     _check_method(method)
+    check_scalar(tol, "tol", min_value=0.0, include_min=False)  # checked even where unused
+    check_scalar(max_iter, "max_iter", kind=int, min_value=1)
     if terminal_cost is not None:  # the default c_T = 0 forbids no start
         forbidden_start = (dist0 > 0) & mdp.terminal & np.isposinf(c_term)
         if forbidden_start.any():
@@ -1346,12 +1512,15 @@ def expected_visitation(
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)
         )
+    if horizon is not None:
+        _check_checkpoint_memory(horizon, mdp.n_states, mdp.n_actions, checkpoint_every)
     if horizon is not None and (
         backend == "numba"
         or (
             backend == "auto"
             and mdp.n_states * mdp.n_actions * horizon >= NUMBA_MIN_WORK
             and importlib.util.find_spec("numba") is not None
+            and compiled_pass_suits(mdp)
         )
     ):
         try:
@@ -1386,7 +1555,19 @@ def expected_visitation(
             max_iter=max_iter,
             method=method,
         )
-        occ = _occupancy(mdp, sol.policy, terminal_index, dist0, gamma, tol, max_iter)
+        try:
+            occ = _occupancy(mdp, sol.policy, terminal_index, dist0, gamma, tol, max_iter)
+        except ValueError as error:
+            if sol.converged:
+                raise
+            # An unconverged policy (say value iteration still climbing from V = 0 towards
+            # an expensive goal) may avoid the terminal states: say that first.
+            raise type(error)(
+                f"the stationary solve (method={method!r}) did not converge after "
+                f"{sol.n_iterations} iterations (see the ConvergenceWarning), so its policy "
+                "is not the first-exit / discounted solution, and its occupancy fails: "
+                f"{error}"
+            ) from None
         return ExpectedVisitation(occ.state_actions, occ.states, sol.values, tau, gamma, None)
 
     n_states, n_actions = mdp.n_states, mdp.n_actions

@@ -56,6 +56,8 @@ from ._validation import (
     FrozenArrays,
     _refuse_booleans,
     as_float_array,
+    check_flag,
+    check_name,
     check_rng,
     check_scalar,
     linear_cost,
@@ -364,8 +366,8 @@ class GridWorld(FrozenArrays):
         ):
             raise ValueError(f"connectivity == {connectivity!r}, must be 4 or 8 (an integer).")
         connectivity = int(connectivity)
-        if not isinstance(cut_corners, bool | np.bool_):
-            raise TypeError(f"cut_corners must be True or False, got {cut_corners!r}.")
+        cut_corners = check_flag(cut_corners, "cut_corners")  # True/False, or 0/1
+        name = check_name(name, "name")
         slip = float(check_scalar(slip, "slip", min_value=0.0, max_value=1.0, include_max=False))
         unknown = ~np.isin(cells, list(_LEGEND))
         if unknown.any():
@@ -566,8 +568,25 @@ class GridWorld(FrozenArrays):
     def to_grid(self, values: Any, fill: float = np.nan) -> np.ndarray:
         """Scatter a per-state array ``(n_states, ...)`` onto the map ``(n_rows, n_cols, ...)``.
 
-        Walls get ``fill`` (NaN by default, which plots as blank).
+        Parameters
+        ----------
+        values : array_like, shape (n_states, ...)
+        fill : float, default NaN
+            The value of wall cells (NaN plots as blank): a real number (NaN and
+            ``+-inf`` allowed), not a string, a bool or a number beyond float64.
+
+        Returns
+        -------
+        ndarray, shape (n_rows, n_cols, ...), float64
+
+        Raises
+        ------
+        TypeError
+            If ``fill`` is not a real number, or ``values`` is not numeric.
+        ValueError
+            If ``values`` has the wrong shape, or ``fill`` is too large for float64.
         """
+        fill = _check_fill(fill)
         array = as_float_array(values, "values")
         if array.ndim < 1 or array.shape[0] != self.n_states:
             raise ValueError(
@@ -704,6 +723,31 @@ class GridWorld(FrozenArrays):
             f"connectivity={self.connectivity}, slip={self.slip}, "
             f"terrain={list(self.terrain_names)})"
         )
+
+
+def _check_fill(fill: Any) -> float:
+    """``fill`` of :meth:`GridWorld.to_grid` as a float64 (NaN and +-inf allowed)."""
+    if (
+        isinstance(fill, bool | np.bool_)
+        or not isinstance(fill, numbers.Real)
+        or isinstance(fill, np.ndarray)
+    ):
+        raise TypeError(
+            f"fill must be a real number (NaN by default), got {type(fill).__name__} ({fill!r})."
+        )
+    try:
+        with np.errstate(over="raise"):
+            value = float(fill)
+    except (OverflowError, FloatingPointError):
+        value = None
+    if value is None or (np.isinf(value) and not np.isinf(np.longdouble(fill))):
+        what = (
+            f"an integer of {int(fill).bit_length()} bits"
+            if isinstance(fill, numbers.Integral)
+            else repr(fill)
+        )
+        raise ValueError(f"fill is {what}, too large for float64 (beyond +-1.8e308).")
+    return value
 
 
 def _rgb_from_wide_grey(grey: np.ndarray, where: str) -> np.ndarray:
@@ -891,6 +935,7 @@ def make_random_map(
         or not all(isinstance(n, int | np.integer) and n >= 2 for n in shape)
     ):
         raise ValueError(f"shape == {shape!r}, must be (n_rows, n_cols): two integers >= 2.")
+    name = check_name(name, "name")
     generator = check_rng(rng)
     wall_density = float(check_scalar(wall_density, "wall_density", min_value=0.0, max_value=0.9))
     terrain_density = float(

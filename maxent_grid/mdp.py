@@ -234,13 +234,20 @@ class TabularMDP(FrozenArrays):
         Float32 (or float16) probabilities are checked to their own precision (each row
         within ``8 eps`` of 1) and renormalised in float64.
         """
+        tolerance = None
+        if isinstance(transitions, str | bytes):
+            raise TypeError(
+                "transitions must be a scipy sparse matrix or a sequence of them, got "
+                f"{type(transitions).__name__}."
+            )
         if isinstance(transitions, Sequence) and not sp.issparse(transitions):
-            mats = [sp.csr_array(m) for m in transitions]
-            if not mats:
+            if not transitions:
                 raise ValueError("transitions is an empty sequence; need one matrix per action.")
+            converted = [_action_matrix(m, f"transitions[{a}]") for a, m in enumerate(transitions)]
+            mats = [m for m, _ in converted]
+            tolerance = max(t for _, t in converted)
             n_states = mats[0].shape[0]
             for a, m in enumerate(mats):
-                _check_real(m, f"transitions[{a}]")
                 if m.shape != (n_states, n_states):
                     raise ValueError(
                         f"transitions[{a}] has shape {m.shape}, expected ({n_states}, {n_states})."
@@ -265,8 +272,14 @@ class TabularMDP(FrozenArrays):
             if n_actions is None:
                 raise TypeError("n_actions is required when transitions is a stacked matrix.")
             n_act = int(check_scalar(n_actions, "n_actions", kind=int, min_value=1))
+            if transitions.ndim != 2:
+                raise ValueError(
+                    f"transitions has shape {transitions.shape}, expected a 2-D matrix "
+                    "(n_states * n_actions, n_states)."
+                )
+            _check_real(transitions, "transitions")
             stacked = sp.csr_array(transitions)
-            _check_real(stacked, "transitions")
+            _check_columns(stacked, stacked.shape[1], "transitions", n_act)
             n_states = stacked.shape[1]
             if stacked.shape[0] != n_states * n_act:
                 raise ValueError(
@@ -274,7 +287,8 @@ class TabularMDP(FrozenArrays):
                     f"({n_states * n_act}, {n_states}) = (n_states * n_actions, n_states)."
                 )
         stacked = sp.csr_array(stacked)
-        tolerance = sum_tolerance(stacked.data)
+        if tolerance is None:
+            tolerance = sum_tolerance(stacked.data)
         stacked = stacked.astype(np.float64)
         stacked.sum_duplicates()
         bad = ~np.isfinite(stacked.data) | (stacked.data < 0)
@@ -423,8 +437,62 @@ def _check_successors(value: Any) -> np.ndarray:
     return succ.astype(np.int64)
 
 
+def _action_matrix(value: Any, name: str) -> tuple[sp.csr_array, float]:
+    """One matrix of :meth:`TabularMDP.from_sparse`'s sequence form, as a csr array, and
+    the tolerance of its row sums (:func:`~maxent_grid._validation.sum_tolerance` of its
+    dtype: float16 and float32 input is checked to its own precision).
+
+    A scipy sparse matrix, or a 2-D numeric array (dense); anything else (``None``, text,
+    an object or 3-D array) is refused here, naming ``name``, not by scipy.
+    """
+    if sp.issparse(value):
+        if value.ndim != 2:
+            raise ValueError(f"{name} has shape {value.shape}, expected (n_states, n_states).")
+        _check_real(value, name)
+        matrix = sp.csr_array(value)
+        _check_columns(matrix, matrix.shape[1], name)
+        return matrix, sum_tolerance(matrix.data)
+    if not isinstance(value, np.ndarray | list | tuple):
+        raise TypeError(
+            f"{name} must be a scipy sparse matrix (or a 2-D numeric array), got "
+            f"{type(value).__name__}."
+        )
+    if isinstance(value, np.ndarray):
+        _check_real(value, name)
+        dense = value
+    else:
+        dense = as_float_array(value, name)  # names text, ragged rows, complex values
+    if dense.ndim != 2:
+        raise ValueError(f"{name} has shape {dense.shape}, expected (n_states, n_states).")
+    tolerance = sum_tolerance(dense)
+    return sp.csr_array(as_float_array(dense, name)), tolerance
+
+
+def _check_columns(
+    matrix: sp.csr_array, n_columns: int, name: str, n_actions: int | None = None
+) -> None:
+    """A csr matrix built from raw ``(data, indices, indptr)`` is not checked by scipy:
+    its column indices must lie in ``0..n_columns - 1``."""
+    indices = matrix.indices
+    if indices.size == 0:
+        return
+    bad = (indices < 0) | (indices >= n_columns)
+    if bad.any():
+        k = int(np.argmax(bad))
+        row = int(np.searchsorted(matrix.indptr, k, side="right") - 1)
+        where = f"row {row}"
+        if n_actions is not None:  # the stacked form: row s * n_actions + a
+            where += f" (state {row // n_actions}, action {row % n_actions})"
+        raise ValueError(
+            f"{name}: {where} has an entry in column {int(indices[k])}, outside "
+            f"0..{n_columns - 1} (a malformed sparse matrix: its indices exceed its shape "
+            f"{matrix.shape})."
+        )
+
+
 def _check_real(matrix: Any, name: str) -> None:
-    """Raise ``TypeError`` unless the sparse ``matrix`` holds real numbers (or booleans)."""
+    """Raise ``TypeError`` unless ``matrix`` (sparse or dense) holds real numbers (or
+    booleans)."""
     kind = matrix.dtype.kind
     if kind == "c":
         raise TypeError(f"{name} must be real, got complex values.")

@@ -17,14 +17,17 @@ from ._validation import (
     check_cost,
     check_discount,
     check_horizon,
+    check_memory,
     check_rng,
     check_scalar,
     check_temperature,
     check_terminal_cost,
+    memory_error,
 )
 from .dp import (
     SoftSolution,
     _backup,
+    _check_checkpoint_memory,
     _check_initial,
     _check_mdp,
     _check_policy,
@@ -50,6 +53,18 @@ def _sample_rows(probabilities: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
     cdf /= cdf[:, -1:]
     index = (cdf < uniforms[:, None]).sum(axis=1)
     return np.minimum(index, probabilities.shape[1] - 1)
+
+
+#: Columns of the path arrays allocated at first; they double as paths run longer.
+FIRST_WIDTH = 64
+
+
+def _check_paths_memory(n: int, steps: int) -> None:
+    """Refuse ``n`` paths whose first ``(n, min(steps, 64))`` state and action arrays (and
+    per-path bookkeeping) would not fit in memory, naming ``n``."""
+    width = min(steps, FIRST_WIDTH)
+    n_bytes = 8 * n * (2 * width + 6)
+    check_memory(n_bytes, "n", n, f"the arrays of {n} paths ({width} steps each, at first)")
 
 
 def sample_trajectories(
@@ -105,6 +120,7 @@ def sample_trajectories(
             raise TypeError("horizon is required to sample from a stationary policy.")
         steps = check_horizon(horizon)
 
+    _check_paths_memory(n, steps)
     if pol.ndim == 3:
         policies = ((t, pol[t]) for t in range(steps))
     else:
@@ -124,11 +140,19 @@ def _sample(
     (consumed only while some path is still running)."""
     # Columns are added as the paths go (doubling): memory follows the longest path drawn,
     # not ``steps``, which for a first-exit model is only a cap.
-    width = min(steps, 64)
-    states = np.empty((n, width + 1), dtype=np.int64)
-    actions = np.full((n, width), -1, dtype=np.int64)
-    lengths = np.full(n, steps, dtype=np.int64)
-    current = _sample_rows(np.broadcast_to(dist0, (n, mdp.n_states)), generator.random(n))
+    width = min(steps, FIRST_WIDTH)
+    try:
+        states = np.empty((n, width + 1), dtype=np.int64)
+        actions = np.full((n, width), -1, dtype=np.int64)
+        lengths = np.full(n, steps, dtype=np.int64)
+    except MemoryError:
+        raise memory_error(8 * n * (2 * width + 6), "n", n, f"the arrays of {n} paths") from None
+    # the start states by inverse CDF, as _sample_rows draws them, from one (S,) CDF
+    # instead of n copies of it (the same cumulative sums, so the same states)
+    cdf = np.cumsum(dist0)
+    cdf /= cdf[-1:]
+    current = np.minimum(np.searchsorted(cdf, generator.random(n), side="left"), cdf.size - 1)
+    current = current.astype(np.int64)
     states[:, 0] = current
     alive = ~mdp.terminal[current]
     lengths[~alive] = 0
@@ -137,8 +161,17 @@ def _sample(
             break
         if t == width:
             extra = min(width, steps - width)
-            states = np.concatenate([states, np.empty((n, extra), dtype=np.int64)], axis=1)
-            actions = np.concatenate([actions, np.full((n, extra), -1, dtype=np.int64)], axis=1)
+            try:
+                states = np.concatenate([states, np.empty((n, extra), dtype=np.int64)], axis=1)
+                actions = np.concatenate([actions, np.full((n, extra), -1, dtype=np.int64)], axis=1)
+            except MemoryError:
+                raise memory_error(
+                    16 * n * (width + extra),
+                    "horizon",
+                    steps,
+                    f"the arrays of {n} paths that are still running after {width} steps",
+                    "; give a smaller horizon (or fewer paths)",
+                ) from None
             width += extra
         idx = np.flatnonzero(alive)
         here = current[idx]
@@ -220,6 +253,8 @@ def sample_from_cost(
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)
         )
+    _check_checkpoint_memory(steps, mdp.n_states, mdp.n_actions, checkpoint_every)
+    _check_paths_memory(n, steps)
     matrix, _, terminal_index = _operators(mdp)
 
     def backup(next_values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -7,7 +7,6 @@ reaches a terminal state ends there and pays that state's terminal cost.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -15,10 +14,13 @@ from typing import Any
 import numpy as np
 
 from ._validation import (
+    FrozenArrays,
     as_float_array,
     check_cost,
     check_discount,
     check_features,
+    check_flag,
+    check_horizon,
     check_terminal_cost,
     readonly,
 )
@@ -38,18 +40,10 @@ _INT64_BOUND = 2**63
 
 
 def _check_flag(value: Any, name: str) -> bool:
-    """``value`` as a bool: ``True``/``False``, a numpy bool, or the integers 0 and 1.
-
-    Truthiness is not a flag: the string ``"False"`` is truthy, and ``2``, ``None`` or
-    ``nan`` say nothing, so they are refused (the message matches the one of
-    ``GridWorld``'s ``cut_corners``).  The integers 0 and 1 worked before the flags were
-    checked and mean what they say, so they still do.
-    """
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, numbers.Integral) and value in (0, 1):
-        return bool(value)
-    raise TypeError(f"{name} must be True or False, got {value!r}.")
+    """``value`` as a bool: ``True``/``False``, a numpy bool, or the integers 0 and 1
+    (:func:`maxent_grid._validation.check_flag`, which every flag of the package uses,
+    ``GridWorld``'s ``cut_corners`` too)."""
+    return check_flag(value, name)
 
 
 def _out_of_int64(name: str, value: Any) -> ValueError:
@@ -92,7 +86,7 @@ def _as_index_array(value: Any, name: str) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class Trajectory(FrozenArrays):
     """A state-action path ``(s_0, a_0, ..., a_{L-1}, s_L)``.
 
     Parameters
@@ -177,9 +171,27 @@ def check_trajectory(
     Checks state and action ranges, that no action is taken from a terminal state, that every
     step has non-zero transition probability, and (if given) that ``len(trajectory) <=
     horizon``.  The message names the trajectory and the step.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    trajectory : Trajectory
+    horizon : int, optional
+        An integer in ``1..2**63 - 1`` (:func:`~maxent_grid._validation.check_horizon`): a
+        float, ``nan`` or ``inf`` is a ``TypeError``, not a bound.
+    name : str, default "trajectory"
+        How the messages name the trajectory.
+
+    Raises
+    ------
+    TypeError
+        If ``trajectory`` is not a Trajectory or ``horizon`` not an integer (or None).
+    ValueError
+        For an impossible trajectory, or a ``horizon`` below 1 or beyond int64.
     """
     if not isinstance(trajectory, Trajectory):
         raise TypeError(f"{name} must be a Trajectory, got {type(trajectory).__name__}.")
+    horizon = check_horizon(horizon, allow_none=True)  # an integer >= 1, or None
     states, actions = trajectory.states, trajectory.actions
     if (states >= mdp.n_states).any():
         t = int(np.argmax(states >= mdp.n_states))

@@ -1009,3 +1009,215 @@ def test_start_mass_on_a_forbidden_terminal_state_is_an_error(horizon):
     mdp = mg.TabularMDP.from_dense(P, initial=[0.5, 0, 0.5], terminal=[False, True, True])
     with raises(ValueError, r"mass 0\.5 on terminal state\(s\) \[2\] whose terminal_cost is"):
         mg.expected_visitation(mdp, np.ones((3, 2)), horizon=horizon, terminal_cost=[0, 0, np.inf])
+
+
+# ------------------------------------------- arguments checked even where they are unused
+@pytest.mark.parametrize(
+    "discount, error, match",
+    [
+        ("x", TypeError, r"^discount must be a real number, got str"),
+        (np.nan, ValueError, r"^discount == nan, must be finite"),
+        (-1, ValueError, r"^discount == -1, must be > 0"),
+        ([1], TypeError, r"^discount must be a real number, got list"),
+        (0.9, ValueError, r"^discount == 0.9 applies to the occupancy only"),
+    ],
+)
+@pytest.mark.parametrize("time_indexed", ["time-varying", "stationary-with-horizon"])
+def test_forward_visitation_checks_a_discount_it_cannot_apply(discount, error, match, time_indexed):
+    """A time-indexed visitation has no discount: it was ignored (and "x" accepted)."""
+    policy, horizon = (SOL.policy, None) if time_indexed == "time-varying" else (STATIONARY, 4)
+    with pytest.raises(error, match=match):
+        mg.forward_visitation(MDP, policy, horizon=horizon, discount=discount)
+    assert mg.forward_visitation(MDP, policy, horizon=horizon, discount=1.0).horizon == 4
+
+
+@pytest.mark.parametrize(
+    "options, error, match",
+    [
+        (dict(tol="x"), TypeError, r"^tol must be a real number"),
+        (dict(tol=0.0), ValueError, r"^tol == 0.0, must be > 0"),
+        (dict(max_iter=None), TypeError, r"^max_iter must be an integer"),
+        (dict(max_iter=0), ValueError, r"^max_iter == 0, must be >= 1"),
+        (dict(method="pi"), ValueError, r"^method == 'pi'"),
+    ],
+)
+@pytest.mark.parametrize("function", ["soft_value_iteration", "expected_visitation"])
+def test_stationary_options_are_checked_at_a_finite_horizon(function, options, error, match):
+    with pytest.raises(error, match=match):
+        getattr(mg, function)(MDP, COST, horizon=3, **options)
+
+
+@pytest.mark.parametrize("options", [dict(tol="x"), dict(max_iter=None)])
+def test_forward_visitation_checks_tol_and_max_iter_where_unused(options):
+    with pytest.raises(TypeError, match=r"^(tol|max_iter) must be"):
+        mg.forward_visitation(MDP, SOL, **options)
+
+
+@pytest.mark.parametrize(
+    "horizon, error, match",
+    [
+        (np.nan, TypeError, r"^horizon must be an integer >= 1, got float \(nan\)"),
+        (np.inf, TypeError, r"^horizon must be an integer >= 1, got float \(inf\)"),
+        ("x", TypeError, r"^horizon must be an integer >= 1, got str"),
+        (10**30, ValueError, r"^horizon == 10{30} is too large: must be <= 2\*\*63 - 1"),
+        (0, ValueError, r"^horizon == 0, must be >= 1"),
+    ],
+)
+def test_check_trajectory_checks_its_horizon(horizon, error, match):
+    with pytest.raises(error, match=match):
+        mg.check_trajectory(MDP, GOOD, horizon=horizon)
+    mg.check_trajectory(MDP, GOOD, horizon=4)
+
+
+# ----------------------------------------------------- text and masks are not numbers
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda v: mg.soft_value_iteration(MDP, v, horizon=2), "cost"),
+        (lambda v: mg.soft_value_iteration(MDP, COST, horizon=2, terminal_cost=v), "terminal_cost"),
+        (lambda v: mg.forward_visitation(MDP, SOL, initial=v), "initial"),
+    ],
+)
+@pytest.mark.parametrize(
+    "as_text", [lambda a: a.astype(str).tolist(), lambda a: a.astype(str), lambda a: [*a[:-1], "0"]]
+)
+def test_numbers_given_as_strings_are_refused(call, name, as_text):
+    """``[["1", "2"]]`` and ``initial=["1", "0"]`` were parsed as numbers."""
+    value = np.eye(S)[0] if name == "initial" else np.ones(S)
+    with pytest.raises(TypeError, match=rf"^{name} must be a numeric array, got text"):
+        call(as_text(value))
+
+
+def test_a_masked_array_is_refused_not_stripped_of_its_mask():
+    masked = np.ma.array(np.ones(S), mask=np.arange(S) == 2)
+    with pytest.raises(TypeError, match=r"^cost is a masked array; its mask would be dropped"):
+        mg.soft_value_iteration(MDP, masked, horizon=2)
+    with pytest.raises(TypeError, match=r"^initial is a masked array"):
+        mg.forward_visitation(MDP, SOL, initial=np.ma.array(np.eye(S)[0]))
+    filled = mg.soft_value_iteration(MDP, masked.filled(np.inf), horizon=2)
+    assert np.isinf(filled.q_values[0, 2]).all()
+
+
+# ------------------------------------------------------------------ huge horizons and n
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda h: mg.soft_value_iteration(MDP, COST, horizon=h),
+        lambda h: mg.forward_visitation(MDP, STATIONARY, horizon=h),
+        lambda h: mg.expected_visitation(MDP, COST, horizon=h),
+        lambda h: mg.sample_trajectories(MDP, STATIONARY, 1, 0, horizon=h),
+        lambda h: mg.sample_from_cost(MDP, COST, 1, 0, horizon=h),
+    ],
+)
+def test_a_horizon_beyond_int64_is_refused_by_name(call):
+    with pytest.raises(ValueError, match=r"^horizon == 1180591620717411303424 is too large"):
+        call(2**70)
+
+
+@pytest.mark.parametrize(
+    "call, what",
+    [
+        (lambda h: mg.soft_value_iteration(MDP, COST, horizon=h), "solution's values"),
+        (lambda h: mg.forward_visitation(MDP, STATIONARY, horizon=h), "visitation's states"),
+    ],
+)
+def test_a_horizon_whose_arrays_cannot_fit_says_how_much_memory_and_what_to_use(call, what):
+    """2**50 steps of (S, A) arrays: petabytes, on any machine."""
+    with pytest.raises(ValueError, match=rf"^horizon == {2**50} is too large: the {what}.*PiB"):
+        call(2**50)
+    with pytest.raises(ValueError, match=r"expected_visitation sums the visitation"):
+        call(2**50)
+
+
+@pytest.mark.parametrize("function", ["expected_visitation", "sample_from_cost"])
+def test_the_fused_passes_refuse_checkpoints_that_cannot_fit(function):
+    args = (MDP, COST) if function == "expected_visitation" else (MDP, COST, 1, 0)
+    with pytest.raises(ValueError, match=r"^horizon == \d+ is too large: the fused pass's"):
+        getattr(mg, function)(*args, horizon=2**62)
+    with pytest.raises(ValueError, match=r"a larger checkpoint_every stores fewer"):
+        getattr(mg, function)(*args, horizon=2**50, checkpoint_every=1)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda n: mg.sample_trajectories(MDP, STATIONARY, n, 0, horizon=3),
+        lambda n: mg.sample_from_cost(MDP, COST, n, 0, horizon=3),
+    ],
+)
+def test_too_many_paths_are_refused_by_name(call):
+    with pytest.raises(ValueError, match=r"^n == 10{20} is too large: the arrays of"):
+        call(10**20)
+
+
+def test_sampling_the_start_states_from_one_cdf_draws_the_same_paths():
+    """The start states are drawn from one (S,) CDF, not n copies: the same paths."""
+    paths = mg.sample_trajectories(MDP, SOL, 50, 3, initial=np.full(S, 1 / S))
+    cdf = np.cumsum(np.full(S, 1 / S))
+    cdf /= cdf[-1]
+    starts = np.minimum((cdf < np.random.default_rng(3).random(50)[:, None]).sum(axis=1), S - 1)
+    assert [int(xi.states[0]) for xi in paths] == starts.tolist()
+
+
+# ------------------------------------------------------------------------ minor rules
+@pytest.mark.parametrize("function", [mg.soft_value_iteration, mg.expected_visitation])
+def test_a_negative_zero_temperature_is_stored_as_zero(function):
+    result = function(MDP, COST, horizon=2, temperature=-0.0)
+    assert result.temperature == 0.0 and np.copysign(1.0, result.temperature) == 1.0
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda name: mg.make_random_map((6, 6), 0, name=name),
+        lambda name: GRID.with_options(name=name),
+        lambda name: mg.GridWorld.from_text("S.G", name=name),
+    ],
+)
+@pytest.mark.parametrize("name", [5, b"x", ["a"], 1.5])
+def test_a_map_name_is_a_str_or_none(call, name):
+    with pytest.raises(TypeError, match=r"^name must be a str or None, got "):
+        call(name)
+    assert call("ok").name == "ok" and call(None).name is None
+
+
+@pytest.mark.parametrize("value, expected", [(0, False), (1, True), (np.bool_(True), True)])
+def test_cut_corners_reads_0_and_1_as_the_other_flags_do(value, expected):
+    grid = mg.GridWorld.from_text("S.\n#G", connectivity=8, cut_corners=value)
+    assert grid.cut_corners is expected
+    # the same rule as the other flags
+    assert mg.trajectory_log_likelihood(
+        MDP, SOL, GOOD, include_dynamics=int(expected)
+    ) == mg.trajectory_log_likelihood(MDP, SOL, GOOD, include_dynamics=expected)
+
+
+@pytest.mark.parametrize("value", [2, -1, "True", None, 1.0, np.nan])
+def test_cut_corners_refuses_what_is_not_a_flag(value):
+    with pytest.raises(TypeError, match=r"^cut_corners must be True or False"):
+        mg.GridWorld.from_text("S.\n#G", connectivity=8, cut_corners=value)
+
+
+@pytest.mark.parametrize(
+    "fill, error, match",
+    [
+        ("x", TypeError, r"^fill must be a real number \(NaN by default\), got str"),
+        (True, TypeError, r"^fill must be a real number"),
+        (None, TypeError, r"^fill must be a real number"),
+        (np.array(1.0), TypeError, r"^fill must be a real number"),
+        (10**400, ValueError, r"^fill is an integer of 1329 bits, too large for float64"),
+    ],
+)
+def test_to_grid_checks_fill(fill, error, match):
+    with pytest.raises(error, match=match):
+        GRID.to_grid(np.ones(S), fill=fill)
+    for good in (0, -1.5, np.inf, np.float32(2.0)):
+        out = GRID.to_grid(np.ones(S), fill=good)
+        assert out[0, 2] == float(good)
+
+
+def test_large_but_feasible_fused_horizons_pass_the_memory_check():
+    """expected_visitation at horizon 2000 on a million states needs ~0.9 GB of checkpoints."""
+    from maxent_grid.dp import _check_checkpoint_memory
+
+    assert _check_checkpoint_memory(2000, 10**6, 4, None) is None
+    assert _check_checkpoint_memory(10**6, 1000, 4, None) is None

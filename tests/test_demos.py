@@ -361,9 +361,9 @@ def test_a_map_name_that_is_not_a_string_is_refused_before_writing(tmp_path, suf
     tiny = mg.DemonstrationSet((mg.Trajectory([0, 1], [1]),), map_name="tiny")
     with pytest.raises(TypeError, match=r"^map_name must be a str or None, got 0\."):
         mg.save_demonstrations(tmp_path / f"d{suffix}", tiny, map_name=0)  # not falsy "none"
-    odd = mg.DemonstrationSet((mg.Trajectory([0, 1], [1]),), map_name=map_name)
+    # a set built by hand is checked by its constructor, with the same message
     with pytest.raises(TypeError, match=r"^map_name must be a str or None, got "):
-        mg.save_demonstrations(tmp_path / f"d{suffix}", odd)
+        mg.DemonstrationSet((mg.Trajectory([0, 1], [1]),), map_name=map_name)
     assert list(tmp_path.iterdir()) == []
     path = tmp_path / "d.json"
     mg.save_demonstrations(path, [mg.Trajectory([0, 1], [1])], map_name="tiny")
@@ -423,3 +423,45 @@ def test_numpy_numbers_in_metadata_are_saved_as_json_numbers(tmp_path):
     with pytest.raises(ValueError, match="metadata is not JSON-serialisable"):
         mg.save_demonstrations(path, demos, grid=grid, metadata={"f": object()})
     assert mg.load_demonstrations(path, grid).metadata["seed"] == 3  # the file is intact
+
+
+# ------------------------------------------------- DemonstrationSet checks its arguments
+XI = mg.Trajectory([0, 1], [1])
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(trajectories=[[0, 1, 2]]), TypeError, r"^trajectories\[0\] must be a Trajectory"),
+        (dict(trajectories="xi"), TypeError, r"^trajectories must be a Trajectory or a seq"),
+        (dict(trajectories=()), ValueError, r"^trajectories is empty"),
+        (dict(trajectories=(XI,), map_name=123), TypeError, r"^map_name must be a str or None"),
+        (dict(trajectories=(XI,), metadata=[1, 2]), TypeError, r"^metadata must be a mapping"),
+        (dict(trajectories=(XI,), metadata="seed"), TypeError, r"^metadata must be a mapping"),
+    ],
+)
+def test_demonstration_set_refuses_what_it_cannot_hold(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        mg.DemonstrationSet(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "given", [(XI,), [XI], (xi for xi in [XI]), XI], ids=["tuple", "list", "generator", "one"]
+)
+def test_demonstration_set_stores_a_tuple_of_trajectories(given):
+    """A generator was stored as given (and emptied by the first pass over it)."""
+    demos = mg.DemonstrationSet(given)
+    assert demos.trajectories == (XI,) and list(demos) == [XI] == list(demos)
+
+
+def test_demonstration_set_keeps_its_own_copy_of_the_metadata():
+    """The caller's dict was kept: changing it changed the set."""
+    metadata = {"weights": [1.0, 2.0], "truth": np.array([3.0])}
+    demos = mg.DemonstrationSet((XI,), metadata=metadata)
+    metadata["weights"].append(9.0)
+    metadata["extra"] = 1
+    metadata["truth"][0] = -1.0
+    assert demos.metadata == {"weights": [1.0, 2.0], "truth": demos.metadata["truth"]}
+    assert demos.metadata["truth"].tolist() == [3.0]
+    assert not demos.metadata["truth"].flags.writeable
+    assert mg.DemonstrationSet((XI,), metadata=None).metadata == {}

@@ -484,3 +484,18 @@ def test_temperature_zero_splits_ties_per_action_not_per_path():
     n_paths = comb(5, 2)  # 3 moves right and 2 down, in any order
     np.testing.assert_allclose(soft[right], comb(4, 2) / n_paths, atol=1e-6)
     np.testing.assert_allclose(soft[down], comb(4, 3) / n_paths, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("q_values", "temperature", "policy"),
+    [
+        ([[0.0, 1e6]], 2.3e-308, [1.0, 0.0]),  # a gap of 1e6 at a tiny temperature
+        ([[1.7e308, -1.7e308]], 1.0, [0.0, 1.0]),  # a gap beyond float64
+    ],
+)
+def test_softmin_policy_gaps_beyond_float64_give_no_warning(q_values, temperature, policy):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        values, pi = mg.softmin_policy(q_values, temperature=temperature)
+    np.testing.assert_array_equal(pi[0], policy)
+    assert values[0] == min(q_values[0])

@@ -465,3 +465,55 @@ def test_whole_float_and_boolean_successors_are_indices():
         assert mdp.successors.tolist() == [[[0]], [[1]]]
     mdp = mg.TabularMDP(np.array([[[0]], [[1]]], dtype=object), np.ones((2, 1, 1)), [1, 0])
     assert mdp.successors.tolist() == [[[0]], [[1]]]
+
+
+# ------------------------------------------- from_sparse: items scipy would report itself
+@pytest.mark.parametrize(
+    "item, error, match",
+    [
+        (None, TypeError, r"^transitions\[1\] must be a scipy sparse matrix \(or a 2-D"),
+        ("ab", TypeError, r"^transitions\[1\] must be a scipy sparse matrix"),
+        (np.eye(2).astype(object), TypeError, r"^transitions\[1\] must hold numeric .*object"),
+        (np.eye(2).astype(str), TypeError, r"^transitions\[1\] must hold numeric .*<U"),
+        (
+            [["1", "0"], ["0", "1"]],
+            TypeError,
+            r"^transitions\[1\] must be a numeric array, got text",
+        ),
+        (np.ones((2, 2, 2)) / 2, ValueError, r"^transitions\[1\] has shape \(2, 2, 2\), expected"),
+    ],
+)
+def test_from_sparse_names_a_bad_item_of_the_sequence(item, error, match):
+    with pytest.raises(error, match=match):
+        mg.TabularMDP.from_sparse([np.eye(2), item], [1.0, 0.0])
+
+
+def test_from_sparse_refuses_a_string_for_transitions():
+    with pytest.raises(TypeError, match=r"^transitions must be a scipy sparse matrix or a seq"):
+        mg.TabularMDP.from_sparse("ab", [1.0, 0.0])
+
+
+def test_from_sparse_reads_dense_float16_items_to_their_own_precision():
+    """Dense float16 (which scipy.sparse does not hold) rows within 8 eps of 1."""
+    row = np.array([[0.3333, 0.6667], [0.0, 1.0]], dtype=np.float16)
+    mdp = mg.TabularMDP.from_sparse([row, np.eye(2, dtype=np.float16)], [1.0, 0.0])
+    np.testing.assert_allclose(mdp.to_dense()[0, 0], row[0] / row[0].astype(float).sum())
+    assert mdp.probabilities.sum(axis=-1) == pytest.approx(1.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("form", ["stacked", "sequence"])
+def test_from_sparse_names_a_column_index_beyond_the_shape(form):
+    """A csr built from raw (data, indices, indptr) is not checked by scipy: the index 7
+    was reported as ``successors[2, 0, 0] == 7``, an internal array."""
+    indices = np.array([0, 1, 7, 0, 1, 2])
+    if form == "stacked":
+        bad = sp.csr_array((np.ones(6), indices, np.arange(7)), shape=(6, 3))
+        match = (
+            r"^transitions: row 2 \(state 1, action 0\) has an entry in column 7, outside 0\.\.2"
+        )
+        with pytest.raises(ValueError, match=match):
+            mg.TabularMDP.from_sparse(bad, [1.0, 0.0, 0.0], n_actions=2)
+    else:
+        bad = sp.csr_array((np.ones(3), indices[:3], np.arange(4)), shape=(3, 3))
+        with pytest.raises(ValueError, match=r"^transitions\[1\]: row 2 has an entry in column 7"):
+            mg.TabularMDP.from_sparse([sp.eye_array(3), bad], [1.0, 0.0, 0.0])

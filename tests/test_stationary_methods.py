@@ -478,3 +478,73 @@ def test_hard_min_policy_iteration_does_not_cycle_between_near_ties(tol):
     newton = no_warnings_solve(grid.mdp, cost, method=PI, **kwargs)
     assert plain.converged and newton.converged and newton.n_iterations < 100
     np.testing.assert_allclose(newton.values, plain.values, rtol=0, atol=1e-12)
+
+
+# ------------------------------------------------ an expensive goal: a proper start
+def ring_with_expensive_goal(goal_cost: float):
+    """Five states on a ring, action ``a`` moves ``a`` steps on; state 4 is the goal.
+
+    Every path ends at the goal and pays its terminal cost once, so the first-exit policy
+    does not depend on ``goal_cost`` and ``V = V(goal_cost = 0) + goal_cost``.  From
+    ``V = 0`` the moves into a goal of cost 1e3 get probability ``exp(-1e3)``, which
+    underflows to 0: that first policy never exits, and its evaluation is refused.
+    """
+    P = np.zeros((5, 3, 5))
+    for s in range(5):
+        for a in range(3):
+            P[s, a, (s + a) % 5] = 1.0
+    terminal = np.arange(5) == 4
+    mdp = mg.TabularMDP.from_dense(P, np.eye(5)[0], terminal)
+    cost = np.random.default_rng(0).uniform(0.5, 1.5, (5, 3))
+    return mdp, cost, np.where(terminal, goal_cost, 0.0)
+
+
+@pytest.mark.parametrize("goal_cost", [1e3, 1e5, 1e8])
+def test_policy_iteration_starts_from_a_proper_policy_where_the_goal_is_expensive(goal_cost):
+    """Policy iteration fell back to plain backups (21,938 of them at 1e3; max_iter at
+    1e5): it now starts Newton from the uniform policy over the allowed actions."""
+    mdp, cost, terminal_cost = ring_with_expensive_goal(goal_cost)
+    free = no_warnings_solve(mdp, cost, method=PI)
+    sol = no_warnings_solve(mdp, cost, terminal_cost=terminal_cost, method=PI)
+    assert sol.converged and sol.n_iterations <= 20
+    # the closed form: the same policy, every value shifted by the goal's cost
+    np.testing.assert_allclose(sol.values, free.values + goal_cost, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(sol.policy, free.policy, atol=1e-7 * max(1.0, goal_cost / 1e5))
+    # the independent side: the plain-Python soft Bellman backup leaves V where it is
+    problem = Problem(
+        P=mdp.to_dense(),
+        cost=cost,
+        terminal_cost=terminal_cost,
+        terminal=np.array(mdp.terminal),
+        initial=np.array(mdp.initial),
+        horizon=1,
+        temperature=1.0,
+    )
+    backed, _, policy = soft_bellman_backup(problem, sol.values.tolist())
+    np.testing.assert_allclose(backed, sol.values, rtol=1e-13)
+    np.testing.assert_allclose(policy, sol.policy, atol=1e-9)
+
+
+def test_value_iteration_climbing_to_an_expensive_goal_says_so():
+    mdp, cost, terminal_cost = ring_with_expensive_goal(1e5)
+    with pytest.warns(mg.ConvergenceWarning) as caught:
+        sol = mg.soft_value_iteration(
+            mdp, cost, horizon=None, terminal_cost=terminal_cost, max_iter=2000
+        )
+    assert not sol.converged
+    (message,) = [str(w.message) for w in caught]
+    assert "still climbing" in message and "method='policy_iteration'" in message
+    assert "zero-cost cycles" not in message  # the misleading old guess
+
+
+def test_expected_visitation_of_an_unconverged_solve_says_it_did_not_converge():
+    """The occupancy of value iteration's unconverged policy (which avoids the costly goal)
+    was reported as "states ... never reach a terminal state", with no word of the solve."""
+    mdp, cost, terminal_cost = ring_with_expensive_goal(1e5)
+    with pytest.warns(mg.ConvergenceWarning):
+        with pytest.raises(ValueError, match=r"did not converge after 2000 iterations.*never"):
+            mg.expected_visitation(
+                mdp, cost, horizon=None, terminal_cost=terminal_cost, max_iter=2000
+            )
+    ev = mg.expected_visitation(mdp, cost, horizon=None, terminal_cost=terminal_cost, method=PI)
+    assert ev.states[4] == pytest.approx(1.0)  # every path arrives at the goal once
