@@ -61,6 +61,7 @@ import numpy as np
 
 from ._validation import (
     SUM_TOLERANCE,
+    FrozenArrays,
     as_float_array,
     check_cost,
     check_features,
@@ -74,6 +75,7 @@ from ._validation import (
 )
 from .dp import SoftSolution, _backup, _check_mdp, _operators, soft_value_iteration
 from .grid import GridWorld
+from .irl._checks import check_horizon_size
 from .mdp import TabularMDP
 from .sampling import sample_trajectories
 from .softmin import _log_policy_entries, _softmin_rows
@@ -372,7 +374,7 @@ def _solve(mdp, cost, horizon, tau, terminal_cost, steps: _Steps | None = None):
 
 # ================================================================================ scores
 @dataclass(frozen=True, eq=False)
-class AnomalyScores:
+class AnomalyScores(FrozenArrays):
     """The result of :func:`score_demonstrations`: exact and approximate scores, and parts.
 
     All arrays have one entry per demonstration, shape ``(N,)``.  Higher scores are more
@@ -505,6 +507,7 @@ def score_demonstrations(
     """
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = _check_positive_temperature(temperature)
     include_dynamics = _check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
@@ -606,6 +609,7 @@ def anomaly_scores(
     """
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
     per_step = _check_flag(per_step, "per_step")
@@ -670,6 +674,7 @@ def step_surprise(
     """
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = _check_positive_temperature(temperature)
     if not isinstance(trajectory, Trajectory):
         raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}.")
@@ -768,7 +773,7 @@ def contamination_offset(scores: Any, contamination: float = 0.1) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class AnomalyDetector:
+class AnomalyDetector(FrozenArrays):
     """A fitted anomaly threshold with scikit-learn's conventions (:func:`fit_anomaly_detector`).
 
     Attributes
@@ -803,6 +808,18 @@ class AnomalyDetector:
     offset: float
     training_scores: np.ndarray
     solution: SoftSolution
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        # The SoftSolution is restored by its own class; one that does not re-freeze its
+        # arrays on load (numpy unpickles them writeable) is re-frozen here, so that
+        # scoring a restored detector cannot be changed by writing into its policy.
+        solution = self.__dict__.get("solution")
+        if isinstance(solution, SoftSolution):
+            for name in ("values", "q_values", "policy"):
+                array = getattr(solution, name)
+                if isinstance(array, np.ndarray) and array.flags.writeable:
+                    object.__setattr__(solution, name, readonly(array))
 
     def score_samples(self, demonstrations: Any) -> np.ndarray:
         """Scores of ``demonstrations`` (higher = more normal), shape ``(N,)``."""
@@ -889,6 +906,11 @@ def fit_anomaly_detector(
     """
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    # the full soft solution (V, Q and pi of every step) is kept
+    check_horizon_size(
+        horizon, mdp.n_states, mdp.n_actions,
+        stored_per_step=mdp.n_states * (2 * mdp.n_actions + 1),
+    )  # fmt: skip
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
     per_step = _check_flag(per_step, "per_step")
@@ -957,7 +979,7 @@ def anomaly_roc_auc(scores: Any, is_anomaly: Any) -> float:
 
 # ======================================================================= per-axis tests
 @dataclass(frozen=True, eq=False)
-class AxisDeviations:
+class AxisDeviations(FrozenArrays):
     """The result of :func:`axis_deviations`: one row per demonstration step.
 
     ``M`` is the total number of steps of all demonstrations; axis 0 is the grid row
@@ -1120,6 +1142,7 @@ def axis_deviations(
         raise ValueError(MSG_MOVES.format(moves=moves))
     mdp = grid.mdp
     horizon = check_horizon(horizon)
+    check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = check_temperature(temperature)
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
@@ -1164,7 +1187,7 @@ def axis_deviations(
 
 # ================================================================== gradient diagnostics
 @dataclass(frozen=True, eq=False)
-class GradientDiagnostics:
+class GradientDiagnostics(FrozenArrays):
     """The result of :func:`gradient_diagnostics`: the per-feature moment gap and its test.
 
     Attributes
@@ -1330,7 +1353,8 @@ def gradient_diagnostics(
         integer: the chapter's literal estimator, ``n_samples`` model trajectories sampled
         from each demonstration's start state (their mean is the sample side); needs ``rng``.
     rng : int or numpy.random.Generator, optional
-        Required with ``n_samples``.
+        Required with ``n_samples``.  Without it nothing is random: an ``rng`` is still
+        checked (an int seed ``>= 0`` or a Generator), then unused.
     alpha : float in (0, 1), default 0.05
         Family-wise significance level (Bonferroni-corrected over the features).
 
@@ -1373,6 +1397,11 @@ def gradient_diagnostics(
     """
     mdp = _check_mdp(mdp)
     horizon = check_horizon(horizon)
+    # the full soft solution (V, Q and pi of every step) is kept
+    check_horizon_size(
+        horizon, mdp.n_states, mdp.n_actions,
+        stored_per_step=mdp.n_states * (2 * mdp.n_actions + 1),
+    )  # fmt: skip
     tau = check_temperature(temperature)
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
@@ -1402,8 +1431,8 @@ def gradient_diagnostics(
     np.add.at(demo_counts, steps.index, phi[steps.states, steps.actions])
 
     if n_samples is None:
-        if rng is not None:
-            raise TypeError("rng is only used with n_samples; pass n_samples=... to sample.")
+        if rng is not None:  # checked even though nothing is sampled (rng=0 by habit is fine)
+            check_rng(rng)
         model_counts = _expected_counts_from(mdp, solution, phi)[steps.first]
         method = "exact"
     else:
@@ -1460,7 +1489,7 @@ def gradient_diagnostics(
 
 # =========================================================================== forecasting
 @dataclass(frozen=True, eq=False)
-class GoalForecast:
+class GoalForecast(FrozenArrays):
     """The result of :func:`forecast_visitation`.
 
     Attributes
@@ -1593,6 +1622,12 @@ def _forecast(
     goal_states = _check_goals(goals, mdp.n_states)
     miss = _check_miss_cost(miss_cost)
     prior_arr = _check_prior(prior, goal_states.size)
+    # one backward pass per goal; the forecast map keeps V_t of every goal and step
+    check_horizon_size(
+        horizon, mdp.n_states, mdp.n_actions, n_models=goal_states.size,
+        stored_per_step=(goal_states.size + 1) * mdp.n_states if visitation else 0,
+        what="the values of every goal",
+    )  # fmt: skip
     steps = _steps(mdp, [prefix], horizon, name="prefix", single=True)
     length = int(steps.lengths[0])
     last = int(steps.last[0])

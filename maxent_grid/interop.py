@@ -58,6 +58,13 @@ accept it without maxent_grid depending on them, and :func:`from_tabular_model` 
 object laid out that way.  seals has no terminal states (episodes end at the horizon), so
 terminal states are written as absorbing self-loops; see :func:`to_tabular_model` for the
 reward they carry and for the temperature.
+
+Comparing with imitation's MCEIRL: its gradient counts features over ``s_0 .. s_H`` and
+starts the model from ``initial_state_dist``, while
+:func:`~maxent_grid.maxent_loss_and_gradient` counts ``t < H`` from the demonstrations'
+start states; its docstring (Notes and Examples) gives the exact recipe that rebuilds
+imitation's number with public calls, and why ``MCEIRL(discount < 1)`` is compared at
+``discount=1``.
 """
 
 from __future__ import annotations
@@ -74,6 +81,7 @@ import scipy.sparse as sp
 from ._validation import (
     SUM_TOLERANCE,
     FrozenArrays,
+    _refuse_booleans,
     as_float_array,
     check_cost,
     check_distribution,
@@ -276,6 +284,7 @@ def _check_dense_transitions(value: Any, name: str) -> np.ndarray:
 
 
 def _check_reward_matrix(value: Any, shape: tuple[int, int, int]) -> np.ndarray:
+    _refuse_booleans(value, "reward_matrix", "a reward is a number (give reward * mask)")
     rewards = as_float_array(value, "reward_matrix")
     if rewards.ndim not in (1, 2, 3) or rewards.shape != shape[: rewards.ndim]:
         raise ValueError(

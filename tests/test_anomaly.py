@@ -791,11 +791,31 @@ GOOD = mg.Trajectory([0, 1, 2, 5, 8], [1, 1, 2, 2])
         ),
         (
             lambda: an.gradient_diagnostics(
-                GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4, rng=0
+                GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4, rng="garbage"
             ),
             TypeError,
-            "rng is only used with n_samples",
+            "rng must be an int seed or a numpy.random.Generator, got str",
         ),
+        (
+            lambda: an.gradient_diagnostics(
+                GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4, rng=-5
+            ),
+            ValueError,
+            "rng == -5, an int seed must be >= 0",
+        ),
+        (
+            lambda: an.gradient_diagnostics(
+                GRID.mdp,
+                COST,
+                GRID.features,
+                [GOOD] * 2,
+                horizon=4,
+                n_samples=3,
+                rng=np.random.RandomState(0),
+            ),
+            TypeError,
+            "rng must be an int seed or a numpy.random.Generator, got RandomState",
+        ),  # fmt: skip
         (
             lambda: an.gradient_diagnostics(
                 GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4, alpha=1.5
@@ -808,6 +828,17 @@ GOOD = mg.Trajectory([0, 1, 2, 5, 8], [1, 1, 2, 2])
 def test_bad_input_names_the_argument(call, error, match):
     with pytest.raises(error, match=match):
         call()
+
+
+def test_gradient_diagnostics_accept_an_unused_valid_rng():
+    """A valid rng without n_samples is checked, then unused: the exact method's result."""
+    exact = an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4)
+    for rng in (0, np.random.default_rng(1)):
+        same = an.gradient_diagnostics(
+            GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4, rng=rng
+        )
+        assert same.method == exact.method == "exact"
+        np.testing.assert_array_equal(same.differences, exact.differences)
 
 
 def test_message_constants_are_used():
@@ -1110,3 +1141,46 @@ def test_critical_value_is_the_threshold_of_the_t_test(n_demonstrations):
     for z in (0.5, 0.999, 1.001, 2.0):
         p = 2.0 * stats.t.sf(z * diag.critical_value, n_demonstrations - 1)
         assert (p < diag.alpha / d) == (z > 1.0)
+
+
+# --------------------------------------------------------------------- huge horizons
+HUGE = 2**50  # under int64, far beyond any backward pass that could finish
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda h: an.score_demonstrations(GRID.mdp, COST, [GOOD], horizon=h),
+        lambda h: an.anomaly_scores(GRID.mdp, COST, [GOOD], horizon=h),
+        lambda h: an.step_surprise(GRID.mdp, COST, GOOD, horizon=h),
+        lambda h: an.axis_deviations(GRID, COST, [GOOD], horizon=h),
+        lambda h: an.fit_anomaly_detector(GRID.mdp, COST, [GOOD, GOOD], horizon=h),
+        lambda h: an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=h),
+        lambda h: an.forecast_goals(GRID.mdp, COST, GOOD, [8, 2], horizon=h),
+        lambda h: an.forecast_visitation(GRID.mdp, COST, GOOD, [8, 2], horizon=h),
+    ],
+)
+def test_huge_horizons_are_refused_with_the_work_they_need(call):
+    match = rf"horizon == {HUGE} is too large: the backward pass makes {HUGE} backups of"
+    with pytest.raises(ValueError, match=match):
+        call(HUGE)
+
+
+def test_horizons_whose_solution_does_not_fit_in_memory_state_the_memory():
+    horizon = 4 * 10**11  # 36 entries per step: under the work limit, ~236 TB to keep
+    match = rf"horizon == {horizon} needs 2.\d+e\+05 GiB to keep the values, Q-values"
+    with pytest.raises(ValueError, match=match):
+        an.fit_anomaly_detector(GRID.mdp, COST, [GOOD, GOOD], horizon=horizon)
+    with pytest.raises(ValueError, match=rf"horizon == {horizon} needs .* GiB to keep"):
+        an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=horizon)
+    with pytest.raises(ValueError, match="the values of every goal"):
+        an.forecast_visitation(GRID.mdp, COST, GOOD, [8, 2], horizon=10**11)
+
+
+def test_large_feasible_horizons_still_work():
+    horizon = 20_000  # short demonstrations, long model horizon: the compact solve
+    scores = an.score_demonstrations(GRID.mdp, COST, [GOOD], horizon=horizon)
+    assert scores.horizon == horizon and np.isfinite(scores.log_likelihood).all()
+    prefix = mg.Trajectory([0, 1, 2], [1, 1])
+    post = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=2_000)
+    assert post.sum() == pytest.approx(1.0)

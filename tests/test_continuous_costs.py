@@ -289,3 +289,19 @@ def test_per_step_costs_reject_times_outside_their_steps():
         quad.stage([0.0], [0.0], 5)
     with pytest.raises(TypeError, match=r"t must be an integer time"):
         quad.stage([0.0], [0.0], 1.0)
+
+
+def test_flags_are_bools_or_exactly_0_and_1():
+    from maxent_grid.continuous import FunctionCost, FunctionDynamics, HalfPlaneCost, ResidualCost
+
+    assert ResidualCost(lambda x: x, hinge=1, terminal=0).hinge is True
+    with pytest.raises(TypeError, match="hinge must be True or False, got 'yes'"):
+        ResidualCost(lambda x: x, hinge="yes")
+    with pytest.raises(TypeError, match="terminal must be True or False, got None"):
+        HalfPlaneCost([1.0], [1.0], terminal=None)
+    with pytest.raises(TypeError, match="vectorized must be True or False, got 2"):
+        FunctionCost(lambda x, u, t: 0.0, vectorized=2)
+    with pytest.raises(TypeError, match="vectorized must be True or False, got 2"):
+        FunctionDynamics(lambda x, u, t: x, 1, 1, vectorized=2)
+    with pytest.raises(TypeError, match=r"time_varying must be True or False, got \[1\]"):
+        FunctionDynamics(lambda x, u, t: x, 1, 1, time_varying=[1])

@@ -378,3 +378,14 @@ def test_state_deviations_names_the_states():
         ValueError, match=r"states has shape \(2, 3, 2\), expected \(n_demos, 4, 1\)"
     ):
         state_deviations(sol, np.zeros((2, 3, 2)))
+
+
+def test_conditional_is_a_bool_or_exactly_0_and_1():
+    sol = soft_lqr(DYN.A, DYN.B, np.eye(2), np.eye(1), horizon=5, temperature=1.0)
+    x = np.zeros((6, 2))
+    u = np.zeros((5, 1))
+    assert control_deviations(sol, x, u, conditional=0).conditional is False
+    with pytest.raises(TypeError, match="conditional must be True or False, got 'no'"):
+        control_deviations(sol, x, u, conditional="no")
+    with pytest.raises(TypeError, match="conditional must be True or False, got 2"):
+        detect_control_anomalies(sol, x, u, conditional=2)

@@ -759,3 +759,12 @@ def test_from_gymnasium_still_checks_float64_and_float32_rows():
         mg.from_gymnasium(_thirds_env(off))
     with pytest.raises(ValueError, match=r"P\[0\]\[0\] has probabilities summing to 1\.0000"):
         mg.from_gymnasium(_thirds_env(np.float32(1 / 3 + 1e-5)))  # beyond 8 float32 eps
+
+
+def test_tabular_model_refuses_a_boolean_reward_matrix():
+    T = np.zeros((2, 1, 2))
+    T[:, 0, 0] = 1.0
+    with pytest.raises(TypeError, match="reward_matrix holds booleans; a reward is a number"):
+        interop.TabularModel(T, np.array([True, False]), [1.0, 0.0])
+    with pytest.raises(TypeError, match="reward_matrix holds booleans"):
+        interop.TabularModel(T, [True, False], [1.0, 0.0])

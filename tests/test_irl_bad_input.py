@@ -464,3 +464,128 @@ def test_temperature_sweep_takes_a_grid_with_temperatures_by_name():
     np.testing.assert_array_equal(by_name.visitation_error, in_place.visitation_error)
     with pytest.raises(TypeError, match="got temperatures twice"):
         mg.temperature_sweep(grid, demos, [1.0], temperatures=[1.0], **kwargs)
+
+
+# ------------------------------------- sweep options, rng, discount, flags, huge horizons
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(margin="x"), TypeError, "margin must be a real number, got str"),
+        (dict(margin=-1.0), ValueError, r"margin == -1.0, must be >= 0"),
+        (dict(n_rounds="y"), TypeError, "n_rounds must be an integer, got str"),
+        (dict(n_rounds=0), ValueError, "n_rounds == 0, must be >= 1"),
+    ],
+)
+def test_temperature_sweep_checks_max_margin_options_without_a_zero_temperature(
+    kwargs, error, match
+):
+    grid, demos = small_grid()
+    with pytest.raises(error, match=match):
+        mg.temperature_sweep(grid, demos, [1.0], horizon=4, held_out=demos, **kwargs)
+
+
+def test_temperature_sweep_on_an_all_terminal_mdp_has_zero_spread():
+    P = np.zeros((2, 2, 2))
+    P[0, :, 0] = P[1, :, 1] = 1.0
+    mdp = mg.TabularMDP.from_dense(P, [1.0, 0.0], terminal=[True, True])
+    demos = [mg.Trajectory([0], []), mg.Trajectory([1], [])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)
+        sweep = mg.temperature_sweep(mdp, np.eye(2), demos, [1.0, 0.0], horizon=3, held_out=demos)
+    assert sweep.cost_spread.tolist() == [0.0, 0.0]
+    assert sweep.visitation_error.tolist() == [0.0, 0.0]
+    assert sweep.held_out_nll[0] == 0.0 and not np.signbit(sweep.held_out_nll[0])
+
+
+@pytest.mark.parametrize(
+    "rng, error, match",
+    [
+        ("garbage", TypeError, "rng must be an int seed or a numpy.random.Generator, got str"),
+        (-5, ValueError, "rng == -5, an int seed must be >= 0"),
+        (np.random.RandomState(0), TypeError, "got RandomState"),
+        (True, TypeError, "got bool"),
+    ],
+)
+def test_a_given_rng_is_checked_even_when_unused(rng, error, match):
+    grid, demos = small_grid()
+    phi = grid.features
+    calls = [
+        lambda: mg.fit_maxent_learch(grid.mdp, phi, demos, horizon=4, n_rounds=1, rng=rng),
+        lambda: mg.fit_maxent_kernel(grid.mdp, phi, demos, horizon=4, n_rounds=1, rng=rng),
+        lambda: mg.fit_max_margin(grid.mdp, phi, demos, horizon=4, n_rounds=1, rng=rng),
+        lambda: mg.fit_maxent_parametric(
+            grid.mdp, phi, demos, horizon=4, model=LinearCost(phi.shape[-1]), rng=rng, max_iter=1
+        ),
+        lambda: LinearCost(2).init_params(rng),
+    ]
+    for call in calls:
+        with pytest.raises(error, match=match):
+            call()
+
+
+def test_a_valid_unused_rng_changes_nothing():
+    grid, demos = small_grid()
+    phi = grid.features
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mg.ConvergenceWarning)
+        plain = mg.fit_maxent_learch(grid.mdp, phi, demos, horizon=4, n_rounds=2)
+        seeded = mg.fit_maxent_learch(grid.mdp, phi, demos, horizon=4, n_rounds=2, rng=0)
+        margin = mg.fit_max_margin(grid.mdp, phi, demos, horizon=4, n_rounds=2)
+        margin_seeded = mg.fit_max_margin(
+            grid.mdp, phi, demos, horizon=4, n_rounds=2, rng=np.random.default_rng(3)
+        )
+        linear = mg.fit_maxent_parametric(
+            grid.mdp, phi, demos, horizon=4, model=LinearCost(phi.shape[-1]), max_iter=2, rng=7
+        )
+        linear0 = mg.fit_maxent_parametric(
+            grid.mdp, phi, demos, horizon=4, model=LinearCost(phi.shape[-1]), max_iter=2
+        )
+    np.testing.assert_array_equal(plain.cost, seeded.cost)
+    np.testing.assert_array_equal(margin.cost, margin_seeded.cost)
+    np.testing.assert_array_equal(linear.params, linear0.params)
+
+
+@pytest.mark.parametrize(
+    "discount, error, match",
+    [
+        ("x", TypeError, "discount must be a real number, got str"),
+        ([1], TypeError, "discount must be a real number, got list"),
+        (object(), TypeError, "discount must be a real number, got object"),
+        (0.0, ValueError, "discount == 0.0, must be > 0"),
+        (np.nan, ValueError, "discount == nan, must be finite"),
+    ],
+)
+def test_moment_gap_checks_discount(discount, error, match):
+    grid, demos = small_grid()
+    ev = mg.expected_visitation(grid.mdp, np.ones((9, 4)), horizon=4)
+    with pytest.raises(error, match=match):
+        mg.moment_gap(grid.features, demos, ev.state_actions, discount=discount)
+
+
+def test_learner_flags_are_bools_or_exactly_0_and_1():
+    assert MLPCost(2, positive=0).positive is False
+    assert MLPCost(2, positive=np.True_).positive is True
+    with pytest.raises(TypeError, match="positive must be True or False, got 2"):
+        MLPCost(2, positive=2)
+    tree = mg.irl.LinearLeastSquares(fit_intercept=1).fit([[1.0], [2.0]], [1.0, 3.0])
+    assert tree.fit_intercept is True
+    with pytest.raises(TypeError, match="fit_intercept must be True or False, got 'yes'"):
+        mg.irl.LinearLeastSquares(fit_intercept="yes").fit([[1.0]], [1.0])
+
+
+def test_huge_horizons_are_refused_by_the_learners_with_the_work_they_need():
+    grid, demos = small_grid()
+    phi = grid.features
+    message = rf"horizon == {2**50} is too large: the backward pass makes {2**50} backups"
+    calls = [
+        lambda: mg.maxent_loss_and_gradient(grid.mdp, phi, demos, [0.0] * 3, horizon=2**50),
+        lambda: mg.causal_nll_and_gradient(grid.mdp, phi, demos, [0.0] * 3, horizon=2**50),
+        lambda: mg.fit_maxent_linear(grid.mdp, phi, demos, horizon=2**50),
+        lambda: mg.fit_maxent_learch(grid.mdp, phi, demos, horizon=2**50),
+        lambda: mg.fit_max_margin(grid.mdp, phi, demos, horizon=2**50),
+        lambda: mg.fit_maxent_parametric(grid.mdp, phi, demos, horizon=2**50),
+        lambda: mg.temperature_sweep(grid, demos, [1.0], horizon=2**50, held_out=demos),
+    ]
+    for call in calls:
+        with pytest.raises(ValueError, match=message):
+            call()

@@ -486,3 +486,59 @@ def test_first_exit_default_start_follows_the_temperature(classroom_first_exit):
             grid, demos, horizon=None, temperature=2.0, model=LinearCost(3), max_iter=50
         )
     assert np.isfinite(linear.history.loss).all()
+
+
+# ---------------------------------------------- the imitation MCEIRL recipe (docstring)
+def _chain(p0):
+    """A deterministic 3-state chain (0 left, 1 right, clamped), no terminal state."""
+    P = np.zeros((3, 2, 3))
+    for s in range(3):
+        P[s, 0, max(s - 1, 0)] = P[s, 1, min(s + 1, 2)] = 1.0
+    return P, mg.TabularMDP.from_dense(P, p0)
+
+
+def _brute_force_state_counts(P, state_cost, p0, horizon, tau, phi, last: bool):
+    """``E[sum_t phi(s_t)]`` by enumerating every action sequence from every start, with
+    ``p(xi | s_0) ∝ exp(-sum_{t<H} c(s_t) / tau)``; ``t`` runs to ``H`` (``last``) or ``H-1``."""
+    n_states, n_actions, _ = P.shape
+    total = np.zeros(phi.shape[1])
+    for s0 in range(n_states):
+        if p0[s0] == 0:
+            continue
+        weights, counts = [], []
+        for actions in itertools.product(range(n_actions), repeat=horizon):
+            states = [s0]
+            for a in actions:
+                states.append(int(np.argmax(P[states[-1], a])))
+            weights.append(-sum(state_cost[s] for s in states[:-1]) / tau)
+            counts.append(phi[states if last else states[:-1]].sum(axis=0))
+        w = np.exp(np.array(weights) - max(weights))
+        total += p0[s0] * (w / w.sum()) @ np.array(counts)
+    return total
+
+
+def test_imitation_mceirl_recipe_matches_path_enumeration():
+    """The docstring's recipe (demo counts over t <= H minus expected_visitation(...,
+    initial=env_p0).states @ phi) is the gradient over s_0..s_H from env_p0, by brute
+    force; and it differs from maxent_loss_and_gradient exactly by the final states'
+    features and the start distribution."""
+    p0 = np.array([0.5, 0.5, 0.0])
+    P, mdp = _chain(p0)
+    phi = np.array([[1.0, 0.0], [0.5, 1.0], [0.0, 2.0]])
+    theta, horizon, tau = np.array([0.3, -0.7]), 4, 0.8
+    demos = [
+        mg.Trajectory([0, 1, 2, 2, 2], [1, 1, 1, 1]),
+        mg.Trajectory([1, 2, 2, 1, 2], [1, 1, 0, 1]),
+    ]
+    demo_all = np.mean([phi[xi.states].sum(axis=0) for xi in demos], axis=0)
+    model = mg.expected_visitation(mdp, phi @ theta, horizon=horizon, temperature=tau, initial=p0)
+    recipe = demo_all - model.states @ phi
+    brute = demo_all - _brute_force_state_counts(P, phi @ theta, p0, horizon, tau, phi, True)
+    np.testing.assert_allclose(recipe, brute, rtol=1e-12, atol=1e-12)
+    # this function: t < H, the model started from the demonstrations' starts
+    starts = np.bincount([xi.states[0] for xi in demos], minlength=3) / len(demos)
+    demo_before = np.mean([phi[xi.states[:-1]].sum(axis=0) for xi in demos], axis=0)
+    ours = demo_before - _brute_force_state_counts(P, phi @ theta, starts, horizon, tau, phi, False)
+    _, grad = mg.maxent_loss_and_gradient(mdp, phi, demos, theta, horizon=horizon, temperature=tau)
+    np.testing.assert_allclose(grad * tau, ours, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(grad * tau, recipe)  # the two conventions do differ here

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_scalar
+from .._validation import _frozen_copy, as_float_array, check_scalar
+from ..trajectories import _check_flag
 
 #: Relative tolerance of the symmetry check of cost matrices.
 SYMMETRY_RTOL = 1e-8
@@ -97,6 +98,12 @@ def check_positive_definite(array: np.ndarray, name: str, hint: str) -> None:
         )
 
 
+def check_flag(value: Any, name: str) -> bool:
+    """A flag: ``True`` / ``False`` (numpy bools too) or exactly the ints 0 and 1, as a
+    bool; anything else (``2``, ``None``, ``"False"``) is a ``TypeError`` naming ``name``."""
+    return _check_flag(value, name)
+
+
 def check_int(value: Any, name: str, *, min_value: int = 0) -> int:
     """An integer ``>= min_value`` (bools rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -130,6 +137,21 @@ def frozen(array: Any) -> np.ndarray:
     out = np.array(array, dtype=np.float64, copy=True)
     out.flags.writeable = False
     return out
+
+
+class ReadOnlyArraysOnLoad:
+    """Pickling and copying that keep an object's array attributes read-only.
+
+    Costs and dynamics hold :func:`frozen` copies of their arrays; numpy unpickles (and
+    deep-copies) arrays as writeable, so without this a restored model could be edited in
+    place, bypassing its checks.  Every attribute is kept (private ones hold real state,
+    e.g. a user function); arrays, also inside tuples, lists and dicts, are made read-only.
+    """
+
+    __slots__ = ()
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update({name: _frozen_copy(value) for name, value in state.items()})
 
 
 def check_time_index(t: Any, n_steps: int, owner: str) -> int | np.ndarray:

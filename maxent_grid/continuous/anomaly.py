@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_scalar, check_temperature, readonly
+from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
 from . import _lq
-from ._checks import check_finite, check_int
+from ._checks import check_finite, check_flag, check_int
 from .ddp import ILQRResult
 from .lqr import SoftLQRResult
 
@@ -45,7 +45,7 @@ SIDES = ("lower", "upper", "both")
 
 
 @dataclass(frozen=True, eq=False)
-class ControlDeviations:
+class ControlDeviations(FrozenArrays):
     """Standardised control deviations under the Gaussian approximation.
 
     Attributes
@@ -67,7 +67,7 @@ class ControlDeviations:
 
 
 @dataclass(frozen=True, eq=False)
-class ControlAnomalies:
+class ControlAnomalies(FrozenArrays):
     """The steps flagged by a k-sigma test on one control axis.
 
     Attributes
@@ -174,6 +174,7 @@ def control_deviations(
         raise ValueError("temperature == 0 has zero covariance: no z-scores; give tau > 0.")
     x_nom, u_nom = np.asarray(solution.x_nominal), np.asarray(solution.u_nominal)
     cov = _lq.control_covariance(np.asarray(solution.Quu), tau)
+    conditional = check_flag(conditional, "conditional")
     if conditional:
         dx = x[:, :-1] - x_nom[:-1]
         mean = u_nom + solution.k + np.einsum("tmn,btn->btm", solution.K, dx)
@@ -205,7 +206,7 @@ def control_deviations(
         readonly(np.asarray(z)),
         readonly(np.array(mean)),
         readonly(np.array(std)),
-        bool(conditional),
+        conditional,
     )
 
 

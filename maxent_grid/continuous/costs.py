@@ -52,7 +52,9 @@ import numpy as np
 
 from .._validation import as_float_array
 from ._checks import (
+    ReadOnlyArraysOnLoad,
     check_finite,
+    check_flag,
     check_int,
     check_positive_definite,
     check_sequence,
@@ -172,7 +174,7 @@ def _fd_derivatives(fn: Callable[[np.ndarray], np.ndarray], z: np.ndarray):
     return value, grad, hess
 
 
-class Cost:
+class Cost(ReadOnlyArraysOnLoad):
     """Base class of trajectory costs (see the module docstring for the interface).
 
     Subclasses implement :meth:`stage` and, when there is one, :meth:`terminal`; they may
@@ -747,8 +749,8 @@ class ResidualCost(Cost):
             self.n_state = check_int(n_state, "n_state", min_value=1)
         self._residual = residual
         self._jacobian = jacobian
-        self.hinge = bool(hinge)
-        self.charge_terminal = bool(terminal)
+        self.hinge = check_flag(hinge, "hinge")
+        self.charge_terminal = check_flag(terminal, "terminal")
         self.name = name
 
     def _call(self, which: str, fn: Callable[[np.ndarray], Any], x: np.ndarray) -> np.ndarray:
@@ -916,13 +918,19 @@ class HalfPlaneCost(ResidualCost):
         a, b = frozen(a), frozen(_offsets(offset, a.shape[0]))
         self.normal, self.offset = a, b
         super().__init__(
-            lambda x: x @ a.T - b,
-            lambda x: np.broadcast_to(a, np.shape(x)[:-1] + a.shape),
+            self._half_plane_residual,  # bound methods, not closures: picklable
+            self._half_plane_jacobian,
             hinge=True,
             terminal=terminal,
             name=name,
         )
         self.n_state = int(a.shape[1])
+
+    def _half_plane_residual(self, x: np.ndarray) -> np.ndarray:
+        return x @ self.normal.T - self.offset
+
+    def _half_plane_jacobian(self, x: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.normal, np.shape(x)[:-1] + self.normal.shape)
 
 
 class ControlHalfPlaneCost(Cost):
@@ -998,7 +1006,7 @@ class FunctionCost(Cost):
         if terminal is not None and not callable(terminal):
             raise TypeError(f"terminal must be callable, got {type(terminal).__name__}.")
         self._stage, self._terminal = stage, terminal
-        self.vectorized, self.name = bool(vectorized), name
+        self.vectorized, self.name = check_flag(vectorized, "vectorized"), name
 
     @property
     def has_terminal(self) -> bool:

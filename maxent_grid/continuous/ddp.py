@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_scalar, check_temperature, readonly
+from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
 from ..dp import MSG_LOG_PARTITION_AT_ZERO
 from ..exceptions import ConvergenceWarning
 from . import _lq
@@ -128,7 +128,7 @@ def _soft_values(cost: np.ndarray, Quu: np.ndarray, temperature: float) -> np.nd
 
 # ------------------------------------------------------------------------------ result
 @dataclass(frozen=True, eq=False)
-class ILQRResult:
+class ILQRResult(FrozenArrays):
     """The result of :func:`ilqr`: the mode and the Laplace (Gaussian) policy around it.
 
     Attributes

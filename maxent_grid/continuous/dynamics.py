@@ -22,7 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_int, check_sequence, check_time_index, frozen
+from ._checks import (
+    ReadOnlyArraysOnLoad,
+    check_flag,
+    check_int,
+    check_sequence,
+    check_time_index,
+    frozen,
+)
 
 __all__ = ["Dynamics", "LinearDynamics", "FunctionDynamics", "as_dynamics"]
 
@@ -46,7 +53,7 @@ def _fd_steps(z: np.ndarray) -> np.ndarray:
     return FD_STEP * np.maximum(1.0, np.abs(z))
 
 
-class Dynamics:
+class Dynamics(ReadOnlyArraysOnLoad):
     """Base class of deterministic dynamics ``x_{t+1} = f(x_t, u_t, t)``.
 
     Subclasses set ``n_state`` and ``n_control`` and implement :meth:`step`; they may
@@ -294,8 +301,8 @@ class FunctionDynamics(Dynamics):
         self.n_state = check_int(n_state, "n_state", min_value=1)
         self.n_control = check_int(n_control, "n_control", min_value=1)
         self._jacobians = jacobians
-        self.vectorized = bool(vectorized)
-        self.time_varying = bool(time_varying)
+        self.vectorized = check_flag(vectorized, "vectorized")
+        self.time_varying = check_flag(time_varying, "time_varying")
 
     def _call(self, fn, x, u, t):
         args = (x, u, t) if self.time_varying else (x, u)

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_temperature, readonly
+from .._validation import FrozenArrays, as_float_array, check_temperature, readonly
 from ._checks import check_finite, check_int, check_positive
 from .costs import HalfPlaneCost, ResidualCost, TrackingCost, WeightedCost
 from .dynamics import Dynamics
@@ -138,6 +138,24 @@ class KinematicCar(Dynamics):
         return f"KinematicCar(dt={self.dt})"
 
 
+class _LaneResidual:
+    """``(y^2 - c^2) / c^2``, zero on both lane centres ``y = +-c``, and its Jacobian (a
+    module-level class rather than a closure, so that lane costs can be pickled)."""
+
+    def __init__(self, lane_offset: float) -> None:
+        self.lane_offset = float(lane_offset)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        c, y = self.lane_offset, x[..., 1]
+        return ((y * y - c * c) / (c * c))[..., None]
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        c = self.lane_offset
+        jac = np.zeros(x.shape[:-1] + (1, 4))
+        jac[..., 0, 1] = 2.0 * x[..., 1] / (c * c)
+        return jac
+
+
 def lane_features(
     *, speed: float = 10.0, lane_offset: float = 1.75, road_half_width: float = 3.5
 ) -> WeightedCost:
@@ -158,28 +176,20 @@ def lane_features(
         )
     v_ref = check_positive(speed, "speed")
 
-    def lane_residual(x: np.ndarray) -> np.ndarray:
-        y = x[..., 1]
-        return ((y * y - c * c) / (c * c))[..., None]
-
-    def lane_jacobian(x: np.ndarray) -> np.ndarray:
-        jac = np.zeros(x.shape[:-1] + (1, 4))
-        jac[..., 0, 1] = 2.0 * x[..., 1] / (c * c)
-        return jac
-
+    lane = _LaneResidual(c)
     terms = [
         TrackingCost([0, 0, 0, 1.0], [0, 0, 0, v_ref], n_control=2, name="speed"),
         TrackingCost([0, 0, 1.0, 0], n_control=2, name="heading"),
         TrackingCost([0, 0, 0, 0], control_weight=[1.0, 0.0], name="accel"),
         TrackingCost([0, 0, 0, 0], control_weight=[0.0, 1.0], name="steer"),
-        ResidualCost(lane_residual, lane_jacobian, name="lane", n_state=4),
+        ResidualCost(lane, lane.jacobian, name="lane", n_state=4),
         HalfPlaneCost([[0, 1.0, 0, 0], [0, -1.0, 0, 0]], [w, w], name="boundary"),
     ]
     return WeightedCost(terms)
 
 
 @dataclass(frozen=True, eq=False)
-class LaneProblem:
+class LaneProblem(FrozenArrays):
     """The lane-driving problem of Figure 7.2.1 (build it with :func:`make_lane_problem`).
 
     Attributes

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_rng, check_temperature, readonly
+from .._validation import FrozenArrays, check_rng, check_temperature, readonly
 from ..exceptions import ConvergenceWarning
 from . import _lq
 from ._checks import check_finite, check_int, check_vector
@@ -41,7 +41,7 @@ __all__ = ["TrajectorySamples", "sample_laplace", "sample_relinearized"]
 
 
 @dataclass(frozen=True, eq=False)
-class TrajectorySamples:
+class TrajectorySamples(FrozenArrays):
     """Sampled trajectories.
 
     Attributes

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from .._validation import as_float_array, check_scalar, check_temperature, readonly
+from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
 from ..exceptions import ConvergenceWarning
 from . import _lq
 from ._checks import check_finite, check_int, check_positive, check_vector
@@ -85,7 +85,7 @@ MSG_FIT_NO_LAPLACE = (
 
 
 @dataclass(frozen=True, eq=False)
-class LaplaceObjective:
+class LaplaceObjective(FrozenArrays):
     """The Laplace-approximate MaxEnt loss at some weights, and its pieces.
 
     Attributes
@@ -115,7 +115,7 @@ class LaplaceObjective:
 
 
 @dataclass(frozen=True, eq=False)
-class LaplaceFit:
+class LaplaceFit(FrozenArrays):
     """The result of :func:`fit_laplace`.
 
     Attributes

@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_horizon, check_temperature, readonly
+from .._validation import FrozenArrays, as_float_array, check_horizon, check_temperature, readonly
 from ..dp import MSG_LOG_PARTITION_AT_ZERO
 from . import _lq
 from ._checks import (
@@ -89,7 +89,7 @@ MSG_VALUE_OVERFLOW = (
 
 
 @dataclass(frozen=True, eq=False)
-class GaussianMarginals:
+class GaussianMarginals(FrozenArrays):
     """Gaussian marginals of states and controls under a linear-Gaussian policy.
 
     Attributes
@@ -145,7 +145,7 @@ def _check_initial(x0: Any, n: int, cov0: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True, eq=False)
-class SoftLQRResult:
+class SoftLQRResult(FrozenArrays):
     """The result of :func:`soft_lqr`: the exact MaxEnt policy and soft value function.
 
     Attributes

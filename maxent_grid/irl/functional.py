@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import (
+    FrozenArrays,
     as_float_array,
     check_discount,
     check_horizon,
@@ -118,7 +119,7 @@ class KernelStep:
 
 
 @dataclass(frozen=True, eq=False)
-class BoostedCost:
+class BoostedCost(FrozenArrays):
     """A cost function of features built by boosting.
 
     ``additive``: ``cost(x) = base + sum_t alpha_t h_t(x)``;
@@ -228,7 +229,7 @@ class BoostedCost:
 
 
 @dataclass(frozen=True, eq=False)
-class FunctionalFit:
+class FunctionalFit(FrozenArrays):
     """The result of a functional-gradient learner.
 
     Attributes
@@ -464,7 +465,9 @@ def _functional_fit(
     )
     if samples is not None:
         samples = int(check_scalar(samples, "samples", kind=int, min_value=1))
-    generator = check_rng(rng) if samples is not None else None
+    # an rng that is given is checked even when nothing is sampled (a habitual rng=0 is
+    # fine, a bad one is an error wherever it is passed)
+    generator = None if rng is None else check_rng(rng)
     schedule = _schedule(step_size)
     if callback is not None and not callable(callback):
         raise TypeError(
@@ -625,7 +628,8 @@ def fit_maxent_learch(
         is sampled until ``discount**t`` falls below 1e-6 (first exit: for at most
         ``100 * n_states`` steps).
     rng : int or Generator, optional
-        Required with ``samples``.
+        Required with ``samples``.  Without ``samples`` nothing is random: an ``rng`` is
+        still checked (an int seed ``>= 0`` or a ``numpy.random.Generator``), then unused.
     tol : float, default 1e-3
         Stop when the max-norm moment gap is below ``tol`` (the flag ``converged``).  With
         ``samples`` the gap is the sampled one, whose noise can fall below ``tol`` before
@@ -735,7 +739,8 @@ def fit_max_margin(
     Other keyword options: ``tol`` (default :data:`MAX_MARGIN_TOL`: the loop stops, with
     ``converged=True``, when the subgradient's largest entry is at most ``tol``; at an
     optimum it is zero up to rounding), ``discount``, ``update``, ``base_cost`` and
-    ``callback``, as in :func:`fit_maxent_learch`.
+    ``callback``, as in :func:`fit_maxent_learch`; an ``rng`` is checked as there and
+    unused (nothing is sampled).
     """
     if options.pop("temperature", 0.0) != 0.0:
         raise ValueError("fit_max_margin runs at temperature 0; use fit_maxent_learch otherwise.")
@@ -754,7 +759,7 @@ def fit_max_margin(
         update=options.pop("update", "additive"),
         base_cost=options.pop("base_cost", 1.0),
         samples=None,
-        rng=None,
+        rng=options.pop("rng", None),  # checked, unused: the planner is deterministic
         tol=options.pop("tol", MAX_MARGIN_TOL),
         margin=margin,
         l2=l2,

@@ -48,6 +48,7 @@ import numpy as np
 from scipy import optimize
 
 from .._validation import (
+    FrozenArrays,
     as_float_array,
     check_discount,
     check_horizon,
@@ -63,7 +64,12 @@ from ..grid import GridWorld
 from ..mdp import TabularMDP
 from ..softmin import _log_policy_entries
 from ..trajectories import Trajectory, _as_trajectory_list, check_trajectory, feature_counts
-from ._checks import check_demonstrations_feasible, check_feature_array, refuse_boolean_weights
+from ._checks import (
+    check_demonstrations_feasible,
+    check_feature_array,
+    check_horizon_size,
+    refuse_boolean_weights,
+)
 
 __all__ = [
     "Problem",
@@ -81,7 +87,7 @@ MSG_TEMPERATURE_ZERO = (
 
 
 @dataclass(frozen=True, eq=False)
-class Problem:
+class Problem(FrozenArrays):
     """One planning problem: an MDP, its features and its demonstrations (validated).
 
     ``features`` and ``terminal_cost`` are read-only views of the arrays given, not copies
@@ -122,6 +128,8 @@ def make_problem(
     state (the only states whose terminal cost the stationary model uses).
     """
     mdp = _check_mdp(mdp)
+    if horizon is not None:
+        check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     phi = _check_features(features, mdp)
     demos, _ = _as_trajectory_list(
         getattr(demonstrations, "trajectories", demonstrations), "demonstrations"
@@ -477,6 +485,48 @@ def maxent_loss_and_gradient(
     ...                                          [0.0, 1.0], horizon=2)
     >>> bool(loss > 0), grad.shape
     (True, (2,))
+
+    The gradient imitation's ``MCEIRL`` follows, rebuilt with public calls (see the
+    Notes): demonstration counts over ``s_0 .. s_H`` minus the model's expected counts over
+    ``s_0 .. s_H`` started from the environment's ``initial_state_dist``.
+
+    >>> import numpy as np
+    >>> P = np.zeros((3, 2, 3))  # a 3-state chain: action 0 left, 1 right; no terminal state
+    >>> for s in range(3):
+    ...     P[s, 0, max(s - 1, 0)] = P[s, 1, min(s + 1, 2)] = 1.0
+    >>> p0 = np.array([0.5, 0.5, 0.0])  # the environment's initial_state_dist
+    >>> chain = mg.TabularMDP.from_dense(P, p0)
+    >>> phi = np.eye(3)  # state features (imitation's default: one-hot observations)
+    >>> theta, H = np.array([0.3, -0.2, 0.1]), 4  # cost weights (reward weights = -theta)
+    >>> demos = [mg.Trajectory([0, 1, 2, 2, 2], [1, 1, 1, 1]),
+    ...          mg.Trajectory([1, 2, 2, 1, 2], [1, 1, 0, 1])]
+    >>> demo_counts = np.mean([phi[xi.states].sum(axis=0) for xi in demos], axis=0)  # t <= H
+    >>> model = mg.expected_visitation(chain, phi @ theta, horizon=H, initial=p0)
+    >>> (demo_counts - model.states @ phi).round(4)  # imitation's gradient, in cost terms
+    array([-1.3151, -0.3745,  1.6896])
+    >>> _, grad = mg.maxent_loss_and_gradient(chain, phi, demos, theta, horizon=H)
+    >>> grad.round(4)  # this function's: t < H, the model started where the demos start
+    array([-0.9875, -0.0594,  1.0469])
+
+    Notes
+    -----
+    **Comparing with imitation's MCEIRL** (imitation 1.0.1).  Its gradient, written for
+    costs (``reward = -cost``, so its reward weights are ``-theta``), is
+    ``mean_i sum_{t=0}^{H} phi(s_t^i) - E[sum_{t=0}^{H} phi(s_t)]`` with the model started
+    from the environment's ``initial_state_dist``.  This function's gradient (times
+    ``tau``) counts ``t < H`` (the states where actions are taken; a state cost is paid by
+    every action taken in its state, CONVENTIONS.md) and starts the model from the
+    demonstrations' empirical start states.  The example above rebuilds imitation's
+    number exactly: the demonstrations' counts over all ``H + 1`` states minus
+    ``expected_visitation(mdp, cost, horizon=H, initial=env_p0).states @ phi``.  Both
+    gradients vanish together only when ``env_p0`` is the demonstrations' start
+    distribution and the final states' features also match.  The recipe assumes state
+    features, demonstrations of exactly ``H`` steps and no terminal states (seals' models
+    have none: an absorbing state is an ordinary self-loop, counted at every step, whereas
+    a terminal state here is counted once, on arrival).  Also, imitation's
+    ``MCEIRL(discount < 1)`` plans *undiscounted* (its ``_train_step`` calls
+    ``mce_occupancy_measures`` without passing the discount on to ``mce_partition_fh``),
+    while ``discount < 1`` here discounts the planning too: compare at ``discount=1``.
     """
     tau = check_temperature(temperature)
     if tau == 0.0:
@@ -615,7 +665,7 @@ def causal_nll_and_gradient(
 
 # --------------------------------------------------------------------------- fitting
 @dataclass(frozen=True, eq=False)
-class FitHistory:
+class FitHistory(FrozenArrays):
     """Record of a fit, one entry per objective evaluation.
 
     The first entry is at the initial weights.  L-BFGS records every evaluation it makes,
@@ -649,7 +699,7 @@ class FitHistory:
 
 
 @dataclass(frozen=True, eq=False)
-class LinearFit:
+class LinearFit(FrozenArrays):
     """The result of :func:`fit_maxent_linear`.
 
     Attributes

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import distance
 
-from .._validation import as_float_array, check_scalar, readonly
+from .._validation import FrozenArrays, as_float_array, check_discount, check_scalar, readonly
 from ..trajectories import Trajectory, expected_feature_counts, feature_counts
 from ._checks import as_demonstration_list, check_feature_array
 
@@ -27,7 +27,7 @@ __all__ = ["MomentGap", "GradientEstimate", "moment_gap", "mmd_rbf", "gradient_e
 
 
 @dataclass(frozen=True, eq=False)
-class MomentGap:
+class MomentGap(FrozenArrays):
     """``gap = E_demo[phi] - E_model[phi]`` and its norms ``max_abs`` and ``l2``."""
 
     gap: np.ndarray
@@ -51,7 +51,7 @@ def moment_gap(
     demonstrations : Trajectory, sequence of Trajectory, or DemonstrationSet
     visitation : Visitation, ExpectedVisitation or array (S, A) / (H, S, A)
         The model's state-action visitation started from the demonstrations' starts.
-    discount : float, optional
+    discount : float in (0, 1], optional
         Discount of the demonstrations' feature counts.  Defaults to the visitation's own
         ``discount`` (an :class:`~maxent_grid.ExpectedVisitation` or a
         :class:`~maxent_grid.Visitation` carries the discount of its sum over time: 1 for
@@ -67,7 +67,9 @@ def moment_gap(
     own = getattr(visitation, "discount", None)  # the discount of the model's side
     if discount is None:
         discount = 1.0 if own is None else float(own)
-    elif own is not None and float(discount) != float(own):
+    else:
+        discount = check_discount(discount)  # a real number in (0, 1], named
+    if own is not None and discount != float(own):
         raise ValueError(
             f"discount == {discount!r}, but the visitation was computed with discount "
             f"{own!r}: both sides of the gap must be discounted alike."
@@ -167,7 +169,7 @@ def mmd_rbf(X: Any, Y: Any, *, bandwidth: float | None = None) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class GradientEstimate:
+class GradientEstimate(FrozenArrays):
     """Mean of ``phi(demo_i) - phi(sample_i)`` per feature, its standard error and ``n``."""
 
     mean: np.ndarray

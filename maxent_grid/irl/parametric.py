@@ -26,6 +26,7 @@ import numpy as np
 from scipy import optimize
 
 from .._validation import (
+    FrozenArrays,
     as_float_array,
     check_discount,
     check_horizon,
@@ -35,6 +36,7 @@ from .._validation import (
     readonly,
 )
 from ..exceptions import ConvergenceWarning
+from ..trajectories import _check_flag
 from ._checks import check_demonstrations_feasible, refuse_boolean_weights
 from .linear import (
     DIVERGED_LOSS_WALL,
@@ -78,6 +80,9 @@ class LinearCost:
         check_scalar(self.n_features, "n_features", kind=int, min_value=1)
 
     def init_params(self, rng: Any = None) -> np.ndarray:
+        """Zeros, shape ``(n_features,)``; ``rng`` (unused) is checked if given."""
+        if rng is not None:
+            check_rng(rng)
         return np.zeros(self.n_features)
 
     def value(self, params: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -123,8 +128,8 @@ class MLPCost:
         if any(h < 1 for h in self.hidden):
             raise ValueError(f"hidden == {tuple(self.hidden)!r}: every layer width must be >= 1.")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
-        if not isinstance(self.positive, bool | np.bool_):
-            raise TypeError(f"positive must be True or False, got {self.positive!r}.")
+        # a bool, or exactly the ints 0 / 1 (as every flag of the package)
+        object.__setattr__(self, "positive", _check_flag(self.positive, "positive"))
         check_scalar(self.init_scale, "init_scale", min_value=0.0)
 
     def _shapes(self) -> list[tuple[int, int]]:
@@ -247,7 +252,7 @@ class MLPCost:
 
 
 @dataclass(frozen=True, eq=False)
-class ParametricFit:
+class ParametricFit(FrozenArrays):
     """The result of :func:`fit_maxent_parametric`: ``params``, ``cost``, ``history``, ..."""
 
     params: np.ndarray
@@ -391,7 +396,9 @@ def fit_maxent_parametric(
     max_iter, tol
         Stop when the max-norm of the gradient is below ``tol``.
     rng : int or Generator, default 0
-        Initialisation of the parameters.
+        Initialisation of the parameters, passed to ``model.init_params`` as given.  It is
+        checked (an int seed ``>= 0`` or a ``numpy.random.Generator``) whatever the model,
+        also one that does not use it (a :class:`LinearCost` starts at zero).
 
     Returns
     -------
@@ -407,6 +414,8 @@ def fit_maxent_parametric(
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
     if method not in ("lbfgs", "adam"):
         raise ValueError(f"method == {method!r}, must be 'lbfgs' or 'adam'.")
+    # checked whatever the model (a LinearCost ignores it): an int seed >= 0 or a Generator
+    check_rng(rng)
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     _check_feasible(problems, horizon, gamma)
     d = problems[0].n_features

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_horizon, check_temperature, readonly
+from .._validation import FrozenArrays, check_horizon, check_scalar, check_temperature, readonly
 from ..dp import _check_mdp, expected_visitation, soft_value_iteration
 from ..grid import GridWorld
 from ..sampling import trajectory_log_likelihood
@@ -30,7 +30,7 @@ def empirical_visits(n_states: int, trajectories: Sequence[Trajectory]) -> np.nd
 
 
 @dataclass(frozen=True, eq=False)
-class TemperatureSweep:
+class TemperatureSweep(FrozenArrays):
     """One fit per temperature and how well each explains held-out demonstrations.
 
     Attributes
@@ -44,7 +44,8 @@ class TemperatureSweep:
         0 (a deterministic planner gives sub-optimal paths probability 0).
     cost_spread : ndarray, shape (n,)
         ``max - min`` of the learned cost over non-terminal state-actions, divided by the
-        temperature (1 at 0): a collapsing cost has a small spread.
+        temperature (1 at 0): a collapsing cost has a small spread.  0 when every state
+        is terminal (no state takes an action, so there is no cost to spread).
     fits : tuple
         The fit results.
     """
@@ -95,8 +96,9 @@ def temperature_sweep(
         model can take); the messages name ``held_out``.
     terminal_cost : array_like, shape (n_states,), optional
     margin : float, default 1.0
+        ``>= 0``.
     n_rounds : int, default 60
-        Options of the max-margin fit.
+        ``>= 1``.  Options of the max-margin fit, checked whichever temperatures are given.
 
     Returns
     -------
@@ -105,10 +107,11 @@ def temperature_sweep(
     Raises
     ------
     TypeError
-        If ``mdp`` is neither a TabularMDP nor a GridWorld, or ``temperatures`` is not a
-        sequence.
+        If ``mdp`` is neither a TabularMDP nor a GridWorld, ``temperatures`` is not a
+        sequence, ``margin`` is not a real number or ``n_rounds`` not an integer.
     ValueError
-        For invalid demonstrations or held-out paths (the message names which).
+        For invalid demonstrations or held-out paths (the message names which), a
+        ``margin < 0`` or ``n_rounds < 1``.
     """
     if isinstance(mdp, GridWorld):
         if _looks_like_demonstrations(features):  # sweep(grid, demos, temperatures, ...)
@@ -133,6 +136,9 @@ def temperature_sweep(
     temps = np.array([check_temperature(t) for t in temperatures], dtype=np.float64)
     if temps.size == 0:
         raise ValueError("temperatures is empty.")
+    # checked whichever temperatures run (they were only checked by a max-margin fit at 0)
+    margin = float(check_scalar(margin, "margin", min_value=0.0))
+    n_rounds = int(check_scalar(n_rounds, "n_rounds", kind=int, min_value=1))
     problem = make_problem(
         mdp, features, demonstrations, horizon=horizon, terminal_cost=terminal_cost
     )
@@ -159,7 +165,7 @@ def temperature_sweep(
             sol = soft_value_iteration(
                 mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost
             )
-            nll = -float(np.mean(trajectory_log_likelihood(mdp, sol, held)))
+            nll = 0.0 - float(np.mean(trajectory_log_likelihood(mdp, sol, held)))  # not -0.0
         visits = expected_visitation(
             mdp, fit.cost, horizon=horizon, temperature=float(tau), terminal_cost=terminal_cost,
             initial=held_starts,
@@ -168,7 +174,9 @@ def temperature_sweep(
         cost = cost[live] if cost.ndim == 1 else cost[live].ravel()
         errors.append(float(np.abs(visits - empirical).sum()))
         nlls.append(nll)
-        spreads.append(float(np.ptp(cost)) / (tau if tau > 0 else 1.0))
+        # (no state takes an action in an all-terminal MDP: no cost to spread, spread 0)
+        spread = float(np.ptp(cost)) if cost.size else 0.0
+        spreads.append(spread / (tau if tau > 0 else 1.0))
         fits.append(fit)
     return TemperatureSweep(
         readonly(temps),
