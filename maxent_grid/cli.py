@@ -10,7 +10,8 @@ Subcommands
 
 ``fit``
     Learn a cost from a demonstration set (linear MaxEnt, MaxEnt-LEARCH or max-margin) and
-    write it as JSON with the fit's history, plus a learning-curve image.
+    write it as JSON with the fit's history, plus a learning-curve image (``--curve PATH``,
+    default ``OUT`` with the suffix ``.curve.png``: see :func:`curve_path`).
 ``score``
     Anomaly scores (exact log-likelihood and the min-cost approximation) of a demonstration
     set under a cost, most anomalous first, as CSV.
@@ -143,6 +144,23 @@ def _distinct_output(output: Path, *inputs: str | None) -> None:
     for name in inputs:
         if name is not None and Path(name).resolve() == target:
             raise CLIError(f"output {str(output)!r} is also an input file; choose another path")
+
+
+def _output_path(text: str, suffixes: Sequence[str], option: str = "-o") -> Path:
+    """``check_output_path`` with a directory named as such (``-o adir/`` used to be
+    reported as an 'unsupported extension' of ``''``), any problem a :class:`CLIError`."""
+    from ._io import check_output_path
+
+    if text.endswith(("/", os.sep)) or Path(text).is_dir():
+        example = "out." + ("png" if "png" in suffixes else sorted(suffixes)[0])
+        raise CLIError(
+            f"{option}: {text!r} is a directory; give a file name, e.g. "
+            f"{str(Path(text) / example)!r}"
+        )
+    try:
+        return check_output_path(text, suffixes)
+    except ValueError as error:
+        raise CLIError(_one_line(str(error))) from None
 
 
 def _seed(text: str) -> int:
@@ -529,6 +547,21 @@ on short paths.  Cells are R,C with row 0 at the top (see 'maxent-grid maps').
 """
 
 
+def _add_dynamics_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--connectivity`` and ``--slip``: the map options every subcommand takes."""
+    parser.add_argument(
+        "--connectivity", type=int, choices=(4, 8), default=4, help="4 or 8 neighbours (default 4)"
+    )
+    parser.add_argument(
+        "--slip",
+        type=_real,
+        default=0.0,
+        metavar="P",
+        help="slip probability in [0, 1) (default 0); use the options the demonstrations "
+        "were recorded with",
+    )
+
+
 def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "map",
@@ -555,15 +588,16 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         "--horizon",
         type=_bounded_int(MAX_HORIZON),
         metavar="H",
-        help="number of actions (default: twice the shortest start-goal path, or "
-        "2*(rows+cols) with slip or without a goal)",
+        help=f"number of actions, 1 to {MAX_HORIZON} (default: twice the shortest start-goal "
+        "path, or 2*(rows+cols) with slip or without a goal)",
     )
     parser.add_argument(
         "--temperature",
         type=_real,
         default=1.0,
         metavar="T",
-        help="tau >= 0 (default 1; 0 is hard-min)",
+        help="tau >= 0 (default 1; 0 is the hard-min planner: render draws it, while "
+        "sample, fit and score need tau > 0)",
     )
     parser.add_argument("--start", type=_cell, metavar="R,C", help="start cell (row,col)")
     parser.add_argument("--goal", type=_cell, metavar="R,C", help="the single goal cell (row,col)")
@@ -576,16 +610,7 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="demonstration set (.json or .csv) to draw as paths over the visitation map",
     )
-    parser.add_argument(
-        "--connectivity", type=int, choices=(4, 8), default=4, help="4 or 8 neighbours (default 4)"
-    )
-    parser.add_argument(
-        "--slip",
-        type=_real,
-        default=0.0,
-        metavar="P",
-        help="slip probability in [0, 1) (default 0)",
-    )
+    _add_dynamics_arguments(parser)
     parser.add_argument(
         "--dpi",
         type=_dpi,
@@ -606,12 +631,9 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_render(args: argparse.Namespace) -> int:
     """``maxent-grid render``: see :data:`RENDER_EPILOG`."""
-    from ._io import FIGURE_FORMATS, check_output_path
+    from ._io import FIGURE_FORMATS
 
-    try:
-        output = check_output_path(args.output, FIGURE_FORMATS)
-    except ValueError as error:
-        raise CLIError(_one_line(str(error))) from None
+    output = _output_path(args.output, FIGURE_FORMATS)
     _distinct_output(output, args.map, args.weights, args.demos)
     # Validate the cheap inputs before loading anything heavy.
     if args.cost is not None:
@@ -644,7 +666,7 @@ def run_render(args: argparse.Namespace) -> int:
     grid = placed.grid
     # A terrain class can vanish under a moved goal; its weight then has no cell to act on.
     cost = cost_from_weights(grid, weights, option)
-    demos = None if args.demos is None else _load_demos(args.demos, grid)
+    demos = None if args.demos is None else _load_demos(args.demos, grid, "--demos", args)
     n_rows, n_cols = grid.shape
     distance = goal_distance(grid, placed.initial)
     horizon = args.horizon if args.horizon is not None else _horizon_for(grid, distance)
@@ -771,14 +793,52 @@ def _json_bytes(document: Mapping[str, Any]) -> bytes:
     return (json.dumps(document, indent=1, allow_nan=False) + "\n").encode("utf-8")
 
 
-def _load_demos(path: str, grid: Any) -> Any:
-    """``load_demonstrations(path, grid)``, any problem with the file a :class:`CLIError`."""
+def _recorded_map_options(path: str) -> dict[str, Any] | None:
+    """The ``metadata.map_options`` a JSON demonstration file records (``sample`` writes
+    them), or None."""
+    options = _stored(path, "metadata")
+    options = options.get("map_options") if isinstance(options, dict) else None
+    return options if isinstance(options, dict) else None
+
+
+def _options_hint(path: str, args: argparse.Namespace | None) -> str:
+    """A hint naming the map options the file was recorded with, where this command's
+    differ (a 4-connected demonstration read with ``--connectivity 8`` takes impossible
+    steps: the action numbers mean other moves)."""
+    recorded = _recorded_map_options(path)
+    if args is None or recorded is None:
+        return ""
+    defaults = {"connectivity": 4, "slip": 0.0}
+    differ = []
+    for key, default in defaults.items():
+        value = recorded.get(key, default)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            if value != getattr(args, key, default):
+                differ.append(f"--{key} {value:g}")
+    if not differ:
+        return ""
+    mine = ", ".join(f"--{key} {getattr(args, key):g}" for key in defaults)
+    return (
+        f"; the file records {', '.join(differ)} in its map_options and this command uses "
+        f"{mine}: run it with the file's options"
+    )
+
+
+def _load_demos(path: str, grid: Any, option: str, args: argparse.Namespace | None = None):
+    """``load_demonstrations(path, grid)``, any problem with the file a :class:`CLIError`
+    that starts with ``option`` (and names the file once)."""
     import maxent_grid as mg
 
     try:
         return mg.load_demonstrations(path, grid)
     except (ValueError, TypeError, OSError) as error:  # all the loaders raise for a bad file
-        raise CLIError(f"{path}: {_one_line(str(error))}") from None
+        message = _one_line(str(error))
+        if repr(str(path)) not in message and str(path) not in message:
+            message = f"{str(path)!r}: {message}"
+        hint = _options_hint(path, args)
+        if hint:
+            message = message.rstrip(".") + hint
+        raise CLIError(f"{option}: {message}") from None
 
 
 def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.ndarray]:
@@ -818,10 +878,30 @@ Examples:
   maxent-grid render classroom --weights weights.json -o fitted.png
 
 Writes the learned cost (linear methods: {"weights": {feature: value}}; learch: a per
-state-action "cost" table) with the fit's history, and the learning curve as a PNG beside it
-(OUT with the suffix .png, or --curve PATH).  The horizon defaults to the longest
-demonstration; when every demonstration ends at a goal the goal is enforced.
+state-action "cost" table) with the fit's history, and the learning curve as an image beside
+it: OUT with the suffix .curve.png (weights.json -> weights.curve.png, a name no render
+output of yours is likely to have), or --curve PATH.  Both paths are printed.  The horizon
+defaults to the longest demonstration; when every demonstration ends at a goal the goal is
+enforced.
 """
+
+
+def curve_path(output: str | os.PathLike[str]) -> Path:
+    """Default learning-curve path of ``fit -o OUT``: ``OUT`` with the suffix ``.curve.png``.
+
+    ``weights.json`` gives ``weights.curve.png``: not ``weights.png``, which a user's own
+    ``render ... -o weights.png`` may already have written (and ``fit`` replaced).
+
+    Parameters
+    ----------
+    output : str or path-like
+        The ``-o`` path of ``fit`` (a ``.json`` file).
+
+    Returns
+    -------
+    Path
+    """
+    return Path(output).with_suffix(".curve.png")
 
 
 def _add_fit_arguments(parser: argparse.ArgumentParser) -> None:
@@ -834,7 +914,12 @@ def _add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         help="linear MaxEnt (L-BFGS), MaxEnt-LEARCH with regression trees, or max-margin "
         "planning (default maxent)",
     )
-    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
+    parser.add_argument(
+        "--horizon",
+        type=_bounded_int(MAX_HORIZON),
+        metavar="H",
+        help=f"number of actions, 1 to {MAX_HORIZON} (default: the longest demonstration)",
+    )
     parser.add_argument(
         "--temperature",
         type=_positive_real,
@@ -849,29 +934,28 @@ def _add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="boosting rounds for learch and max-margin (default 60)",
     )
-    parser.add_argument("--connectivity", type=int, choices=(4, 8), default=4)
-    parser.add_argument("--slip", type=_real, default=0.0, metavar="P")
-    parser.add_argument("--curve", metavar="PATH", help="learning-curve image path")
+    _add_dynamics_arguments(parser)
+    parser.add_argument(
+        "--curve",
+        metavar="PATH",
+        help="learning-curve image, .png, .svg or .pdf (default: OUT with the suffix "
+        ".curve.png, e.g. weights.json -> weights.curve.png)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="OUT", help="output .json")
 
 
 def run_fit(args: argparse.Namespace) -> int:
     """``maxent-grid fit``: learn a cost from demonstrations."""
-    from ._io import FIGURE_FORMATS, check_output_path
+    from ._io import FIGURE_FORMATS
 
-    try:
-        output = check_output_path(args.output, ("json",))
-        curve = check_output_path(
-            args.curve or str(Path(args.output).with_suffix(".png")), FIGURE_FORMATS
-        )
-        _distinct_output(output, args.demos, args.map)
-        _distinct_output(curve, args.demos, args.map)
-    except ValueError as error:
-        raise CLIError(_one_line(str(error))) from None
+    output = _output_path(args.output, ("json",))
+    curve = _output_path(args.curve or str(curve_path(output)), FIGURE_FORMATS, "--curve")
+    _distinct_output(output, args.demos, args.map)
+    _distinct_output(curve, args.demos, args.map)
     import maxent_grid as mg
 
     grid = _load_grid(args.map, args.connectivity, args.slip)
-    demos = list(_load_demos(args.demos, grid))
+    demos = list(_load_demos(args.demos, grid, "DEMOS", args))
     horizon, terminal_cost = _demo_horizon(demos, grid, args.horizon)
     common = dict(horizon=horizon, terminal_cost=terminal_cost)
     total = 500 if args.method == "maxent" else args.rounds
@@ -941,7 +1025,7 @@ def run_fit(args: argparse.Namespace) -> int:
     status = "converged" if fit.converged else "not converged"
     print(
         f"fit {args.method} on {grid.name} ({len(demos)} demonstrations, horizon {horizon}, "
-        f"{status}) -> {output}, {curve}"
+        f"{status}) -> {output}; learning curve -> {curve}"
     )
     return 0
 
@@ -965,15 +1049,20 @@ def _add_score_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--weights", required=True, metavar="FILE", help="weights or cost JSON (from fit)"
     )
-    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
+    parser.add_argument(
+        "--horizon",
+        type=_bounded_int(MAX_HORIZON),
+        metavar="H",
+        help=f"number of actions, 1 to {MAX_HORIZON} (default: the longest demonstration, "
+        "or the fit's horizon stored in the weights file)",
+    )
     parser.add_argument(
         "--temperature",
         type=_positive_real,
         metavar="T",
         help="tau > 0 (default: the weights file's, else 1)",
     )
-    parser.add_argument("--connectivity", type=int, choices=(4, 8), default=4)
-    parser.add_argument("--slip", type=_real, default=0.0, metavar="P")
+    _add_dynamics_arguments(parser)
     parser.add_argument("-o", "--output", required=True, metavar="OUT", help="output .csv")
 
 
@@ -990,19 +1079,16 @@ def run_score(args: argparse.Namespace) -> int:
     import csv
     import io
 
-    from ._io import check_output_path, write_bytes_atomic
+    from ._io import write_bytes_atomic
 
-    try:
-        output = check_output_path(args.output, ("csv",))
-    except ValueError as error:
-        raise CLIError(_one_line(str(error))) from None
+    output = _output_path(args.output, ("csv",))
     _distinct_output(output, args.demos, args.weights, args.map)
     user = read_weights_file(args.weights)
     import maxent_grid as mg
 
     grid = _load_grid(args.map, args.connectivity, args.slip)
     cost = cost_from_weights(grid, user, "--weights")
-    demos = list(_load_demos(args.demos, grid))
+    demos = list(_load_demos(args.demos, grid, "DEMOS", args))
     stored_horizon = _stored(args.weights, "horizon")
     requested = args.horizon
     if requested is None and isinstance(stored_horizon, int) and stored_horizon >= 1:
@@ -1082,24 +1168,29 @@ def _add_sample_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="number of trajectories (default 10)",
     )
-    parser.add_argument("--horizon", type=_bounded_int(MAX_HORIZON), metavar="H")
-    parser.add_argument("--temperature", type=_positive_real, default=1.0, metavar="T")
+    parser.add_argument(
+        "--horizon",
+        type=_bounded_int(MAX_HORIZON),
+        metavar="H",
+        help=f"number of actions, 1 to {MAX_HORIZON} (default: as in render)",
+    )
+    parser.add_argument(
+        "--temperature",
+        type=_positive_real,
+        default=1.0,
+        metavar="T",
+        help="tau > 0 (default 1; sampling needs tau > 0, render takes 0 as hard-min)",
+    )
     parser.add_argument(
         "--seed", type=_seed, default=0, metavar="S", help="random seed >= 0 (default 0)"
     )
-    parser.add_argument("--connectivity", type=int, choices=(4, 8), default=4)
-    parser.add_argument("--slip", type=_real, default=0.0, metavar="P")
+    _add_dynamics_arguments(parser)
     parser.add_argument("-o", "--output", required=True, metavar="OUT", help=".json or .csv")
 
 
 def run_sample(args: argparse.Namespace) -> int:
     """``maxent-grid sample``: draw trajectories from the MaxEnt model of a cost."""
-    from ._io import check_output_path
-
-    try:
-        output = check_output_path(args.output, ("json", "csv"))
-    except ValueError as error:
-        raise CLIError(_one_line(str(error))) from None
+    output = _output_path(args.output, ("json", "csv"))
     _distinct_output(output, args.weights, args.map)
     if args.cost is not None:
         user, option = parse_cost_spec(args.cost), "--cost"
@@ -1134,12 +1225,15 @@ def run_sample(args: argparse.Namespace) -> int:
             metadata=None
             if output.suffix.lower() == ".csv"
             else {
+                # (the map options the demonstrations are only valid with: a fit or a
+                # render with other ones names them when a step turns out impossible)
+                "map_options": {"connectivity": args.connectivity, "slip": args.slip},
                 "sampled_from": {
                     "horizon": horizon,
                     "temperature": args.temperature,
                     "seed": args.seed,
                     "goal_enforced": bool(enforce),
-                }
+                },
             },
         )
     except (ValueError, OSError) as error:

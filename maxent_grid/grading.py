@@ -128,7 +128,16 @@ MSG_NOT_IMPLEMENTED = (
     "Replace the placeholder (`raise NotImplementedError()`, or `...`) with your code, run "
     "that cell, then run this check again."
 )
+MSG_PRINTED_NOT_RETURNED = (
+    "{function} printed its result instead of returning it: every case returned None after "
+    "printing. End the function with `return ...` (print shows a value, return hands it to "
+    "the caller), run that cell, then run this check again."
+)
 MSG_CASE_NOT_IMPLEMENTED = "case {case!r}: not implemented yet (NotImplementedError)."
+MSG_CASE_PRINTED_NONE = (
+    "case {case!r}: {function} returned None after printing {text!r}: did you print instead "
+    "of return?"
+)
 MSG_CASE_RETURNED_NONE = (
     "case {case!r}: {function} returned None: is it finished, and does it `return` its result?"
 )
@@ -160,6 +169,10 @@ MSG_LOW_PRECISION = (
     "and return float64."
 )
 MSG_TEXT = "{name} is a {kind}, not an array of numbers."
+MSG_STDOUT = (
+    "Note: your function printed {n} line(s) while it was graded (first: {text!r}); the check "
+    "keeps that output out of the cell. Call your function yourself on one case to see it."
+)
 MSG_STDERR = (
     "Note: your function wrote to stderr ({text!r}); the check captured it, but in a "
     "notebook graded by nbgrader any output to stderr (print(..., file=sys.stderr), "
@@ -182,6 +195,18 @@ MSG_WEAK = "In {k} of {n} wrong cases only, consistent with ({key}): {explanatio
 MSG_NO_DIAGNOSIS = (
     "No common mistake matches your output; compare your code, line by line, with the "
     "equations of the exercise and run it on the failing case by hand."
+)
+MSG_FIX_RETURN = (
+    "Every failure above is about what {function} returns (its type, shape or precision), "
+    "not about the numbers: make it return {returns}, in float64, with the shapes the case "
+    "lines expect (a column (n, 1) or a row (1, n) is not a 1-D array of shape (n,): "
+    "np.ravel it), then run this check again; the values are judged once the shape is right."
+)
+MSG_FIX_PRECISION = (
+    "Every failing case came back in low precision (float32 or float16), which rounds the "
+    "values past the tolerance: compute and return float64 (no .astype(np.float32), no "
+    "dtype=np.float32), then run this check again. Rounded values are not diagnosed: they "
+    "can look like another mistake (rounding 999999.9997 to float32 gives the hard min 1e6)."
 )
 MSG_UNKNOWN_CASE = "case {case!r} is not a case of {check}; its cases are {names}."
 MSG_UNKNOWN_CHECK = "{check!r} is not a check; the checks are {names}."
@@ -341,7 +366,16 @@ DIAG_LEARCH_UNWEIGHTED = (
 )
 DIAG_LEARCH_FINAL_STATE = (
     "counted the final state: only states where an action is taken carry cost, so count "
-    "s_t for t < len(trajectory) (and the model's state-action visits), not the last state."
+    "s_t for t < len(trajectory) (and the model's state-action visits), not the last state, "
+    "on the demonstrations' side as on the model's."
+)
+DIAG_SAMPLED_EXPECTATION = (
+    "close but not exact: your output is within a few percent of the expected one, with no "
+    "pattern a common mistake explains. Did you sample trajectories to estimate the expected "
+    "feature counts? The exercise asks for the exact expectation, "
+    "E_theta[sum_t phi] = sum_t sum_(s, a) rho_t(s, a) phi(s, a) from the forward pass "
+    "(rho_t = D_t(s) pi_t(a|s)), which has no sampling noise; a sampled estimate is off by "
+    "about 1/sqrt(n_samples) and changes from run to run."
 )
 
 #: Every diagnosis key and its explanation; ``CheckResult.diagnoses`` holds these keys.
@@ -382,6 +416,7 @@ DIAGNOSES: dict[str, str] = {
     "learch_unweighted": DIAG_LEARCH_UNWEIGHTED,
     "learch_regressor": DIAG_LEARCH_REGRESSOR,
     "learch_final_state": DIAG_LEARCH_FINAL_STATE,
+    "sampled_expectation": DIAG_SAMPLED_EXPECTATION,
 }
 
 
@@ -411,6 +446,11 @@ class CaseResult:
         The name of the exception the student's function raised, if it did (``"None"``
         when it returned None, as an unfinished function does; ``"SystemExit"`` when it
         called ``sys.exit``; ``"TimedOut"`` when it ran past :data:`CASE_TIME_LIMIT`).
+    problem : str or None
+        What kind of failure it is when it is not about the values: ``"return"`` (the
+        wrong type or structure, or only the wrong shape), ``"precision"`` (returned in
+        float32 or float16: its values are then not diagnosed), ``"printed"`` (returned
+        None after printing); None otherwise.
     """
 
     name: str
@@ -420,6 +460,7 @@ class CaseResult:
     message: str
     diagnoses: tuple[str, ...] = ()
     error_type: str | None = None
+    problem: str | None = None
 
 
 @dataclass(frozen=True)
@@ -493,6 +534,14 @@ class _Spec:
     reference: Callable[..., tuple]
     variants: tuple[tuple[str, Callable[..., tuple | None]], ...]
     properties: Callable[[_Case, tuple], list[str]] | None = None
+    #: Diagnosis key for an output close to the expected one that no variant explains
+    #: (a sampled estimate in place of an exact expectation).
+    near_miss: str | None = None
+
+
+#: Relative size of the error (to ``max(1, max |expected|)``) that counts as "close but not
+#: exact" for :attr:`_Spec.near_miss`.
+NEAR_MISS = 0.05
 
 
 class _BadOutput(Exception):
@@ -532,14 +581,18 @@ def _time_limit(seconds: float):
 
 
 @contextmanager
-def _sandbox(record: bool = True, stderr: io.StringIO | None = None):
+def _sandbox(
+    record: bool = True, stderr: io.StringIO | None = None, stdout: io.StringIO | None = None
+):
     """Record (not raise, not print) warnings; overflow, 0/0 and x/0 become warnings;
     what the student writes to stderr goes to ``stderr`` (nbgrader scores a cell that
-    writes to stderr 0)."""
+    writes to stderr 0), and what it prints to ``stdout`` (kept out of the cell, where six
+    cases of debugging output would bury the report)."""
     with (
         warnings.catch_warnings(record=True) as caught,
         np.errstate(over="warn", divide="warn", invalid="warn", under="ignore"),
         contextlib.redirect_stderr(io.StringIO() if stderr is None else stderr),
+        contextlib.redirect_stdout(io.StringIO() if stdout is None else stdout),
     ):
         warnings.simplefilter("always" if record else "ignore")
         yield caught
@@ -677,11 +730,26 @@ def _diagnose(spec, case, got, expected, wrong) -> list[str]:
             keys.append(key)
     if case.nan_diagnosis is not None and any(np.isnan(g).any() for g in got):
         keys.append(case.nan_diagnosis)
+    if not keys and spec.near_miss is not None and _near_miss(spec, got, expected, wrong):
+        keys.append(spec.near_miss)
     if spec.properties is not None:
         for key in spec.properties(case, got):
             if key not in keys:
                 keys.append(key)
     return keys
+
+
+def _near_miss(spec: _Spec, got: tuple, expected: tuple, wrong: list[str]) -> bool:
+    """Whether every wrong output is finite and within :data:`NEAR_MISS` of the expected."""
+    for name in wrong:
+        i = spec.outputs.index(name)
+        g, e = got[i], expected[i]
+        if g.shape != e.shape or not (np.isfinite(g).all() and np.isfinite(e).all()):
+            return False
+        scale = max(1.0, float(np.abs(e).max(initial=0.0)))
+        if float(np.abs(g - e).max(initial=0.0)) > NEAR_MISS * scale:
+            return False
+    return True
 
 
 def _fresh(args: tuple) -> tuple:
@@ -711,17 +779,33 @@ def _run_case(
     case: _Case,
     stderr: io.StringIO | None = None,
     seconds: float = CASE_TIME_LIMIT,
+    stdout: io.StringIO | None = None,
 ) -> CaseResult:
     expected = tuple(np.asarray(e, dtype=np.float64) for e in spec.reference(*case.args))
     if seconds <= 0.0:
         details = MSG_BUDGET_SPENT.format(check=spec.check, seconds=CHECK_TIME_LIMIT)
         message = MSG_CASE_FAILED.format(case=case.name, details=details)
         return CaseResult(case.name, False, 0.0, 1.0, message, (), "TimedOut")
-    with _sandbox(stderr=stderr) as caught:
+    printed = io.StringIO()
+    try:
+        return _run_case_captured(spec, student, case, expected, stderr, seconds, printed)
+    finally:
+        if stdout is not None:
+            stdout.write(printed.getvalue())
+
+
+def _run_case_captured(spec, student, case, expected, stderr, seconds, printed) -> CaseResult:
+    with _sandbox(stderr=stderr, stdout=printed) as caught:
         try:
             with _time_limit(seconds):
                 raw = student(*_fresh(case.args))
             if raw is None:
+                text = printed.getvalue().strip()
+                if text:
+                    message = MSG_CASE_PRINTED_NONE.format(
+                        case=case.name, function=spec.function, text=_first_line(text)
+                    )
+                    return CaseResult(case.name, False, 0.0, 1.0, message, (), "None", "printed")
                 message = MSG_CASE_RETURNED_NONE.format(case=case.name, function=spec.function)
                 return CaseResult(case.name, False, 0.0, 1.0, message, (), "None")
             got = _as_outputs(raw, spec, expected)
@@ -738,9 +822,8 @@ def _run_case(
             message = MSG_CASE_FAILED.format(case=case.name, details=details)
             return CaseResult(case.name, False, 0.0, 1.0, message, (), "TimedOut")
         except _BadOutput as bad:
-            return CaseResult(
-                case.name, False, 0.0, 1.0, MSG_CASE_FAILED.format(case=case.name, details=bad)
-            )
+            message = MSG_CASE_FAILED.format(case=case.name, details=bad)
+            return CaseResult(case.name, False, 0.0, 1.0, message, problem="return")
         except KeyboardInterrupt:
             raise  # the user's own interrupt (Ctrl-C) stops the check
         except BaseException as error:  # Exception, and GeneratorExit or a student's own
@@ -752,14 +835,40 @@ def _run_case(
     messages, wrong = _compare(spec, case, got, expected)
     if not wrong:
         return CaseResult(case.name, True, 1.0, 1.0, MSG_CASE_PASSED.format(case=case.name))
-    keys = _diagnose(spec, case, got, expected, wrong)
+    problem = None
     if low:
+        # Rounded values can look like a wrong formula (float32 rounds 999999.9997 to the
+        # hard min 1e6): a precision problem is named, the values are not diagnosed.
+        keys: list[str] = []
         messages.append(low)
+        problem = "precision"
+    else:
+        keys = _diagnose(spec, case, got, expected, wrong)
+        shapes = [
+            got[spec.outputs.index(n)].shape != expected[spec.outputs.index(n)].shape for n in wrong
+        ]
+        if all(shapes):
+            problem = "return"
     if caught:
         first = caught[0]
         messages.append(MSG_WARNED.format(category=first.category.__name__, message=first.message))
     message = MSG_CASE_FAILED.format(case=case.name, details=" ".join(messages))
-    return CaseResult(case.name, False, 0.0, 1.0, message, tuple(keys))
+    return CaseResult(case.name, False, 0.0, 1.0, message, tuple(keys), None, problem)
+
+
+def _first_line(text: str, width: int = 80) -> str:
+    return text.strip().splitlines()[0][:width]
+
+
+def _closing_advice(spec: _Spec, failed: list[CaseResult], weak: list[str]) -> str:
+    """The closing line when no mistake explains most wrong cases: about the return type,
+    shape or precision when every wrong case is such a problem, else the generic advice."""
+    problems = {r.problem for r in failed if r.error_type is None}
+    if problems == {"precision"}:
+        return MSG_FIX_PRECISION
+    if problems and None not in problems:
+        return MSG_FIX_RETURN.format(function=spec.function, returns=spec.returns)
+    return MSG_NO_SINGLE_DIAGNOSIS if weak else MSG_NO_DIAGNOSIS
 
 
 def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
@@ -772,10 +881,17 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
             check=spec.check, n_passed=0, n_cases=n_cases, score=0, max_score=n_cases
         )
         return CheckResult(spec.check, 0.0, float(n_cases), False, (summary, message), records)
-    stderr = io.StringIO()
+    stderr, stdout = io.StringIO(), io.StringIO()
     deadline = time.monotonic() + CHECK_TIME_LIMIT
     records = tuple(
-        _run_case(spec, student, case, stderr, min(CASE_TIME_LIMIT, deadline - time.monotonic()))
+        _run_case(
+            spec,
+            student,
+            case,
+            stderr,
+            min(CASE_TIME_LIMIT, deadline - time.monotonic()),
+            stdout,
+        )
         for case in selected
     )
     counts = Counter(key for record in records for key in record.diagnoses)
@@ -797,7 +913,11 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
     if not failed:
         feedback.append(MSG_ALL_PASSED.format(function=spec.function))
     elif all(r.error_type in ("NotImplementedError", "None") for r in records):
-        feedback.append(MSG_NOT_IMPLEMENTED.format(function=spec.function))
+        if any(r.problem == "printed" for r in records):
+            feedback.extend(r.message for r in failed if r.problem == "printed")
+            feedback.append(MSG_PRINTED_NOT_RETURNED.format(function=spec.function))
+        else:
+            feedback.append(MSG_NOT_IMPLEMENTED.format(function=spec.function))
     else:
         feedback.extend(r.message for r in failed)
         # A variant can match one case by coincidence (a case where that mistake happens to
@@ -812,12 +932,16 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
                 MSG_ALSO.format(key=key, explanation=DIAGNOSES[key]) for key in strong[1:3]
             )
         elif wrong:
-            feedback.append(MSG_NO_SINGLE_DIAGNOSIS if weak else MSG_NO_DIAGNOSIS)
+            feedback.append(_closing_advice(spec, failed, weak))
         feedback.extend(
             MSG_WEAK.format(key=key, k=counts[key], n=wrong, explanation=DIAGNOSES[key])
             for key in weak[: max(0, 3 - len(strong))]
         )
         ranked = tuple(strong + weak)
+    shown = stdout.getvalue().strip()
+    if shown and not any(r.problem == "printed" for r in records):
+        n_lines = len(shown.splitlines())
+        feedback.append(MSG_STDOUT.format(n=n_lines, text=_first_line(shown)))
     written = stderr.getvalue().strip()
     if written:
         feedback.append(MSG_STDERR.format(text=written.splitlines()[0][:80]))
@@ -1797,6 +1921,7 @@ _GRADIENT_SPEC = _Spec(
         ("horizon", _gradient_variant("horizon_minus")),
         ("horizon", _gradient_variant("horizon_longest")),
     ),
+    near_miss="sampled_expectation",
 )
 
 
@@ -1829,7 +1954,8 @@ def check_maxent_gradient(maxent_gradient: Callable, *, cases: Any = None) -> Ch
     horizon given, not the demonstrations' length); a slippery grid; an MDP where every
     step has the same features (gradient 0); horizon 1.  Diagnoses: ``gradient_sign``
     (empirical and expected swapped), ``sum_not_mean``, ``wrong_start``,
-    ``forgot_terminal``, ``horizon``.
+    ``forgot_terminal``, ``horizon``, and ``sampled_expectation`` for an answer within a
+    few percent of the exact one that no mistake explains (a sampled estimate).
 
     Parameters
     ----------
@@ -1844,14 +1970,18 @@ def check_maxent_gradient(maxent_gradient: Callable, *, cases: Any = None) -> Ch
 
 
 # ---------------------------------------------------------------------- LEARCH round
-def _learch_data(P, features, demonstrations, cost, horizon, terminal, *, start=None, final=False):
+def _learch_data(
+    P, features, demonstrations, cost, horizon, terminal, *, start=None, final: bool | str = False
+):
+    """The LEARCH data set; ``final=True`` counts ``s_T`` on both sides (the model's state
+    visits, the demonstrations' every state), ``final="demo"`` on the teacher's only."""
     demos = list(demonstrations)
     n_states = P.shape[0]
     if start is None:
         start = _start_distribution(demos, n_states)
     mdp = _mdp(P, terminal)
     ev = expected_visitation(mdp, cost, horizon=horizon, initial=start)
-    model = np.array(ev.states) if final else ev.state_actions.sum(axis=1)
+    model = np.array(ev.states) if final is True else ev.state_actions.sum(axis=1)
     demo = np.zeros(n_states)
     for xi in demos:
         np.add.at(demo, xi.states if final else xi.states[:-1], 1.0)
@@ -1862,8 +1992,10 @@ def _learch_data(P, features, demonstrations, cost, horizon, terminal, *, start=
     return X, y, w
 
 
-def _learch_fit(regressor, X, y, w, unweighted=False):
-    keep = w > 0
+def _learch_fit(regressor, X, y, w, unweighted: bool | str = False):
+    """Fit a copy of ``regressor`` on the rows of non-zero weight; ``unweighted=True``
+    gives those rows weight 1, ``unweighted="all"`` keeps every row, each of weight 1."""
+    keep = w > 0 if unweighted != "all" else np.ones(len(w), dtype=bool)
     h = copy.deepcopy(regressor)
     weights = np.ones(int(keep.sum())) if unweighted else w[keep]
     h.fit(X[keep], y[keep], weights)
@@ -1884,10 +2016,13 @@ def _learch_variant(kind: str):
             options["start"] = live / live.sum()
         if kind == "final":
             options["final"] = True
+        if kind == "final_demo":  # s_T counted for the teacher only
+            options["final"] = "demo"
         X, y, w = _learch_data(P, features, demonstrations, cost, horizon, terminal, **options)
         if kind == "least_squares":
             regressor = LinearLeastSquares()
-        h = _learch_fit(regressor, X, y, w, unweighted=kind == "unweighted")
+        unweighted = {"unweighted": True, "unweighted_all": "all"}.get(kind, False)
+        h = _learch_fit(regressor, X, y, w, unweighted=unweighted)
         step = h.predict(features)
         if kind == "sign":
             return (cost - step_size * step,)
@@ -2018,9 +2153,11 @@ _LEARCH_SPEC = _Spec(
         ("learch_replaced", _learch_variant("replaced")),
         ("learch_replaced", _learch_variant("replaced_no_step")),
         ("learch_unweighted", _learch_variant("unweighted")),
+        ("learch_unweighted", _learch_variant("unweighted_all")),
         ("learch_regressor", _learch_variant("least_squares")),
         ("wrong_start", _learch_variant("uniform_start")),
         ("learch_final_state", _learch_variant("final")),
+        ("learch_final_state", _learch_variant("final_demo")),
     ),
 )
 
@@ -2059,7 +2196,9 @@ def check_learch_round(learch_round: Callable, *, cases: Any = None) -> CheckRes
     demonstrations; a depth-1 tree on cell coordinates (where least squares in its place
     gives another step); an MDP with one possible path (teacher and model agree: the cost
     is unchanged).  Diagnoses: ``learch_sign``, ``learch_no_step``, ``learch_replaced``,
-    ``learch_unweighted``, ``learch_regressor``, ``wrong_start``, ``learch_final_state``.
+    ``learch_unweighted`` (rows of weight 1, with or without the zero-weight rows),
+    ``learch_regressor``, ``wrong_start``, ``learch_final_state`` (``s_T`` counted on both
+    sides or on the teacher's only).
 
     Parameters
     ----------
@@ -2084,6 +2223,13 @@ def _ll_variant(kind: str):
     def variant(P, cost, trajectory, horizon, temperature, terminal):
         mdp = _mdp(P, terminal)
         tau = 1.0 if kind == "unit" else temperature
+        if kind == "no_terminal":  # the DP ignores `terminal`: the goal keeps paying cost
+            if not np.any(terminal):
+                return None
+            open_mdp = _mdp(P, np.zeros_like(np.asarray(terminal)))
+            sol = soft_value_iteration(open_mdp, cost, horizon=horizon, temperature=tau)
+            path_cost = trajectory_cost(mdp, cost, trajectory)
+            return (-path_cost / tau - sol.log_partition[int(trajectory.states[0])],)
         if kind == "unit" and temperature == 1.0:
             return None
         path_cost = trajectory_cost(mdp, cost, trajectory)
@@ -2182,6 +2328,7 @@ _LL_SPEC = _Spec(
         ("horizon", _ll_variant("horizon_minus")),
         ("horizon", _ll_variant("horizon_own")),
         ("wrong_start_state", _ll_variant("state_zero")),
+        ("forgot_terminal", _ll_variant("no_terminal")),
     ),
 )
 
@@ -2208,7 +2355,7 @@ def check_log_likelihood(log_likelihood: Callable, *, cases: Any = None) -> Chec
     Battery: a shortest path at temperatures 1 and 5; a path through water; a dawdling path
     at temperature 0.25; a path from a middle state; a forbidden move.  Diagnoses:
     ``forgot_log_z``, ``log_z_sign``, ``planner_approximation``, ``temperature_ignored``,
-    ``temperature_one_term``, ``horizon``, ``wrong_start_state``.
+    ``temperature_one_term``, ``horizon``, ``wrong_start_state``, ``forgot_terminal``.
 
     Parameters
     ----------

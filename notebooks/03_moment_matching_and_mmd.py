@@ -123,12 +123,10 @@ for lam in rng.normal(size=(3, 3)):
 
 # %%
 exact_gap = exact["teacher"] - exact["model B (water-blind)"]
-print(
-    "||lambda||_inf <= 1:",
-    np.abs(exact_gap).sum(),
-    "   ||lambda||_2 <= 1:",
-    np.linalg.norm(exact_gap),
-)
+# (each number is the IPM, the largest gap over the class named: not a bound on lambda)
+l1_ipm, l2_ipm = np.abs(exact_gap).sum(), np.linalg.norm(exact_gap)
+print(f"IPM over the class ||lambda||_inf <= 1 (the L1 norm of the gap): {l1_ipm:.4f}")
+print(f"IPM over the class ||lambda||_2 <= 1   (the L2 norm of the gap): {l2_ipm:.4f}")
 
 # %% [markdown]
 # ## MMD: an IPM over a ball of a reproducing kernel Hilbert space

@@ -186,8 +186,13 @@ fig
 # ## How much data?
 #
 # The larger `campus` map (grass, roads, ponds; 60 steps) shows the rate. We fit on random
-# subsets of $N$ of its 100 example demonstrations and score each fit on 1000 fresh paths
-# from the true model: the *excess* held-out NLL over the true cost falls roughly like
+# subsets of $N$ of its 100 example demonstrations and score each fit by its *expected*
+# held-out NLL under the true model, the average of $-\log p_\theta(\xi)$ over infinitely
+# many fresh paths. It is exact and cheap, with no sampling noise: for deterministic
+# dynamics $E_{\text{true}}[-\log p_\theta(\xi)] = \theta \cdot E_{\text{true}}[\sum_t
+# \phi] + E_{s_0}[\log Z_\theta(s_0)]$, one forward pass under the true cost and one
+# softmin pass per fit. The *excess* held-out NLL over the true cost (the KL divergence
+# from the true path distribution to the learned one) falls roughly like
 # $1/N$, the classical rate of maximum likelihood (each of the $d$ weights contributes
 # about $1/(2N)$). Weights that the data barely constrain (water, rarely entered) stay
 # uncertain, but they also matter little for predicting behaviour.
@@ -206,11 +211,17 @@ def campus_solution(weights):
     )
 
 
-fresh = mg.sample_trajectories(campus.mdp, campus_solution(campus_true), 1000, rng=123)
+# E_true[sum_t phi(s_t, a_t)]: the feature counts of the true model, exactly
+true_visits = mg.expected_visitation(
+    campus.mdp, campus.features @ campus_true, horizon=campus_horizon, terminal_cost=campus_goal
+)
+true_counts = mg.expected_feature_counts(campus.features, true_visits)
 
 
 def campus_nll(weights):
-    return -np.mean(mg.trajectory_log_likelihood(campus.mdp, campus_solution(weights), fresh))
+    """Expected NLL of a fresh path of the true model under ``weights`` (temperature 1)."""
+    log_z = campus_solution(weights).log_partition
+    return float(true_counts @ weights + campus.mdp.initial @ log_z)
 
 
 best = campus_nll(campus_true)

@@ -134,7 +134,10 @@ ax = fig.add_subplot(1, 1, 1)
 plot_anomaly_scores(
     scores.log_likelihood_per_step, ax, is_anomaly=is_anomaly, label="log-likelihood per step"
 )
-ax.set_title("60 normal paths, then 5 detours, 5 wades and 5 paths that double back")
+ax.set_title(
+    f"{len(everything)} paths ranked by score, most anomalous first "
+    f"({len(anomalies)} anomalies: detours, wades, double-backs)"
+)
 fig
 
 # %% [markdown]

@@ -33,22 +33,63 @@ from matplotlib.figure import Figure
 
 import maxent_grid as mg
 from maxent_grid.physics import load_physics_map
-from maxent_grid.plot import plot_small_multiples, plot_visitation
+from maxent_grid.plot import plot_visitation
 
 # %% [markdown]
 # ## Slip: the same map, three amounts of noise
 #
 # With slip $p$ a move veers to either neighbouring direction with probability $p/2$
-# (moves into walls stay put). The expected visitation widens as the dynamics get noisier.
+# (moves into walls stay put). The agent must get from the start (green) to the goal (red
+# star) in the far room: a terminal cost of 50 on every cell but the goal makes arriving
+# worth it. (Not $+\infty$: with slip no policy is *sure* to arrive, so $+\infty$ would
+# make every policy infinitely expensive.) Without that goal cost nothing draws the agent
+# out of the start room, and slip changes little. With it, the noisier the dynamics, the
+# more the agent is pushed off the short path and the wider the expected visitation: its
+# entropy and the number of cells it visits grow with the slip, printed below.
 
 # %%
 maps = [mg.load_map("four-rooms", slip=p) for p in (0.0, 0.2, 0.4)]
-horizon = 40
-visits = []
+horizon, tau, goal_cost = 60, 0.5, 50.0
+
+
+def visit_entropy(visits):
+    """Entropy (nats) of the visits spread over the cells, the goal left out."""
+    p = visits / visits.sum()
+    p = p[p > 0]
+    return float(-(p * np.log(p)).sum())
+
+
+visits, spread = [], []
 for grid in maps:
     cost = grid.cost({"step_length": 1.0})
-    visits.append(mg.expected_visitation(grid.mdp, cost, horizon=horizon, temperature=0.5).states)
-fig = plot_small_multiples(maps[0], visits, [f"slip {g.slip:g}" for g in maps], log=True)
+    terminal_cost = np.where(grid.mdp.terminal, 0.0, goal_cost)
+    ev = mg.expected_visitation(
+        grid.mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
+    )
+    visits.append(ev.states)
+    away = np.where(grid.mdp.terminal, 0.0, ev.states)
+    spread.append(visit_entropy(away))
+    arrived = float(ev.states[grid.mdp.terminal].sum())
+    print(
+        f"slip {grid.slip:.1f}: visit entropy {spread[-1]:.3f} nats, "
+        f"{int((away >= 0.1).sum()):3d} cells with >= 0.1 expected visits, "
+        f"P(reach the goal) = {arrived:.3f}"
+    )
+assert spread[0] < spread[1] < spread[2], "the claim: noisier dynamics, wider visitation"
+
+positive = np.concatenate([v[v > 0] for v in visits])
+fig = Figure(figsize=(11, 4), layout="constrained")
+for k, (grid, v) in enumerate(zip(maps, visits, strict=True)):
+    ax = plot_visitation(
+        grid,
+        v,
+        fig.add_subplot(1, 3, k + 1),
+        log=True,
+        vmin=float(positive.min()),
+        vmax=float(positive.max()),
+        colorbar=k == 2,
+    )
+    ax.set_title(f"slip {grid.slip:g}: entropy {spread[k]:.2f}")
 fig
 
 # %% [markdown]

@@ -420,7 +420,9 @@ def test_render_refuses_impossible_demonstrations_and_its_own_map_as_output(tmp_
     (tmp_path / "d.json").write_text('{"trajectories": [{"cells": [[1, 1], [2, 2]]}]}')
     result = run("module", "render", "classroom", "--demos", "d.json", "-o", "x.png", cwd=tmp_path)
     assert result.returncode == 2
-    assert "d.json: demonstration 0, step 1: cell (2, 2) is a wall" in result.stderr
+    assert "error: --demos: 'd.json': demonstration 0, step 1: cell (2, 2) is a wall" in (
+        result.stderr
+    )
     mg.load_map("classroom").to_image(tmp_path / "m.png")
     before = (tmp_path / "m.png").read_bytes()
     result = run("module", "render", "m.png", "-o", "m.png", cwd=tmp_path)
@@ -458,7 +460,8 @@ def test_render_refuses_a_truncated_or_overflowing_csv(tmp_path, capsys):
         line = _one_error_line(
             capsys, cli.main(["render", "classroom", "--demos", demos, "-o", str(out)])
         )
-        assert line.startswith(f"{ERROR_PREFIX}{demos}: ") and problem in line
+        assert line.startswith(f"{ERROR_PREFIX}--demos: ") and problem in line
+        assert line.count(name) == 1  # the file named once (it was "cut.csv: ... 'cut.csv'")
         if name == "cut.csv":
             action = rows[2].strip().split(",")[-1]
             assert f"looks truncated: its last row (line 3) has action {action!r}, " in line

@@ -105,7 +105,7 @@ def test_fit_writes_cost_history_and_curve(workdir, method):
         assert np.asarray(document["cost"]).shape == (grid.n_states, grid.n_actions)
     else:
         assert set(document["weights"]) == set(grid.feature_names)
-    with Image.open(workdir / out.replace(".json", ".png")) as image:
+    with Image.open(workdir / out.replace(".json", ".curve.png")) as image:
         assert (
             image.size[0] > 100
             and len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 2
@@ -177,12 +177,12 @@ def test_fitted_maxent_weights_recover_the_visitation(workdir):
         ),
         (
             ("fit", "truncated.csv", "--map", "classroom", "-o", "x.json"),
-            "truncated.csv: demonstration 0 (demo '0') in 'truncated.csv' looks truncated",
+            "error: DEMOS: demonstration 0 (demo '0') in 'truncated.csv' looks truncated",
         ),
         (
             ("fit", "big_state.csv", "--map", "classroom", "-o", "x.json"),
-            "big_state.csv: demonstration 0 (demo '0'), line 2: column 'state' holds "
-            "99999999999999999999999, beyond the int64 range",
+            "error: DEMOS: 'big_state.csv': demonstration 0 (demo '0'), line 2: column 'state' "
+            "holds 99999999999999999999999, beyond the int64 range",
         ),
     ],
 )
@@ -218,7 +218,7 @@ def test_fit_writes_both_files_or_neither(workdir, monkeypatch, capsys):
     for output in ("new.json", "kept.json"):
         status = cli.main(["fit", demos, "--map", "classroom", "-o", str(workdir / output)])
         err = capsys.readouterr().err
-        curve = workdir / output.replace(".json", ".png")
+        curve = workdir / output.replace(".json", ".curve.png")
         assert status == 2
         assert err == f"maxent-grid: error: cannot write {str(curve)!r}: No space left on device\n"
         assert set(workdir.iterdir()) == before  # no new file, no temporary file
@@ -318,3 +318,85 @@ def test_score_ranks_an_injected_anomaly_first(workdir):
         cwd=workdir,
     )
     assert bad.returncode == 2 and not (workdir / "x.csv").exists()
+
+
+# ------------------------------------------------------ review probe 3 (fixC)
+def test_fit_does_not_overwrite_a_render_with_its_learning_curve(workdir):
+    """``fit -o mine.json`` wrote its curve to mine.png, silently replacing the user's own
+    ``render ... -o mine.png``; the default is now mine.curve.png, named on stdout."""
+    (workdir / "mine.png").write_bytes(b"my render")
+    result = run("fit", "demos.json", "--map", "classroom", "-o", "mine.json", cwd=workdir)
+    assert result.returncode == 0, result.stderr
+    assert (workdir / "mine.png").read_bytes() == b"my render"
+    assert (workdir / "mine.curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert result.stdout.rstrip().endswith("-> mine.json; learning curve -> mine.curve.png")
+    assert cli.curve_path("a/w.json") == cli.Path("a/w.curve.png")
+    explicit = run(
+        "fit", "demos.json", "--map", "classroom", "--curve", "c.svg", "-o", "e.json", cwd=workdir
+    )
+    assert explicit.returncode == 0 and "learning curve -> c.svg" in explicit.stdout
+    assert not (workdir / "e.curve.png").exists()
+    for name in ("mine.png", "mine.json", "mine.curve.png", "e.json", "c.svg"):
+        (workdir / name).unlink()
+
+
+@pytest.mark.parametrize("command", ["fit", "sample", "score", "render"])
+def test_every_option_has_help_and_the_ranges_are_stated(command):
+    parser = cli.build_parser()
+    sub = parser._subparsers._group_actions[0].choices[command]
+    for action in sub._actions:
+        assert action.help, f"{command} {action.option_strings or action.dest} has no help"
+    text = sub.format_help()
+    assert "1 to 100000" in text  # --horizon
+    assert "[0, 1)" in text  # --slip
+    assert ("tau >= 0" if command == "render" else "tau > 0") in text  # --temperature
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("fit", "demos.json", "--map", "classroom", "-o", "adir/"),
+        ("fit", "demos.json", "--map", "classroom", "--curve", "adir", "-o", "x.json"),
+        ("sample", "--map", "classroom", "-o", "adir"),
+        ("score", "demos.json", "--map", "classroom", "--weights", "w.json", "-o", "adir/"),
+        ("render", "classroom", "-o", "adir/"),
+    ],
+)
+def test_an_output_directory_is_named_as_a_directory(tmp_path, args):
+    (tmp_path / "adir").mkdir()
+    result = run(*args, cwd=tmp_path)
+    assert result.returncode == 2
+    line = result.stderr.strip()
+    assert "is a directory; give a file name" in line and "unsupported extension" not in line
+    assert line.count("\n") == 0 and sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
+
+
+def test_a_bad_demonstration_file_is_named_once_after_its_argument(workdir):
+    (workdir / "trunc.json").write_text('{"trajectories": [{"cells": [[1, 1]')
+    fit = run("fit", "trunc.json", "--map", "classroom", "-o", "x.json", cwd=workdir)
+    render = run("render", "classroom", "--demos", "trunc.json", "-o", "x.png", cwd=workdir)
+    for result, option in ((fit, "DEMOS"), (render, "--demos")):
+        line = result.stderr.strip()
+        assert result.returncode == 2
+        assert line.startswith(f"maxent-grid: error: {option}: 'trunc.json' is not a ")
+        assert line.count("trunc.json") == 1
+    (workdir / "trunc.json").unlink()
+
+
+def test_demonstrations_read_with_other_map_options_get_a_hint(workdir):
+    """A 4-connected sample read with --connectivity 8 failed with a correct but unhelpful
+    'probability 0' step: sample now records its map options, and the error names them."""
+    document = json.loads((workdir / "demos.json").read_text())
+    assert document["metadata"]["map_options"] == {"connectivity": 4, "slip": 0.0}
+    result = run(
+        "fit", "demos.json", "--map", "classroom", "--connectivity", "8", "-o", "x.json",
+        cwd=workdir,
+    )  # fmt: skip
+    assert result.returncode == 2
+    line = result.stderr.strip()
+    assert "probability 0" in line
+    assert line.endswith(
+        "; the file records --connectivity 4 in its map_options and this command uses "
+        "--connectivity 8, --slip 0: run it with the file's options"
+    )
+    assert not (workdir / "x.json").exists()

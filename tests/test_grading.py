@@ -896,3 +896,148 @@ def test_keyboard_interrupt_still_stops_the_check():
 
     with pytest.raises(KeyboardInterrupt):
         grading.check_combination_gap(interrupted)
+
+
+# ------------------------------------------------------ review probe 3 (fixC)
+def test_a_float32_answer_is_told_about_precision_not_a_wrong_formula():
+    """float32 rounds 999999.9997 to 1e6, the hard min: the report added "Likely mistake
+    (hard_min)" to a correct softmin returned as float32."""
+
+    def as_float32(q_values, temperature):
+        values, policy = softmin_backup(q_values, temperature)
+        return values.astype(np.float32), policy.astype(np.float32)
+
+    result = grading.check_softmin_backup(as_float32)
+    assert 0 < result.score < result.max_score
+    assert result.diagnoses == ()
+    assert not any(line.startswith("Likely mistake") for line in result.feedback)
+    assert result.feedback[-1] == grading.MSG_FIX_PRECISION
+    assert all(case.problem == "precision" for case in result.cases if not case.passed)
+
+
+def test_precision_suppresses_diagnoses_in_every_check():
+    for name, (check, solution, _) in EXERCISES.items():
+
+        def low(*args, solution=solution):
+            out = solution(*args)
+            if isinstance(out, tuple):
+                return tuple(np.asarray(o, dtype=np.float16) for o in out)
+            return np.asarray(out, dtype=np.float16)
+
+        result = check(low)
+        for case in result.cases:
+            if not case.passed and case.error_type is None:
+                assert case.problem == "precision" and case.diagnoses == (), (name, case)
+        assert not any(line.startswith("Likely mistake") for line in result.feedback), name
+
+
+def _learch_parts(P, features, demonstrations, cost, horizon, terminal):
+    n = P.shape[0]
+    start = np.bincount([xi.states[0] for xi in demonstrations], minlength=n) / len(demonstrations)
+    mdp = mg.TabularMDP.from_dense(P, initial=start, terminal=terminal)
+    model = mg.expected_visitation(mdp, cost, horizon=horizon).state_actions.sum(axis=1)
+    return model
+
+
+def learch_final_on_demo_side(P, features, demos, cost, horizon, terminal, step, regressor):
+    model = _learch_parts(P, features, demos, cost, horizon, terminal)
+    demo = np.zeros(len(cost))
+    for xi in demos:
+        np.add.at(demo, xi.states, 1 / len(demos))  # s_T counted for the teacher only
+    n = len(cost)
+    X, y = np.vstack([features, features]), np.r_[np.ones(n), -np.ones(n)]
+    regressor.fit(X, y, sample_weight=np.r_[model, demo])
+    return cost + step * regressor.predict(features)
+
+
+def learch_no_weights(P, features, demos, cost, horizon, terminal, step, regressor):
+    n = len(cost)
+    X, y = np.vstack([features, features]), np.r_[np.ones(n), -np.ones(n)]
+    regressor.fit(X, y, sample_weight=np.ones(2 * n))  # zero-weight rows kept
+    return cost + step * regressor.predict(features)
+
+
+def log_likelihood_ignoring_terminal(P, cost, trajectory, horizon, temperature, terminal):
+    n = P.shape[0]
+    mdp = mg.TabularMDP.from_dense(P, initial=np.full(n, 1 / n))  # `terminal` not passed
+    sol = mg.soft_value_iteration(mdp, cost, horizon=horizon, temperature=temperature)
+    s0 = trajectory.states[0]
+    path = cost[trajectory.states[:-1], trajectory.actions].sum()
+    return float(-path / temperature + sol.values[0, s0] / temperature)
+
+
+@pytest.mark.parametrize(
+    ("check", "wrong", "key"),
+    [
+        (grading.check_learch_round, learch_final_on_demo_side, "learch_final_state"),
+        (grading.check_learch_round, learch_no_weights, "learch_unweighted"),
+        (grading.check_log_likelihood, log_likelihood_ignoring_terminal, "forgot_terminal"),
+    ],
+)
+def test_mistakes_that_were_left_undiagnosed_are_named(check, wrong, key):
+    result = check(wrong)
+    assert 0 < result.score < result.max_score
+    assert result.diagnoses[0] == key
+    assert grading.MSG_LIKELY.format(key=key, explanation=grading.DIAGNOSES[key]) in (
+        result.feedback
+    )
+
+
+def test_a_sampled_gradient_is_told_it_is_close_but_not_exact():
+    def sampled_gradient(P, features, demos, weights, horizon, terminal):
+        n = P.shape[0]
+        start = np.bincount([xi.states[0] for xi in demos], minlength=n) / len(demos)
+        mdp = mg.TabularMDP.from_dense(P, initial=start, terminal=terminal)
+        sol = mg.soft_value_iteration(mdp, features @ weights, horizon=horizon)
+        samples = mg.sample_trajectories(mdp, sol, 2000, rng=5)
+        counts = [features[xi.states[:-1], xi.actions].sum(axis=0) for xi in demos]
+        model = [features[xi.states[:-1], xi.actions].sum(axis=0) for xi in samples]
+        return np.mean(counts, axis=0) - np.mean(model, axis=0)
+
+    result = grading.check_maxent_gradient(sampled_gradient)
+    assert result.score < result.max_score
+    assert result.diagnoses[0] == "sampled_expectation"
+    assert any("did you sample" in line.lower() for line in result.feedback)
+    # an exact answer never gets it, nor does a clear mistake
+    assert "sampled_expectation" not in grading.check_maxent_gradient(maxent_gradient).diagnoses
+
+
+def test_printing_instead_of_returning_is_named_and_the_print_is_captured(capsys):
+    def prints(q_values, temperature):
+        print(softmin_backup(q_values, temperature))
+
+    result = grading.check_softmin_backup(prints)
+    assert result.score == 0
+    assert capsys.readouterr().out == ""  # the student's print does not leak into the cell
+    assert all(case.error_type == "None" and case.problem == "printed" for case in result.cases)
+    assert "did you print instead of return?" in result.cases[0].message
+    assert result.feedback[-1] == grading.MSG_PRINTED_NOT_RETURNED.format(function="softmin_backup")
+    assert grading.MSG_NOT_IMPLEMENTED.format(function="softmin_backup") not in result.feedback
+
+
+def test_a_correct_answer_that_prints_passes_with_a_note(capsys):
+    def chatty(*args):
+        print("debug", args[0].shape)
+        return combination_gap(*args)
+
+    result = grading.check_combination_gap(chatty)
+    assert result.passed and capsys.readouterr().out == ""
+    assert result.feedback[-1].startswith("Note: your function printed 5 line(s)")
+
+
+@pytest.mark.parametrize(
+    ("check", "wrong"),
+    [
+        (grading.check_softmin_backup, lambda q, tau: softmin_backup(q, tau)[:1] * 2),
+        (grading.check_soft_backup, lambda *args: soft_backup(*args)[:2]),
+        (grading.check_soft_backup, lambda *args: dict(enumerate(soft_backup(*args)))),
+        (grading.check_exponential_family, lambda F, w: maxent_distribution(F, w)[:, None]),
+        (grading.check_exponential_family, lambda F, w: maxent_distribution(F, w)[None, :]),
+    ],
+)
+def test_when_every_failure_is_the_return_type_or_shape_the_advice_is_about_it(check, wrong):
+    result = check(wrong)
+    assert result.score == 0
+    assert all(case.problem == "return" for case in result.cases)
+    assert result.feedback[-1].startswith("Every failure above is about what")
+    assert grading.MSG_NO_DIAGNOSIS not in result.feedback

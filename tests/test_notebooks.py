@@ -359,3 +359,28 @@ def test_otter_test_cells_cover_every_case_of_each_check_once(path):
     for check in checks:
         cases = [case for name, case in tested if name == check]
         assert sorted(cases) == sorted(grading.case_names(check)), check
+
+
+# ------------------------------------------------------ review probe 3 (fixC)
+def test_lesson_08_shows_the_visitation_widening_with_slip(tmp_path, monkeypatch, capsys):
+    """The lesson claimed the visitation widens with slip while its entropy fell (3.362,
+    3.343, 3.342: nothing drew the agent out of the start room) and its panels had no start
+    or goal markers."""
+    path = NOTEBOOKS / "08_stochastic_dynamics_and_causal_entropy.py"
+    namespace = run_notebook(path, tmp_path, monkeypatch)
+    spread = namespace["spread"]
+    assert spread[0] < spread[1] < spread[2]
+    assert "slip 0.4: visit entropy" in capsys.readouterr().out  # the numbers are printed
+
+
+def test_lessons_03_and_07_label_what_they_show(tmp_path, monkeypatch, capsys):
+    """Lesson 03 printed "||lambda||_inf <= 1: 1.97" (a false inequality, not the IPM's
+    label); lesson 07's title said "60 normal paths, then 5 detours" over bars sorted by
+    rank."""
+    run_notebook(NOTEBOOKS / "03_moment_matching_and_mmd.py", tmp_path, monkeypatch)
+    out = capsys.readouterr().out
+    assert "IPM over the class ||lambda||_inf <= 1" in out
+    assert not re.search(r"\|\|lambda\|\|_inf <= 1: \d", out)
+    source = (NOTEBOOKS / "07_anomalies_diagnostics_forecasting.py").read_text()
+    assert "paths ranked by score, most anomalous first" in source
+    assert "then 5 detours" not in source
