@@ -26,8 +26,8 @@ from .mdp import TabularMDP
 
 __all__ = ["compiled_pass_suits"]
 
-#: The compiled pass is refused when the live state with the most possible moves has more
-#: than this many times the mean number (the padding multiplies the kernels' work).
+#: The compiled pass is refused when the live state with the most distinct successors has
+#: more than this many times the mean number (the padding multiplies the kernels' work).
 MAX_PADDING = 4.0
 #: ... or when more than this fraction of a sample of live states have distinct patterns.
 MAX_PATTERN_FRACTION = 1.0 / 8.0
@@ -48,15 +48,17 @@ def compiled_pass_suits(mdp: TabularMDP) -> bool:
     Returns
     -------
     bool
-        False when the live (non-terminal) state with the most moves of positive
-        probability has more than :data:`MAX_PADDING` times the mean number, or when more
+        False when the live (non-terminal) state with the most distinct successors has
+        more than :data:`MAX_PADDING` times the mean number (:func:`successor_counts`:
+        the kernels pad every state's neighbour list to the longest), or when more
         than :data:`MAX_PATTERN_FRACTION` of :data:`PATTERN_SAMPLE` evenly spaced live
         states (and more than :data:`FEW_PATTERNS`) have distinct moves.  Two states
         have the same moves when each move goes to the successor of the same rank among
         the state's own successors, with a bit-identical probability.  The kernels'
         patterns are coarser (they also merge a successor that one action lists twice), so
-        this can only count more distinct patterns, never fewer: a compact encoding may be
-        missed, a sprawling one is never taken for compact.
+        this counts at least as many distinct patterns among the sampled states as the
+        kernels have among them: a compact encoding may be missed, a sample that sprawls is
+        never taken for compact.
     """
     cached = mdp.__dict__.get("_compiled_pass_suits")
     if cached is None:
@@ -69,8 +71,8 @@ def _suits(mdp: TabularMDP) -> bool:
     live = np.flatnonzero(~mdp.terminal)
     if live.size == 0:
         return True
-    moves = np.count_nonzero(mdp.probabilities[live] > 0, axis=(1, 2))
-    if moves.max() > MAX_PADDING * max(float(moves.mean()), 1.0):
+    successors = successor_counts(mdp, live)
+    if successors.max() > MAX_PADDING * max(float(successors.mean()), 1.0):
         return False
     if live.size <= PATTERN_SAMPLE:
         sample = live
@@ -78,6 +80,23 @@ def _suits(mdp: TabularMDP) -> bool:
         sample = live[np.linspace(0, live.size - 1, PATTERN_SAMPLE).astype(np.int64)]
     distinct = distinct_moves(mdp, sample)
     return distinct <= max(FEW_PATTERNS, MAX_PATTERN_FRACTION * sample.size)
+
+
+def successor_counts(mdp: TabularMDP, states: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
+    """The number of distinct successors (of positive probability, over all actions) of
+    each of ``states``: the neighbour lists the kernels pad to the longest one.  Computed
+    ``chunk`` states at a time, so the transient memory stays small."""
+    n_actions, n_slots = mdp.successors.shape[1:]
+    counts = np.empty(states.size, dtype=np.int64)
+    for lo in range(0, states.size, chunk):
+        part = states[lo : lo + chunk]
+        prob = mdp.probabilities[part].reshape(part.size, n_actions * n_slots)
+        flat = np.where(prob > 0, mdp.successors[part].reshape(prob.shape), mdp.n_states)
+        flat.sort(axis=1)
+        new = flat < mdp.n_states
+        new[:, 1:] &= flat[:, 1:] != flat[:, :-1]
+        counts[lo : lo + part.size] = new.sum(axis=1)
+    return counts
 
 
 def distinct_moves(mdp: TabularMDP, states: np.ndarray) -> int:

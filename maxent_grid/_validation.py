@@ -187,22 +187,86 @@ def format_bytes(n_bytes: float) -> str:
     return f"{value:.3g} EiB"  # pragma: no cover
 
 
-def physical_memory() -> int:
-    """This machine's physical memory in bytes (the address space where unknown)."""
+#: Where Linux states the machine's memory (``MemTotal``) and swap (``SwapTotal``).
+MEMINFO_PATH = "/proc/meminfo"
+
+
+def _meminfo_bytes(path: str | None = None) -> int | None:
+    """``MemTotal + SwapTotal`` of ``path`` (default :data:`MEMINFO_PATH`) in bytes, or
+    ``None`` where the file is missing or states no ``MemTotal``."""
+    path = MEMINFO_PATH if path is None else path
+    fields = {}
+    try:
+        with open(path, encoding="ascii", errors="replace") as handle:
+            for line in handle:
+                key, _, rest = line.partition(":")
+                parts = rest.split()
+                if key in ("MemTotal", "SwapTotal") and parts and parts[0].isdigit():
+                    unit = parts[1].lower() if len(parts) > 1 else "kb"
+                    fields[key] = int(parts[0]) * (1024 if unit == "kb" else 1)
+    except OSError:
+        return None
+    if fields.get("MemTotal", 0) <= 0:
+        return None
+    return fields["MemTotal"] + fields.get("SwapTotal", 0)
+
+
+def memory_limit() -> int | None:
+    """The most memory a single run may use, in bytes: physical memory plus swap.
+
+    Read from ``MemTotal`` and ``SwapTotal`` of ``/proc/meminfo`` where that file exists
+    (Linux); else physical memory from ``os.sysconf`` (``SC_PAGE_SIZE * SC_PHYS_PAGES``,
+    swap unknown); else ``None``, no limit (:func:`check_memory` then checks only the
+    address space).  A container's own limit (cgroups) is not consulted: ``/proc/meminfo``
+    usually shows the host's memory there, so the check refuses only what cannot fit on
+    the machine, and an allocation beyond what is free still fails with a
+    :func:`memory_error` where the caller catches ``MemoryError``.
+
+    Returns
+    -------
+    int or None
+        ``MemTotal + SwapTotal`` (or the physical memory) in bytes, ``None`` where unknown.
+    """
+    total = _meminfo_bytes()
+    if total is not None:
+        return total
     try:
         total = int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
     except (AttributeError, ValueError, OSError):  # not POSIX
-        total = 0
-    return total if total > 0 else int(np.iinfo(np.intp).max)
+        return None
+    return total if total > 0 else None
 
 
 def check_memory(n_bytes: int, name: str, value: Any, what: str, hint: str = "") -> None:
-    """Raise ``ValueError`` naming the argument ``name == value`` if ``what`` would need
-    ``n_bytes`` (an exact Python integer) beyond this machine's physical memory or the
-    address space: numpy's own errors for such sizes ("Maximum allowed dimension
-    exceeded", an ``OverflowError``) name neither.  ``hint`` ends the message (say what to
-    use instead)."""
-    limit = min(physical_memory(), int(np.iinfo(np.intp).max))
+    """Refuse work that cannot fit in memory, naming the argument that asks for it.
+
+    Numpy's own errors for such sizes ("Maximum allowed dimension exceeded", an
+    ``OverflowError``) name no argument, so every entry point that allocates per-step or
+    per-path arrays calls this first.
+
+    Parameters
+    ----------
+    n_bytes : int
+        The bytes ``what`` would need (an exact Python integer).
+    name : str
+        The argument that sets the size, e.g. ``"horizon"``.
+    value : object
+        Its value, shown as ``name == value``.
+    what : str
+        What would need the memory, e.g. ``"the solution's values"``.
+    hint : str, optional
+        Ends the message (say what to use instead), e.g. ``"; use a smaller horizon"``.
+
+    Raises
+    ------
+    ValueError
+        If ``n_bytes`` exceeds :func:`memory_limit` (physical memory plus swap) or the
+        address space (``numpy.intp``'s largest value).
+    """
+    limit = int(np.iinfo(np.intp).max)
+    machine = memory_limit()
+    if machine is not None:
+        limit = min(limit, machine)
     if n_bytes > limit:
         raise memory_error(n_bytes, name, value, what, hint)
 
@@ -210,10 +274,14 @@ def check_memory(n_bytes: int, name: str, value: Any, what: str, hint: str = "")
 def memory_error(n_bytes: int, name: str, value: Any, what: str, hint: str = "") -> ValueError:
     """The ``ValueError`` of :func:`check_memory`; raise it also where an allocation that
     passed the check fails all the same (a ``MemoryError``: other programs hold memory)."""
+    machine = memory_limit()
+    if machine is None:
+        than = "more than this process can address"
+    else:
+        than = f"more than this machine's {format_bytes(machine)} of memory and swap"
     return ValueError(
         f"{name} == {value!r} is too large: {what} would need {format_bytes(n_bytes)}, "
-        f"more than this machine's {format_bytes(physical_memory())} of memory (or than is "
-        f"free){hint}."
+        f"{than} (or than is free){hint}."
     )
 
 
@@ -253,16 +321,20 @@ def as_float_array(value: Any, name: str) -> np.ndarray:
     """Convert to a float64 array, with a clear error for non-numeric input.
 
     Text is not a number: a string, or a list holding strings (``[["1", "2"]]``), is a
-    ``TypeError``, although numpy would parse it.  So is a masked array (``numpy.ma``):
-    converting it would silently drop the mask, so give ``value.filled(x)`` with the
-    number the masked entries stand for (``np.inf`` for a forbidden cost, say).
+    ``TypeError``, although numpy would parse it.  So is a masked array (``numpy.ma``)
+    with a masked entry: converting it would silently drop the mask, so give
+    ``value.filled(x)`` with the number the masked entries stand for (``np.inf`` for a
+    forbidden cost, say).  A masked array with nothing masked (``np.ma.masked_invalid``
+    of a clean array, say) is read for its data.
     """
     if isinstance(value, np.ma.MaskedArray):
-        raise TypeError(
-            f"{name} is a masked array; its mask would be dropped silently. Give "
-            f"{name}.filled(value) with the number the masked entries stand for (e.g. "
-            "np.inf for a forbidden cost), or np.asarray(...) to ignore the mask."
-        )
+        if np.ma.getmaskarray(value).any():
+            raise TypeError(
+                f"{name} is a masked array; its mask would be dropped silently. Give "
+                f"{name}.filled(value) with the number the masked entries stand for (e.g. "
+                "np.inf for a forbidden cost), or np.asarray(...) to ignore the mask."
+            )
+        value = np.ma.getdata(value)  # nothing masked: the data are the values
     if isinstance(value, np.ndarray) and value.dtype == object:
         raise TypeError(f"{name} must be a numeric array, got an object array.")
     if not isinstance(value, np.ndarray):

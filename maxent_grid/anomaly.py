@@ -65,6 +65,7 @@ from ._validation import (
     as_float_array,
     check_cost,
     check_features,
+    check_flag,
     check_horizon,
     check_no_nan,
     check_rng,
@@ -82,7 +83,6 @@ from .softmin import _log_policy_entries, _softmin_rows
 from .trajectories import (
     Trajectory,
     _as_trajectory_list,
-    _check_flag,
     check_trajectory,
     feature_counts,
 )
@@ -509,7 +509,7 @@ def score_demonstrations(
     horizon = check_horizon(horizon)
     check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = _check_positive_temperature(temperature)
-    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
+    include_dynamics = check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
@@ -612,8 +612,8 @@ def anomaly_scores(
     check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
-    per_step = _check_flag(per_step, "per_step")
-    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
+    per_step = check_flag(per_step, "per_step")
+    include_dynamics = check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
@@ -913,8 +913,8 @@ def fit_anomaly_detector(
     )  # fmt: skip
     tau = _check_positive_temperature(temperature)
     method = _check_method(method)
-    per_step = _check_flag(per_step, "per_step")
-    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
+    per_step = check_flag(per_step, "per_step")
+    include_dynamics = check_flag(include_dynamics, "include_dynamics")
     q = _check_contamination(contamination)
     cost_arr = readonly(np.array(check_cost(cost, mdp.n_states, mdp.n_actions)))
     c_term = readonly(np.array(check_terminal_cost(terminal_cost, mdp.n_states)))

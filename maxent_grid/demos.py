@@ -29,7 +29,7 @@ import copy
 import csv
 import io
 import json
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,7 +73,9 @@ class DemonstrationSet(FrozenArrays, Sequence):
     Parameters
     ----------
     trajectories : Trajectory or iterable of Trajectory
-        At least one; stored as a tuple (a list or a generator is read once).
+        At least one; stored as a tuple.  Any iterable is read once, in its order: a list,
+        a tuple, a generator, ``dict.values()``, a DemonstrationSet.  Not a str or bytes,
+        and not a mapping (it iterates over its keys: pass ``mapping.values()``).
     map_name : str or None, default None
         The map named in the file, if any.
     metadata : mapping, optional
@@ -90,8 +92,9 @@ class DemonstrationSet(FrozenArrays, Sequence):
     Raises
     ------
     TypeError
-        If an item is not a Trajectory, ``map_name`` is not a str or None, or ``metadata``
-        is not a mapping (or None).
+        If ``trajectories`` is not a Trajectory or an iterable of them (a str, bytes or a
+        mapping is refused), an item is not a Trajectory, ``map_name`` is not a str or
+        None, or ``metadata`` is not a mapping (or None).
     ValueError
         If there is no trajectory.
     """
@@ -102,8 +105,14 @@ class DemonstrationSet(FrozenArrays, Sequence):
 
     def __post_init__(self) -> None:
         given = self.trajectories
-        if isinstance(given, Iterator):
-            given = list(given)  # a generator: read once, kept as a tuple
+        if isinstance(given, Mapping):
+            raise TypeError(
+                f"trajectories must be a Trajectory or an iterable of Trajectory, got a "
+                f"mapping ({type(given).__name__}), which iterates over its keys; pass "
+                "its .values() if they are the trajectories."
+            )
+        if isinstance(given, Iterable) and not isinstance(given, Sequence | Trajectory):
+            given = list(given)  # a generator, dict.values(), ...: read once, kept as a tuple
         items, _ = _as_trajectory_list(given, "trajectories")
         _check_map_name(self.map_name)
         metadata = {} if self.metadata is None else self.metadata

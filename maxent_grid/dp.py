@@ -1127,6 +1127,26 @@ def _check_lost_mass(dist: np.ndarray, stuck: np.ndarray, t: int) -> None:
         )
 
 
+def _check_time_indexed_discount(gamma: float, policy: Any) -> None:
+    """Refuse a ``discount != 1`` that a time-indexed visitation would ignore, unless it is
+    the discount of the :class:`SoftSolution` given as ``policy`` (a consistent call)."""
+    own = policy.discount if isinstance(policy, SoftSolution) else None
+    if own is not None and gamma == own:
+        return
+    if own is not None:
+        raise ValueError(
+            f"discount == {gamma!r} contradicts the policy's own discount == {own!r} (the "
+            "SoftSolution was solved with it); the time-indexed visitation D_t does not "
+            "depend on the discount: pass discount=1 (the default) or the solution's own."
+        )
+    raise ValueError(
+        f"discount == {gamma!r} applies to the occupancy only (a stationary policy with "
+        "horizon=None); the time-indexed visitation D_t is a distribution at each t, "
+        "with no discount: weight state_actions[t] by discount**t yourself, or use "
+        "expected_visitation(..., discount=...), which returns the discounted sum."
+    )
+
+
 def forward_visitation(
     mdp: TabularMDP,
     policy: Any,
@@ -1152,11 +1172,17 @@ def forward_visitation(
         policy it must be ``None`` or equal to ``policy.shape[0]``.
     discount : float, default 1.0
         Occupancy only: ``sum_t discount**t``.  ``discount == 1`` needs every path to reach a
-        terminal state (first exit).  Checked always (a number in ``(0, 1]``); a
+        terminal state (first exit).  Checked always (a number in ``(0, 1]``).  A
         time-indexed visitation (a time-varying policy, or a ``horizon``) has no discount:
-        each ``D_t`` is a distribution, so a ``discount != 1`` there is a ValueError
-        (weight ``state_actions[t]`` by ``discount**t`` yourself, or use
-        :func:`expected_visitation`, which sums them).
+        each ``D_t`` is a distribution and does not depend on the discount the policy was
+        solved with, so there the discount is only checked for consistency: ``1`` (the
+        default) is accepted, and so is the :class:`SoftSolution`'s own ``discount`` when
+        ``policy`` is one (``forward_visitation(mdp, sol, discount=sol.discount)``, the same
+        ``D_t``).  Any other value is a ValueError, as it would otherwise be silently
+        ignored: a discount that contradicts the solution's, or a ``discount != 1`` with a
+        policy array (weight ``state_actions[t]`` by ``discount**t`` yourself, or use
+        :func:`expected_visitation`, which sums them).  The returned time-indexed
+        visitation is undiscounted (its ``discount`` is 1).
     initial : array_like, shape (n_states,), optional
         Start distribution; defaults to ``mdp.initial``.
     tol, max_iter : float, int
@@ -1199,12 +1225,7 @@ def forward_visitation(
     check_scalar(max_iter, "max_iter", kind=int, min_value=1)
     _, transpose, terminal_index = _operators(mdp)
     if gamma != 1.0 and (pol.ndim == 3 or horizon is not None):
-        raise ValueError(
-            f"discount == {gamma!r} applies to the occupancy only (a stationary policy with "
-            "horizon=None); the time-indexed visitation D_t is a distribution at each t, "
-            "with no discount: weight state_actions[t] by discount**t yourself, or use "
-            "expected_visitation(..., discount=...), which returns the discounted sum."
-        )
+        _check_time_indexed_discount(gamma, policy)
 
     if pol.ndim == 3:
         if horizon is not None and check_horizon(horizon) != pol.shape[0]:

@@ -133,6 +133,19 @@ MSG_PRINTED_NOT_RETURNED = (
     "printing. End the function with `return ...` (print shows a value, return hands it to "
     "the caller), run that cell, then run this check again."
 )
+MSG_SOME_PRINTED_NOT_RETURNED = (
+    "{function} printed its result instead of returning it: {counts}. End every path through "
+    "the function with `return ...` (print shows a value, return hands it to the caller), "
+    "run that cell, then run this check again."
+)
+MSG_COUNT_PRINTED = "{n} of {n_cases} cases returned None after printing"
+MSG_COUNT_NOT_IMPLEMENTED = (
+    "{n} raised NotImplementedError (a placeholder such as `raise NotImplementedError()` "
+    "still runs on those inputs: replace it with your code)"
+)
+MSG_COUNT_RETURNED_NONE = (
+    "{n} returned None without printing (a path through the function that never reaches `return`)"
+)
 MSG_CASE_NOT_IMPLEMENTED = "case {case!r}: not implemented yet (NotImplementedError)."
 MSG_CASE_PRINTED_NONE = (
     "case {case!r}: {function} returned None after printing {text!r}: did you print instead "
@@ -539,8 +552,8 @@ class _Spec:
     near_miss: str | None = None
 
 
-#: Relative size of the error (to ``max(1, max |expected|)``) that counts as "close but not
-#: exact" for :attr:`_Spec.near_miss`.
+#: Relative size of the error (to ``max |expected|`` of the case) that counts as "close but
+#: not exact" for :attr:`_Spec.near_miss`; a case expected to be zero is never close.
 NEAR_MISS = 0.05
 
 
@@ -730,7 +743,7 @@ def _diagnose(spec, case, got, expected, wrong) -> list[str]:
             keys.append(key)
     if case.nan_diagnosis is not None and any(np.isnan(g).any() for g in got):
         keys.append(case.nan_diagnosis)
-    if not keys and spec.near_miss is not None and _near_miss(spec, got, expected, wrong):
+    if not keys and spec.near_miss is not None and _near_miss(spec, case, got, expected, wrong):
         keys.append(spec.near_miss)
     if spec.properties is not None:
         for key in spec.properties(case, got):
@@ -739,14 +752,19 @@ def _diagnose(spec, case, got, expected, wrong) -> list[str]:
     return keys
 
 
-def _near_miss(spec: _Spec, got: tuple, expected: tuple, wrong: list[str]) -> bool:
-    """Whether every wrong output is finite and within :data:`NEAR_MISS` of the expected."""
+def _near_miss(spec: _Spec, case: _Case, got: tuple, expected: tuple, wrong: list[str]) -> bool:
+    """Whether every wrong output is finite and within :data:`NEAR_MISS` of the expected,
+    relative to that output's largest expected value in this case.  An output expected to
+    be zero (to within the case's ``atol``) has no relative scale: any nonzero answer there
+    is wrong, not "close", so such a case is never a near miss."""
     for name in wrong:
         i = spec.outputs.index(name)
         g, e = got[i], expected[i]
         if g.shape != e.shape or not (np.isfinite(g).all() and np.isfinite(e).all()):
             return False
-        scale = max(1.0, float(np.abs(e).max(initial=0.0)))
+        scale = float(np.abs(e).max(initial=0.0))
+        if scale <= case.atol:
+            return False
         if float(np.abs(g - e).max(initial=0.0)) > NEAR_MISS * scale:
             return False
     return True
@@ -871,6 +889,22 @@ def _closing_advice(spec: _Spec, failed: list[CaseResult], weak: list[str]) -> s
     return MSG_NO_SINGLE_DIAGNOSIS if weak else MSG_NO_DIAGNOSIS
 
 
+def _printed_advice(spec: _Spec, records: tuple[CaseResult, ...]) -> str:
+    """The closing line when no case returned a value and some printed one: it says
+    "every case" only when every case printed, else counts each way the cases failed."""
+    printed = sum(r.problem == "printed" for r in records)
+    if printed == len(records):
+        return MSG_PRINTED_NOT_RETURNED.format(function=spec.function)
+    counts = [MSG_COUNT_PRINTED.format(n=printed, n_cases=len(records))]
+    unimplemented = sum(r.error_type == "NotImplementedError" for r in records)
+    if unimplemented:
+        counts.append(MSG_COUNT_NOT_IMPLEMENTED.format(n=unimplemented))
+    silent = len(records) - printed - unimplemented
+    if silent:
+        counts.append(MSG_COUNT_RETURNED_NONE.format(n=silent))
+    return MSG_SOME_PRINTED_NOT_RETURNED.format(function=spec.function, counts="; ".join(counts))
+
+
 def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
     selected = _select(spec, cases)
     n_cases = len(selected)
@@ -914,8 +948,8 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
         feedback.append(MSG_ALL_PASSED.format(function=spec.function))
     elif all(r.error_type in ("NotImplementedError", "None") for r in records):
         if any(r.problem == "printed" for r in records):
-            feedback.extend(r.message for r in failed if r.problem == "printed")
-            feedback.append(MSG_PRINTED_NOT_RETURNED.format(function=spec.function))
+            feedback.extend(r.message for r in failed)
+            feedback.append(_printed_advice(spec, records))
         else:
             feedback.append(MSG_NOT_IMPLEMENTED.format(function=spec.function))
     else:

@@ -35,7 +35,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from ._validation import as_float_array, check_scalar
+from ._validation import as_float_array, check_flag, check_scalar
 from .anomaly import (
     AxisDeviations,
     GoalForecast,
@@ -55,7 +55,7 @@ from .plot import (
     plot_trajectories,
     plot_visitation,
 )
-from .trajectories import Trajectory, _check_flag, check_trajectory
+from .trajectories import Trajectory, check_trajectory
 
 __all__ = [
     "plot_anomaly_scores",
@@ -258,7 +258,7 @@ def plot_step_surprise(
         )
     if np.isnan(values).any() or (values < 0).any():
         raise ValueError("surprise must be non-negative (no NaN).")
-    colorbar = _check_flag(colorbar, "colorbar")
+    colorbar = check_flag(colorbar, "colorbar")
     finite = values[np.isfinite(values)]
     top = float(finite.max()) if finite.size else 1.0
     if vmax is not None:
@@ -440,7 +440,7 @@ def plot_gradient_diagnostics(
     ['terrain:free *', 'terrain:water *', 'step_length']
     """
     _check_type(diagnostics, GradientDiagnostics, "diagnostics")
-    distribution = _check_flag(distribution, "distribution")
+    distribution = check_flag(distribution, "distribution")
     d = len(diagnostics.feature_names)
     _check_ax(ax)
     if ax is None:
@@ -561,7 +561,7 @@ def plot_forecast(
         )
     if prefix is not None:
         _check_type(prefix, Trajectory, "prefix")
-    log = _check_flag(log, "log")
+    log = check_flag(log, "log")
     start = [] if prefix is None else [int(prefix.states[0])]
     ax = plot_visitation(
         grid,

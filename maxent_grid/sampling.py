@@ -16,6 +16,7 @@ import numpy as np
 from ._validation import (
     check_cost,
     check_discount,
+    check_flag,
     check_horizon,
     check_memory,
     check_rng,
@@ -39,7 +40,6 @@ from .softmin import _log_policy_entries
 from .trajectories import (
     Trajectory,
     _as_trajectory_list,
-    _check_flag,
     check_trajectory,
     step_probabilities,
 )
@@ -342,7 +342,7 @@ def trajectory_log_likelihood(
             f"solution has policy shape {solution.policy.shape}, which does not match the MDP "
             f"({mdp.n_states} states, {mdp.n_actions} actions)."
         )
-    include_dynamics = _check_flag(include_dynamics, "include_dynamics")
+    include_dynamics = check_flag(include_dynamics, "include_dynamics")
     items, single = _as_trajectory_list(trajectory, "trajectory")
     out = np.empty(len(items))
     for i, xi in enumerate(items):

@@ -19,7 +19,6 @@ from ._validation import (
     check_cost,
     check_discount,
     check_features,
-    check_flag,
     check_horizon,
     check_terminal_cost,
     readonly,
@@ -37,13 +36,6 @@ __all__ = [
 
 #: Indices are stored as int64: values outside ``[-2**63, 2**63)`` cannot be indices.
 _INT64_BOUND = 2**63
-
-
-def _check_flag(value: Any, name: str) -> bool:
-    """``value`` as a bool: ``True``/``False``, a numpy bool, or the integers 0 and 1
-    (:func:`maxent_grid._validation.check_flag`, which every flag of the package uses,
-    ``GridWorld``'s ``cut_corners`` too)."""
-    return check_flag(value, name)
 
 
 def _out_of_int64(name: str, value: Any) -> ValueError:

@@ -1168,10 +1168,15 @@ def test_huge_horizons_are_refused_with_the_work_they_need(call):
 
 def test_horizons_whose_solution_does_not_fit_in_memory_state_the_memory():
     horizon = 4 * 10**11  # 36 entries per step: under the work limit, ~236 TB to keep
-    match = rf"horizon == {horizon} needs 2.\d+e\+05 GiB to keep the values, Q-values"
+    match = (
+        rf"^horizon == {horizon} is too large: keeping the values, Q-values and policy of "
+        rf"every step \(\d+ float64 numbers per step, for {horizon + 1} steps\) would need "
+        r"2\d\d TiB, more than this machine's .* of memory and swap \(or than is free\); "
+        r"use a smaller horizon\.$"
+    )
     with pytest.raises(ValueError, match=match):
         an.fit_anomaly_detector(GRID.mdp, COST, [GOOD, GOOD], horizon=horizon)
-    with pytest.raises(ValueError, match=rf"horizon == {horizon} needs .* GiB to keep"):
+    with pytest.raises(ValueError, match=rf"horizon == {horizon} is too large: keeping"):
         an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=horizon)
     with pytest.raises(ValueError, match="the values of every goal"):
         an.forecast_visitation(GRID.mdp, COST, GOOD, [8, 2], horizon=10**11)

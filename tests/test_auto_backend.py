@@ -42,6 +42,31 @@ def test_random_grids_suit_the_compiled_pass(connectivity, slip):
     assert _auto.compiled_pass_suits(grid.mdp)
 
 
+def test_padding_counts_distinct_successors_not_slots():
+    """Cells that slip to any neighbour (8 slots per action, the same 8 successors) pad
+    nothing: they were counted as 64 moves against a mean of 13.7, and the grid sent to
+    numpy, which took 1.65 s against 0.82 s compiled (horizon 300, 150 x 150)."""
+    grid = mg.make_random_map((60, 60), rng=0, connectivity=8, wall_density=0.0)
+    mdp = grid.mdp
+    n_states, n_actions, _ = mdp.successors.shape
+    intended = mdp.successors[:, :, 0]
+    succ = np.repeat(intended[:, :, None], n_actions, axis=2)
+    prob = np.zeros((n_states, n_actions, n_actions))
+    prob[:, :, 0] = 1.0
+    ice = (np.random.default_rng(0).random(n_states) < 0.1) & ~mdp.terminal
+    mix = np.full((n_actions, n_actions), 0.7 / (n_actions - 1))
+    np.fill_diagonal(mix, 0.3)
+    succ[ice] = intended[ice][:, None, :]
+    prob[ice] = mix
+    icy = mg.TabularMDP(succ, prob, mdp.initial, mdp.terminal)
+    live = np.flatnonzero(~icy.terminal)
+    counts = _auto.successor_counts(icy, live, chunk=100)  # several chunks
+    expected = [np.unique(succ[s][prob[s] > 0]).size for s in live]
+    np.testing.assert_array_equal(counts, expected)
+    assert counts.max() <= 9 and ice.any()
+    assert _auto.compiled_pass_suits(icy)
+
+
 def test_irregular_dynamics_and_hubs_do_not():
     assert not _auto.compiled_pass_suits(_irregular())
     grid = mg.make_random_map((60, 60), rng=0, connectivity=8, slip=0.1)

@@ -1031,6 +1031,34 @@ def test_forward_visitation_checks_a_discount_it_cannot_apply(discount, error, m
     assert mg.forward_visitation(MDP, policy, horizon=horizon, discount=1.0).horizon == 4
 
 
+@pytest.mark.parametrize("horizon", [5, None])
+def test_forward_visitation_accepts_a_soft_solutions_own_discount(horizon):
+    """``forward_visitation(mdp, sol, discount=0.9)`` with ``sol`` solved at discount 0.9 is
+    consistent (D_t does not depend on the discount) and was refused."""
+    if horizon is None:  # a stationary solution unrolled for 5 steps
+        sol = mg.soft_value_iteration(MDP, COST, horizon=None, discount=0.9)
+        kw = dict(horizon=5)
+    else:
+        sol = mg.soft_value_iteration(MDP, COST, horizon=horizon, discount=0.9)
+        kw = {}
+    got = mg.forward_visitation(MDP, sol, discount=0.9, **kw)
+    want = mg.forward_visitation(MDP, sol, **kw)  # the default 1
+    assert np.array_equal(got.states, want.states) and got.discount == 1.0 == want.discount
+    assert np.array_equal(got.state_actions, want.state_actions) and got.horizon == 5
+    # a discount that contradicts the solution's is refused, naming both
+    with pytest.raises(ValueError, match=r"^discount == 0.8 contradicts the policy's own discount"):
+        mg.forward_visitation(MDP, sol, discount=0.8, **kw)
+    # the same numbers as a bare array: the discount would be ignored, so it is refused
+    policy = sol.policy
+    with pytest.raises(ValueError, match=r"^discount == 0.9 applies to the occupancy only"):
+        mg.forward_visitation(MDP, policy, discount=0.9, **kw)
+
+
+def test_a_soft_solution_of_discount_one_still_refuses_another_discount():
+    with pytest.raises(ValueError, match=r"^discount == 0.9 contradicts the policy's own discount"):
+        mg.forward_visitation(MDP, SOL, discount=0.9)
+
+
 @pytest.mark.parametrize(
     "options, error, match",
     [
@@ -1092,10 +1120,26 @@ def test_a_masked_array_is_refused_not_stripped_of_its_mask():
     masked = np.ma.array(np.ones(S), mask=np.arange(S) == 2)
     with pytest.raises(TypeError, match=r"^cost is a masked array; its mask would be dropped"):
         mg.soft_value_iteration(MDP, masked, horizon=2)
-    with pytest.raises(TypeError, match=r"^initial is a masked array"):
-        mg.forward_visitation(MDP, SOL, initial=np.ma.array(np.eye(S)[0]))
+    start = np.ma.array(np.eye(S)[0], mask=np.arange(S) == 1)
+    with pytest.raises(TypeError, match=r"^initial is a masked array; .*initial\.filled\("):
+        mg.forward_visitation(MDP, SOL, initial=start)
     filled = mg.soft_value_iteration(MDP, masked.filled(np.inf), horizon=2)
     assert np.isinf(filled.q_values[0, 2]).all()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [np.ma.masked_invalid, np.ma.array, lambda a: np.ma.array(a, mask=np.zeros(a.shape, bool))],
+    ids=["masked_invalid-of-clean", "no-mask", "all-false-mask"],
+)
+def test_a_masked_array_with_nothing_masked_is_read_for_its_data(make):
+    """Every masked array was refused, even one with no masked entry (nothing to drop)."""
+    cost = np.arange(1.0, S + 1.0)
+    got = mg.soft_value_iteration(MDP, make(cost), horizon=2)
+    want = mg.soft_value_iteration(MDP, cost, horizon=2)
+    assert type(got.values) is np.ndarray and np.array_equal(got.values, want.values)
+    visits = mg.forward_visitation(MDP, SOL, initial=make(np.eye(S)[0]))
+    assert np.array_equal(visits.states, mg.forward_visitation(MDP, SOL).states)
 
 
 # ------------------------------------------------------------------ huge horizons and n
@@ -1159,6 +1203,39 @@ def test_sampling_the_start_states_from_one_cdf_draws_the_same_paths():
     assert [int(xi.states[0]) for xi in paths] == starts.tolist()
 
 
+def _old_per_row_starts(initial: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
+    """The start states as drawn before: inverse CDF over n copies of the (S,) CDF."""
+    rows = np.broadcast_to(initial, (uniforms.size, initial.size))
+    cdf = np.cumsum(rows, axis=1)
+    cdf /= cdf[:, -1:]
+    return np.minimum((cdf < uniforms[:, None]).sum(axis=1), initial.size - 1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 123, 2024])
+@pytest.mark.parametrize(
+    "initial",
+    [
+        [0.0, 0.5, 0.0, 0.1, 0.4, 0.0, 0.0],  # zeros first, between and last
+        [0.7, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3],  # mass on the terminal goal too
+        [0.0, 0.0, 0.0, 1e-12, 0.0, 1.0 - 1e-12, 0.0],  # one state holds nearly all
+    ],
+    ids=["zeros-between", "ends", "tiny-mass"],
+)
+def test_the_one_cdf_start_states_match_the_per_row_formula(initial, seed):
+    """Zero entries (flat steps of the CDF) and uneven mass: the same start states as the
+    per-row inverse CDF, never a state of probability 0."""
+    initial = np.array(initial)
+    n = 300
+    uniforms = np.random.default_rng(seed).random(n)
+    for paths in (
+        mg.sample_trajectories(MDP, SOL, n, seed, initial=initial),
+        mg.sample_from_cost(MDP, COST, n, seed, horizon=4, initial=initial),
+    ):
+        starts = np.array([int(xi.states[0]) for xi in paths])
+        assert starts.tolist() == _old_per_row_starts(initial, uniforms).tolist()
+        assert (initial[starts] > 0).all()
+
+
 # ------------------------------------------------------------------------ minor rules
 @pytest.mark.parametrize("function", [mg.soft_value_iteration, mg.expected_visitation])
 def test_a_negative_zero_temperature_is_stored_as_zero(function):
@@ -1215,9 +1292,118 @@ def test_to_grid_checks_fill(fill, error, match):
         assert out[0, 2] == float(good)
 
 
-def test_large_but_feasible_fused_horizons_pass_the_memory_check():
-    """expected_visitation at horizon 2000 on a million states needs ~0.9 GB of checkpoints."""
+def test_large_but_feasible_fused_horizons_pass_the_memory_check(monkeypatch):
+    """expected_visitation at horizon 2000 on a million states needs ~0.9 GB of checkpoints:
+    it fits a machine of 2 GiB (memory and swap), whatever the host; on 512 MiB it does not."""
+    from maxent_grid import _validation
     from maxent_grid.dp import _check_checkpoint_memory
 
+    monkeypatch.setattr(_validation, "memory_limit", lambda: 2 * 2**30)
     assert _check_checkpoint_memory(2000, 10**6, 4, None) is None
     assert _check_checkpoint_memory(10**6, 1000, 4, None) is None
+    monkeypatch.setattr(_validation, "memory_limit", lambda: 2**29)
+    with pytest.raises(ValueError, match=r"^horizon == 2000 is too large: the fused pass's"):
+        _check_checkpoint_memory(2000, 10**6, 4, None)
+
+
+def _meminfo(tmp_path, text):
+    path = tmp_path / "meminfo"
+    path.write_text(text)
+    return str(path)
+
+
+def test_the_memory_limit_is_physical_memory_plus_swap(tmp_path, monkeypatch):
+    """It was physical memory only (sysconf): a run that fits memory and swap was refused."""
+    from maxent_grid import _validation
+
+    text = "MemTotal:        1000 kB\nMemFree:          10 kB\nSwapTotal:        500 kB\n"
+    monkeypatch.setattr(_validation, "MEMINFO_PATH", _meminfo(tmp_path, text))
+    assert _validation.memory_limit() == 1500 * 1024
+    _validation.check_memory(1500 * 1024, "horizon", 5, "the arrays")  # fits exactly
+    message = (
+        r"^horizon == 5 is too large: the arrays would need 1\.46 MiB, more than this "
+        r"machine's 1\.46 MiB of memory and swap \(or than is free\); use less\.$"
+    )
+    with pytest.raises(ValueError, match=message):
+        _validation.check_memory(1500 * 1024 + 1, "horizon", 5, "the arrays", "; use less")
+
+
+def test_the_memory_limit_falls_back_to_sysconf_and_else_to_none(tmp_path, monkeypatch):
+    from maxent_grid import _validation
+
+    monkeypatch.setattr(_validation, "MEMINFO_PATH", str(tmp_path / "missing"))
+    monkeypatch.setattr(_validation.os, "sysconf", {"SC_PAGE_SIZE": 4096, "SC_PHYS_PAGES": 3}.get)
+    assert _validation.memory_limit() == 3 * 4096
+    monkeypatch.setattr(_validation, "MEMINFO_PATH", _meminfo(tmp_path, "SwapTotal: 9 kB\n"))
+    assert _validation.memory_limit() == 3 * 4096  # no MemTotal: the file says nothing
+
+    def no_sysconf(name):
+        raise ValueError(name)
+
+    monkeypatch.setattr(_validation.os, "sysconf", no_sysconf)
+    assert _validation.memory_limit() is None
+    _validation.check_memory(2**62, "n", 1, "the paths")  # no limit but the address space
+    with pytest.raises(ValueError, match=r"^n == 1 is too large: .* more than this process can"):
+        _validation.check_memory(2**64, "n", 1, "the paths")
+
+
+def test_the_memory_check_uses_memory_and_swap_at_the_entry_points(tmp_path, monkeypatch):
+    """soft_value_iteration's (H, S, A) arrays fit 1 MiB of memory plus 1 MiB of swap."""
+    from maxent_grid import _validation
+
+    horizon, n_actions = 3000, MDP.n_actions
+    needed = 8 * ((horizon + 1) * S + 2 * horizon * S * n_actions)  # values, Q, policy
+    assert 2**20 < needed < 2**21
+    text = "MemTotal: 1024 kB\nSwapTotal: 1024 kB\n"
+    monkeypatch.setattr(_validation, "MEMINFO_PATH", _meminfo(tmp_path, text))
+    assert mg.soft_value_iteration(MDP, COST, horizon=horizon).horizon == horizon
+    text = "MemTotal: 1024 kB\nSwapTotal: 0 kB\n"
+    monkeypatch.setattr(_validation, "MEMINFO_PATH", _meminfo(tmp_path, text))
+    with pytest.raises(ValueError, match=r"^horizon == 3000 is too large: the solution's .*1\.44"):
+        mg.soft_value_iteration(MDP, COST, horizon=horizon)
+
+
+def test_every_flag_is_checked_by_the_one_validation_helper():
+    """trajectories._check_flag wrapped _validation.check_flag, and continuous._checks
+    wrapped that wrapper; the learners imported the private one.  One function now."""
+    import importlib
+
+    from maxent_grid import _validation, trajectories
+
+    modules = [
+        "sampling",
+        "anomaly",
+        "plot_anomaly",
+        "irl.regressors",
+        "irl.parametric",
+        "continuous.costs",
+        "continuous.dynamics",
+        "continuous.anomaly",
+    ]
+    for name in modules:
+        module = importlib.import_module(f"maxent_grid.{name}")
+        assert module.check_flag is _validation.check_flag, name
+    assert not hasattr(trajectories, "_check_flag")
+    assert not hasattr(importlib.import_module("maxent_grid.continuous._checks"), "check_flag")
+
+
+def test_the_learners_memory_check_is_the_validation_rule(monkeypatch):
+    """irl._checks had its own physical-memory helper (1 TiB where unknown, not unlimited)
+    and message; check_horizon_size now calls _validation.check_memory."""
+    from maxent_grid import _validation
+    from maxent_grid.irl._checks import check_horizon_size
+
+    per_step = 10
+    check_horizon_size(99, 2, 2, stored_per_step=per_step)  # 8 * 10 * 100 = 8000 bytes
+    monkeypatch.setattr(_validation, "memory_limit", lambda: 8000)
+    check_horizon_size(99, 2, 2, stored_per_step=per_step)  # fits exactly
+    message = (
+        r"^horizon == 100 is too large: keeping the values, Q-values and policy of every "
+        r"step \(10 float64 numbers per step, for 101 steps\) would need 7\.89 KiB, more than "
+        r"this machine's 7\.81 KiB of memory and swap \(or than is free\); use a smaller "
+        r"horizon\.$"
+    )
+    with pytest.raises(ValueError, match=message):
+        check_horizon_size(100, 2, 2, stored_per_step=per_step)
+    monkeypatch.setattr(_validation, "memory_limit", lambda: None)  # unknown: no limit
+    check_horizon_size(2**40, 1, 1, stored_per_step=per_step)  # 80 TiB: only the address space

@@ -454,6 +454,36 @@ def test_demonstration_set_stores_a_tuple_of_trajectories(given):
     assert demos.trajectories == (XI,) and list(demos) == [XI] == list(demos)
 
 
+class _OnlyIterable:
+    """An iterable that is neither a Sequence nor an Iterator."""
+
+    def __init__(self, items):
+        self.items = list(items)
+
+    def __iter__(self):
+        return iter(self.items)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda xs: {i: xi for i, xi in enumerate(xs)}.values(), _OnlyIterable],
+    ids=["dict-values", "custom-iterable"],
+)
+def test_demonstration_set_accepts_any_iterable_of_trajectories(make):
+    """Only a Sequence or an Iterator was accepted: dict.values() was a TypeError, although
+    the docstring says "iterable of Trajectory"."""
+    other = mg.Trajectory([0, 1, 2], [1, 1])
+    demos = mg.DemonstrationSet(make([XI, other]))
+    assert demos.trajectories == (XI, other) and list(demos) == [XI, other]
+
+
+def test_demonstration_set_refuses_a_mapping_which_iterates_over_its_keys():
+    with pytest.raises(TypeError, match=r"^trajectories must be a Trajectory or an iterable of "):
+        mg.DemonstrationSet({"a": XI})
+    with pytest.raises(TypeError, match=r"^trajectories\[0\] must be a Trajectory, got int"):
+        mg.DemonstrationSet({0, 1})
+
+
 def test_demonstration_set_keeps_its_own_copy_of_the_metadata():
     """The caller's dict was kept: changing it changed the set."""
     metadata = {"weights": [1.0, 2.0], "truth": np.array([3.0])}

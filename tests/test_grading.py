@@ -1002,6 +1002,35 @@ def test_a_sampled_gradient_is_told_it_is_close_but_not_exact():
     assert "sampled_expectation" not in grading.check_maxent_gradient(maxent_gradient).diagnoses
 
 
+@pytest.mark.parametrize(
+    ("case", "offset"),
+    [
+        ("every step has the same features (gradient 0)", 0.01),
+        ("horizon 1", -0.02),  # also expected to be zero
+        ("slippery grid (stochastic dynamics)", 0.02),  # 0.02 is 66% of max |expected| 0.03
+    ],
+)
+def test_a_small_but_wrong_gradient_is_not_called_a_sampling_near_miss(case, offset):
+    def off_by_a_little(*args):
+        return maxent_gradient(*args) + offset
+
+    result = grading.check_maxent_gradient(off_by_a_little, cases=case)
+    assert result.score == 0
+    assert "sampled_expectation" not in result.diagnoses
+    assert not any("did you sample" in line.lower() for line in result.feedback)
+
+
+def test_a_gradient_within_a_few_percent_of_a_small_expected_one_is_a_near_miss():
+    def one_percent_off(*args):
+        return maxent_gradient(*args) * 1.01
+
+    result = grading.check_maxent_gradient(
+        one_percent_off, cases="slippery grid (stochastic dynamics)"
+    )
+    assert result.score == 0
+    assert result.diagnoses == ("sampled_expectation",)
+
+
 def test_printing_instead_of_returning_is_named_and_the_print_is_captured(capsys):
     def prints(q_values, temperature):
         print(softmin_backup(q_values, temperature))
@@ -1012,7 +1041,46 @@ def test_printing_instead_of_returning_is_named_and_the_print_is_captured(capsys
     assert all(case.error_type == "None" and case.problem == "printed" for case in result.cases)
     assert "did you print instead of return?" in result.cases[0].message
     assert result.feedback[-1] == grading.MSG_PRINTED_NOT_RETURNED.format(function="softmin_backup")
+    assert "every case returned None after printing" in result.feedback[-1]
     assert grading.MSG_NOT_IMPLEMENTED.format(function="softmin_backup") not in result.feedback
+
+
+@pytest.mark.parametrize(
+    ("other", "error_type"), [(NotImplementedError, "NotImplementedError"), (None, "None")]
+)
+def test_printing_on_some_cases_only_counts_each_kind_of_case(other, error_type):
+    # prints and returns None on odd calls; raises `other`, or returns None silently, on even
+    calls = []
+
+    def half_done(q_values, temperature):
+        calls.append(None)
+        if len(calls) % 2:
+            print(softmin_backup(q_values, temperature))
+            return None
+        if other is not None:
+            raise other()
+        return None
+
+    result = grading.check_softmin_backup(half_done)
+    assert result.score == 0 and len(result.cases) == 6
+    assert [case.problem == "printed" for case in result.cases] == [True, False] * 3
+    assert [case.error_type for case in result.cases[1::2]] == [error_type] * 3
+    closing = result.feedback[-1]
+    assert "every case" not in closing
+    assert closing.startswith(
+        "softmin_backup printed its result instead of returning it: "
+        "3 of 6 cases returned None after printing; 3 "
+    )
+    if other is None:
+        count = grading.MSG_COUNT_RETURNED_NONE.format(n=3)
+    else:
+        count = grading.MSG_COUNT_NOT_IMPLEMENTED.format(n=3)
+    counts = "; ".join([grading.MSG_COUNT_PRINTED.format(n=3, n_cases=6), count])
+    assert closing == grading.MSG_SOME_PRINTED_NOT_RETURNED.format(
+        function="softmin_backup", counts=counts
+    )
+    # every case is listed, not only the ones that printed
+    assert all(case.message in result.feedback for case in result.cases)
 
 
 def test_a_correct_answer_that_prints_passes_with_a_note(capsys):

@@ -589,3 +589,32 @@ def test_huge_horizons_are_refused_by_the_learners_with_the_work_they_need():
     for call in calls:
         with pytest.raises(ValueError, match=message):
             call()
+
+
+@pytest.mark.parametrize(
+    "horizon, error, match",
+    [
+        ("10", TypeError, r"^horizon must be an integer >= 1, got str \('10'\)"),
+        (4.0, TypeError, r"^horizon must be an integer >= 1, got float"),
+        (0, ValueError, r"^horizon == 0"),
+    ],
+)
+def test_the_learners_check_the_horizon_before_its_size(horizon, error, match):
+    """make_problem (which every learner and temperature_sweep build their problems with)
+    compared the horizon's size first: horizon="10" gave "'>' not supported between
+    instances of 'str' and 'int'", naming no argument.  The public learners check the
+    horizon first themselves, and keep doing so."""
+    from maxent_grid.irl.linear import make_problem
+
+    grid, demos = small_grid()
+    phi = grid.features
+    calls = [
+        lambda: make_problem(grid.mdp, phi, demos, horizon=horizon),
+        lambda: mg.maxent_loss_and_gradient(grid.mdp, phi, demos, [0.0] * 3, horizon=horizon),
+        lambda: mg.causal_nll_and_gradient(grid.mdp, phi, demos, [0.0] * 3, horizon=horizon),
+        lambda: mg.fit_maxent_linear(grid.mdp, phi, demos, horizon=horizon),
+        lambda: mg.fit_max_margin(grid.mdp, phi, demos, horizon=horizon),
+    ]
+    for call in calls:
+        with pytest.raises(error, match=match):
+            call()

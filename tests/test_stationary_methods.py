@@ -525,6 +525,53 @@ def test_policy_iteration_starts_from_a_proper_policy_where_the_goal_is_expensiv
     np.testing.assert_allclose(policy, sol.policy, atol=1e-9)
 
 
+@pytest.mark.parametrize("goal_cost", [1e3, 1e5])
+@pytest.mark.parametrize(
+    "temperature, forbidden",
+    [(0.0, False), (0.0, True), (1.0, True)],
+    ids=["hard-min", "hard-min-with-inf-costs", "soft-with-inf-costs"],
+)
+def test_policy_iterations_uniform_start_at_temperature_0_and_with_forbidden_actions(
+    goal_cost, temperature, forbidden, monkeypatch
+):
+    """The uniform start (dp._evaluate_uniform_policy) was tested at temperature 1 with
+    finite costs only.  At temperature 0 the backup's policy from V = 0 avoids the goal as
+    well; with +inf costs the uniform policy must spread over the allowed actions only."""
+    from maxent_grid import dp
+
+    mdp, cost, terminal_cost = ring_with_expensive_goal(goal_cost)
+    if forbidden:  # every state still reaches the goal: 0 -> 1 -> 3 -> 4, 2 -> 4
+        cost = cost.copy()
+        cost[0, 2] = cost[1, 1] = cost[3, 2] = np.inf
+    starts = []
+    uniform = dp._evaluate_uniform_policy
+
+    def spy(*args):
+        starts.append(args[4])  # the temperature
+        return uniform(*args)
+
+    monkeypatch.setattr(dp, "_evaluate_uniform_policy", spy)
+    kwargs = dict(temperature=temperature, method=PI)
+    sol = no_warnings_solve(mdp, cost, terminal_cost=terminal_cost, **kwargs)
+    assert starts == [temperature]  # the uniform start was taken, once
+    assert sol.converged and sol.n_iterations <= 20
+    assert np.isfinite(sol.values).all()
+    if forbidden:  # forbidden actions get no probability
+        assert (sol.policy[np.isinf(cost)] == 0.0).all()
+    # the closed form: every path pays the goal's cost once
+    free = no_warnings_solve(mdp, cost, **kwargs)
+    np.testing.assert_allclose(sol.values, free.values + goal_cost, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(sol.policy, free.policy, atol=1e-7 * max(1.0, goal_cost / 1e5))
+    if goal_cost == 1e3:  # plain value iteration, run to convergence (about 2,000 backups)
+        plain = no_warnings_solve(
+            mdp, cost, terminal_cost=terminal_cost, temperature=temperature,
+            max_iter=10**6, tol=1e-13,
+        )  # fmt: skip
+        assert plain.converged and plain.n_iterations > 100 * sol.n_iterations
+        np.testing.assert_allclose(sol.values, plain.values, rtol=1e-13, atol=0)
+        np.testing.assert_allclose(sol.policy, plain.policy, atol=1e-10)
+
+
 def test_value_iteration_climbing_to_an_expensive_goal_says_so():
     mdp, cost, terminal_cost = ring_with_expensive_goal(1e5)
     with pytest.warns(mg.ConvergenceWarning) as caught:

@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 
 from .._validation import _frozen_copy, as_float_array, check_scalar
-from ..trajectories import _check_flag
 
 #: Relative tolerance of the symmetry check of cost matrices.
 SYMMETRY_RTOL = 1e-8
@@ -96,12 +95,6 @@ def check_positive_definite(array: np.ndarray, name: str, hint: str) -> None:
         raise ValueError(
             MSG_NOT_PD.format(name=name, value=float(smallest.min()), where=where, hint=hint)
         )
-
-
-def check_flag(value: Any, name: str) -> bool:
-    """A flag: ``True`` / ``False`` (numpy bools too) or exactly the ints 0 and 1, as a
-    bool; anything else (``2``, ``None``, ``"False"``) is a ``TypeError`` naming ``name``."""
-    return _check_flag(value, name)
 
 
 def check_int(value: Any, name: str, *, min_value: int = 0) -> int:

@@ -25,9 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
+from .._validation import (
+    FrozenArrays,
+    as_float_array,
+    check_flag,
+    check_scalar,
+    check_temperature,
+    readonly,
+)
 from . import _lq
-from ._checks import check_finite, check_flag, check_int
+from ._checks import check_finite, check_int
 from .ddp import ILQRResult
 from .lqr import SoftLQRResult
 

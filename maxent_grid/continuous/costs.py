@@ -50,11 +50,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import as_float_array, check_flag
 from ._checks import (
     ReadOnlyArraysOnLoad,
     check_finite,
-    check_flag,
     check_int,
     check_positive_definite,
     check_sequence,

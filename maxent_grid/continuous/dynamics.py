@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import check_flag
 from ._checks import (
     ReadOnlyArraysOnLoad,
-    check_flag,
     check_int,
     check_sequence,
     check_time_index,

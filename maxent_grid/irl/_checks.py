@@ -7,13 +7,12 @@ match) are the same whichever learner is called.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from .._validation import MAX_ABS_COST, _refuse_booleans, check_features
+from .._validation import MAX_ABS_COST, _refuse_booleans, check_features, check_memory
 from ..dp import _operators, first_exit_support
 from ..mdp import TabularMDP
 from ..trajectories import Trajectory, _as_trajectory_list
@@ -66,20 +65,6 @@ MSG_HORIZON_TOO_LONG = (
     "{limit:.3g} (2**44) this library attempts; use a smaller {name}, or horizon=None for "
     "the stationary (discounted or first-exit) form where the function offers it."
 )
-#: A horizon whose per-step arrays do not fit in memory.
-MSG_HORIZON_MEMORY = (
-    "{name} == {horizon} needs {need:.3g} GiB to keep {what} of every step "
-    "({per_step} float64 numbers per step, for {n_steps} steps), more than this "
-    "machine's {memory:.3g} GiB of memory; use a smaller {name}."
-)
-
-
-def _physical_memory() -> int:
-    """Bytes of physical memory (1 TiB where the platform does not say)."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, ValueError, OSError):
-        return 2**40
 
 
 def check_horizon_size(
@@ -97,8 +82,9 @@ def check_horizon_size(
     Too large means: the backward pass (``horizon`` backups of ``n_states * n_actions``
     entries, for each of ``n_models`` models) goes beyond :data:`MAX_BACKUP_ENTRIES`, or,
     with ``stored_per_step`` (float64 numbers kept for each of the ``horizon + 1`` steps),
-    the kept arrays exceed the machine's physical memory.  The messages name ``name`` and
-    state the work or the memory needed.
+    the kept arrays exceed the machine's memory and swap
+    (:func:`maxent_grid._validation.check_memory`, whose message this is).  The messages
+    name ``name`` and state the work or the memory needed.
     """
     per_step = max(n_states * n_actions, 1)
     total = horizon * per_step * n_models
@@ -114,20 +100,15 @@ def check_horizon_size(
             )
         )
     if stored_per_step:
-        need = 8 * stored_per_step * (horizon + 1)
-        memory = _physical_memory()
-        if need > memory:
-            raise ValueError(
-                MSG_HORIZON_MEMORY.format(
-                    name=name,
-                    horizon=horizon,
-                    need=need / 2**30,
-                    what=what,
-                    per_step=stored_per_step,
-                    n_steps=horizon + 1,
-                    memory=memory / 2**30,
-                )
-            )
+        n_steps = horizon + 1
+        check_memory(
+            8 * stored_per_step * n_steps,
+            name,
+            horizon,
+            f"keeping {what} of every step ({stored_per_step} float64 numbers per step, for "
+            f"{n_steps} steps)",
+            f"; use a smaller {name}",
+        )
 
 
 def check_feature_array(

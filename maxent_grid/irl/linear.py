@@ -128,6 +128,7 @@ def make_problem(
     state (the only states whose terminal cost the stationary model uses).
     """
     mdp = _check_mdp(mdp)
+    horizon = check_horizon(horizon, allow_none=True)  # the type and >= 1 before the size
     if horizon is not None:
         check_horizon_size(horizon, mdp.n_states, mdp.n_actions)
     phi = _check_features(features, mdp)

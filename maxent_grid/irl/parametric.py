@@ -29,6 +29,7 @@ from .._validation import (
     FrozenArrays,
     as_float_array,
     check_discount,
+    check_flag,
     check_horizon,
     check_rng,
     check_scalar,
@@ -36,7 +37,6 @@ from .._validation import (
     readonly,
 )
 from ..exceptions import ConvergenceWarning
-from ..trajectories import _check_flag
 from ._checks import check_demonstrations_feasible, refuse_boolean_weights
 from .linear import (
     DIVERGED_LOSS_WALL,
@@ -129,7 +129,7 @@ class MLPCost:
             raise ValueError(f"hidden == {tuple(self.hidden)!r}: every layer width must be >= 1.")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         # a bool, or exactly the ints 0 / 1 (as every flag of the package)
-        object.__setattr__(self, "positive", _check_flag(self.positive, "positive"))
+        object.__setattr__(self, "positive", check_flag(self.positive, "positive"))
         check_scalar(self.init_scale, "init_scale", min_value=0.0)
 
     def _shapes(self) -> list[tuple[int, int]]:

@@ -14,8 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_scalar
-from ..trajectories import _check_flag
+from .._validation import as_float_array, check_flag, check_scalar
 
 __all__ = ["RegressionTree", "LinearLeastSquares", "check_regressor", "make_regressor"]
 
@@ -165,7 +164,7 @@ class LinearLeastSquares:
     def fit(self, X: Any, y: Any, sample_weight: Any = None) -> LinearLeastSquares:
         X, y, w = _check_xyw(X, y, sample_weight)
         check_scalar(self.ridge, "ridge", min_value=0.0)
-        self.fit_intercept = _check_flag(self.fit_intercept, "fit_intercept")
+        self.fit_intercept = check_flag(self.fit_intercept, "fit_intercept")
         design = np.column_stack([X, np.ones(len(X))]) if self.fit_intercept else X
         gram = design.T @ (w[:, None] * design) + self.ridge * np.eye(design.shape[1])
         solution = np.linalg.solve(gram, design.T @ (w * y))
