@@ -657,14 +657,16 @@ def _never_exits(
     return ~exits & ~terminal & np.isfinite(values)
 
 
-def _check_method(method: Any) -> str:
+def _check_method(method: Any, name: str = "method") -> str:
+    """``method``, one of :data:`STATIONARY_METHODS`; else a TypeError or ValueError whose
+    message names the argument ``name`` (the learners call it ``stationary_method``)."""
     if not isinstance(method, str):
         raise TypeError(
-            "method must be a str, 'value_iteration' or 'policy_iteration', got "
+            f"{name} must be a str, 'value_iteration' or 'policy_iteration', got "
             f"{type(method).__name__}."
         )
     if method not in STATIONARY_METHODS:
-        raise ValueError(f"method == {method!r}, must be 'value_iteration' or 'policy_iteration'.")
+        raise ValueError(f"{name} == {method!r}, must be 'value_iteration' or 'policy_iteration'.")
     return method
 
 

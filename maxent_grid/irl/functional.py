@@ -41,7 +41,7 @@ from .._validation import (
     check_temperature,
     readonly,
 )
-from ..dp import expected_visitation, soft_value_iteration
+from ..dp import _check_method, expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
 from ..sampling import sample_trajectories
 from ._checks import check_feature_values
@@ -332,7 +332,18 @@ def _step(schedule: Callable[[int], float], t: int, l2: float) -> float:
     return alpha
 
 
-def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng, round_index=0):
+def _model_counts(
+    prep,
+    cost,
+    tau,
+    gamma,
+    horizon,
+    margin,
+    samples,
+    rng,
+    round_index=0,
+    stationary_method: str = "value_iteration",
+):
     """:func:`_model_counts_unchecked`, with a stationary (``horizon=None``) solve that does
     not converge turned into a ``ValueError``: its occupancy is not a gradient to step on.
     The message names what to change: the start (``base_cost``) in round 0, the steps
@@ -343,7 +354,9 @@ def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng, round_i
     with warnings.catch_warnings():
         warnings.simplefilter("error", ConvergenceWarning)
         try:
-            return _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng)
+            return _model_counts_unchecked(
+                prep, cost, tau, gamma, horizon, margin, samples, rng, stationary_method
+            )
         except (ConvergenceWarning, ValueError) as problem:
             if isinstance(problem, ValueError) and "never do" not in str(problem):
                 if "cannot be computed to float64 accuracy" not in str(problem):
@@ -369,15 +382,22 @@ def _model_counts(prep, cost, tau, gamma, horizon, margin, samples, rng, round_i
             ) from None
 
 
-def _model_counts_unchecked(prep, cost, tau, gamma, horizon, margin, samples, rng):
-    """Model state(-action) counts (flat, averaged per demo) and the objective terms."""
+def _model_counts_unchecked(
+    prep, cost, tau, gamma, horizon, margin, samples, rng, stationary_method="value_iteration"
+):
+    """Model state(-action) counts (flat, averaged per demo) and the objective terms; the
+    stationary forms (``horizon=None``) are solved by ``stationary_method``."""
     problem = prep.problem
     mdp = problem.mdp
     full_cost = (
         cost if cost.ndim == 2 else np.broadcast_to(cost[:, None], (mdp.n_states, mdp.n_actions))
     )
     kwargs = dict(
-        horizon=horizon, temperature=tau, discount=gamma, terminal_cost=problem.terminal_cost
+        horizon=horizon,
+        temperature=tau,
+        discount=gamma,
+        terminal_cost=problem.terminal_cost,
+        method=stationary_method,
     )
     if margin > 0:
         # loss-augmented planning, one problem per distinct (start, visited set)
@@ -451,6 +471,7 @@ def _functional_fit(
     l2,
     linear,
     callback=None,
+    stationary_method="value_iteration",
 ) -> FunctionalFit:
     tau = check_temperature(temperature)
     gamma = check_discount(discount)
@@ -458,6 +479,8 @@ def _functional_fit(
     tol = float(check_scalar(tol, "tol", min_value=0.0))
     margin = float(check_scalar(margin, "margin", min_value=0.0))
     l2 = float(check_scalar(l2, "l2", min_value=0.0))
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    _check_method(stationary_method, "stationary_method")
     if update not in ("additive", "exponentiated"):
         raise ValueError(f"update == {update!r}, must be 'additive' or 'exponentiated'.")
     base = float(
@@ -499,7 +522,16 @@ def _functional_fit(
         for prep, share in zip(prepared, shares, strict=True):
             cost = cost_function(prep.rows)[prep.inverse].reshape(prep.cost_shape)
             model, value_sum = _model_counts(
-                prep, cost, tau, gamma, horizon, margin, samples, generator, round_index=t
+                prep,
+                cost,
+                tau,
+                gamma,
+                horizon,
+                margin,
+                samples,
+                generator,
+                round_index=t,
+                stationary_method=stationary_method,
             )
             flat_features = prep.problem.features.reshape(-1, d)
             demo_cost = float(prep.demo_counts @ cost.ravel()) + _terminal_part(
@@ -593,6 +625,7 @@ def fit_maxent_learch(
     tol: float = 1e-3,
     l2: float = 0.0,
     callback: Any = None,
+    stationary_method: str = "value_iteration",
 ) -> FunctionalFit:
     """MaxEnt-LEARCH: boosted regressors as a functional gradient on the MaxEnt loss.
 
@@ -641,6 +674,10 @@ def fit_maxent_learch(
         the prior ``base_cost``); ``alpha_t l2 < 1`` is checked every round.
     callback : callable, optional
         ``callback(round, objective)`` after every round (progress bars).
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
 
     Returns
     -------
@@ -679,6 +716,7 @@ def fit_maxent_learch(
         l2=l2,
         linear=linear,
         callback=callback,
+        stationary_method=stationary_method,
     )
 
 
@@ -689,6 +727,7 @@ def fit_maxent_kernel(
     *,
     horizon: int | None,
     bandwidth: float = 1.0,
+    stationary_method: str = "value_iteration",
     **options: Any,
 ) -> FunctionalFit:
     """Kernel functional gradient descent on the MaxEnt loss with an RBF kernel on features.
@@ -696,10 +735,33 @@ def fit_maxent_kernel(
     Each round adds ``alpha_t sum_j (model - demo)(x_j) k(x_j, .)``, the RKHS gradient of the
     loss (Sec. 7.2: ``f(xi_p) k(xi_p, .) - f(xi_q) k(xi_q, .)``).  Other options as in
     :func:`fit_maxent_learch`.
+
+    Parameters
+    ----------
+    mdp, features, demonstrations, horizon
+        As in :func:`fit_maxent_learch`.
+    bandwidth : float, default 1.0
+        The RBF kernel's length scale on the features.
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
+    **options
+        Any other keyword of :func:`fit_maxent_learch`.
+
+    Returns
+    -------
+    FunctionalFit
     """
     bandwidth = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
     return fit_maxent_learch(
-        mdp, features, demonstrations, horizon=horizon, regressor=KernelStep(bandwidth), **options
+        mdp,
+        features,
+        demonstrations,
+        horizon=horizon,
+        regressor=KernelStep(bandwidth),
+        stationary_method=stationary_method,
+        **options,
     )
 
 
@@ -718,6 +780,7 @@ def fit_max_margin(
     n_rounds: int = 100,
     step_size: Any = ("sqrt", 0.5),
     l2: float = 0.0,
+    stationary_method: str = "value_iteration",
     **options: Any,
 ) -> FunctionalFit:
     """Maximum margin planning: the ``temperature -> 0`` limit of MaxEnt learning.
@@ -741,6 +804,17 @@ def fit_max_margin(
     optimum it is zero up to rounding), ``discount``, ``update``, ``base_cost`` and
     ``callback``, as in :func:`fit_maxent_learch`; an ``rng`` is checked as there and
     unused (nothing is sampled).
+
+    Parameters
+    ----------
+    mdp, features, demonstrations, horizon, regressor, n_rounds, step_size, l2
+        As in :func:`fit_maxent_learch`.
+    margin : float, default 1.0
+        The loss augmentation per state the demonstration did not visit.
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
     """
     if options.pop("temperature", 0.0) != 0.0:
         raise ValueError("fit_max_margin runs at temperature 0; use fit_maxent_learch otherwise.")
@@ -765,6 +839,7 @@ def fit_max_margin(
         l2=l2,
         linear=linear,
         callback=options.pop("callback", None),
+        stationary_method=stationary_method,
         **_no_more(options),
     )
 

@@ -58,7 +58,7 @@ from .._validation import (
     linear_cost,
     readonly,
 )
-from ..dp import _check_mdp, expected_visitation, soft_value_iteration
+from ..dp import _check_mdp, _check_method, expected_visitation, soft_value_iteration
 from ..exceptions import ConvergenceWarning
 from ..grid import GridWorld
 from ..mdp import TabularMDP
@@ -341,9 +341,12 @@ def _first_exit_start(evaluate: Any, n_weights: int) -> np.ndarray:
     )
 
 
-def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
+def _first_exit_visitation(
+    mdp, cost, tau, terminal_cost, start_dist, stationary_method: str = "value_iteration"
+):
     """``expected_visitation`` of the first-exit form, or :class:`FirstExitDiverges`
-    where the soft values diverge (it used to hand the learner a garbage gradient)."""
+    where the soft values diverge (it used to hand the learner a garbage gradient);
+    ``stationary_method`` is its ``method``."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         try:
@@ -354,6 +357,7 @@ def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
                 temperature=tau,
                 terminal_cost=terminal_cost,
                 initial=start_dist,
+                method=stationary_method,
             )
         except ValueError as error:
             # a diverging value iteration hands on a policy that (all but) never exits
@@ -369,16 +373,24 @@ def _first_exit_visitation(mdp, cost, tau, terminal_cost, start_dist):
 
 
 def _model_visitation(
-    problem: Problem, cost: np.ndarray, horizon: int | None, tau: float, gamma: float
+    problem: Problem,
+    cost: np.ndarray,
+    horizon: int | None,
+    tau: float,
+    gamma: float,
+    stationary_method: str = "value_iteration",
 ) -> tuple[Any, np.ndarray]:
     """The model's expected visitation of ``cost``, started from the demonstrations' own
     start states (and those states): the model side of every MaxEnt gradient here.  The
-    first-exit form raises :class:`FirstExitDiverges` where its values diverge."""
+    first-exit form raises :class:`FirstExitDiverges` where its values diverge.  The
+    stationary forms (``horizon=None``) are solved by ``stationary_method``."""
     mdp, demos = problem.mdp, problem.demonstrations
     starts = np.array([xi.states[0] for xi in demos])
     start_dist = np.bincount(starts, minlength=mdp.n_states) / len(demos)
     if horizon is None and gamma == 1.0:
-        ev = _first_exit_visitation(mdp, cost, tau, problem.terminal_cost, start_dist)
+        ev = _first_exit_visitation(
+            mdp, cost, tau, problem.terminal_cost, start_dist, stationary_method
+        )
     else:
         ev = expected_visitation(
             mdp,
@@ -388,12 +400,18 @@ def _model_visitation(
             discount=gamma,
             terminal_cost=problem.terminal_cost,
             initial=start_dist,
+            method=stationary_method,
         )
     return ev, starts
 
 
 def _problem_loss_and_gradient(
-    problem: Problem, weights: np.ndarray, horizon: int | None, tau: float, gamma: float
+    problem: Problem,
+    weights: np.ndarray,
+    horizon: int | None,
+    tau: float,
+    gamma: float,
+    stationary_method: str = "value_iteration",
 ) -> tuple[float, np.ndarray, float]:
     """Sum (not mean) over the problem's demonstrations of the loss terms, and the gradient."""
     _require_complete(problem, horizon, gamma)
@@ -401,7 +419,7 @@ def _problem_loss_and_gradient(
     cost = linear_cost(phi, weights)
     demos = problem.demonstrations
     counts = feature_counts(phi, list(demos), discount=gamma)  # (N, d)
-    ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
+    ev, starts = _model_visitation(problem, cost, horizon, tau, gamma, stationary_method)
     demo_costs = counts @ weights + _demo_terminal_costs(problem, horizon, gamma)
     log_z = -ev.values[starts] / tau
     if not np.isfinite(log_z).all():
@@ -430,6 +448,7 @@ def maxent_loss_and_gradient(
     temperature: float = 1.0,
     discount: float = 1.0,
     terminal_cost: Any = None,
+    stationary_method: str = "value_iteration",
 ) -> tuple[float, np.ndarray]:
     """The MaxEnt objective ``L(theta)`` of CONVENTIONS.md and its exact gradient.
 
@@ -456,6 +475,10 @@ def maxent_loss_and_gradient(
         stationary forms (``horizon=None``) only at terminal states, as in the model, which
         never uses the terminal cost of a non-terminal state (a discounted demonstration
         that stops in one adds nothing, and ``+inf`` there forbids nothing).
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
 
     Returns
     -------
@@ -534,13 +557,15 @@ def maxent_loss_and_gradient(
         raise ValueError(MSG_TEMPERATURE_ZERO)
     gamma = check_discount(discount)
     horizon = check_horizon(horizon, allow_none=True)
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    _check_method(stationary_method, "stationary_method")
     mdp, features, demonstrations, weights = _shift_grid_arguments(
         mdp, features, demonstrations, weights
     )
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     theta = _check_weights(weights, problems[0].n_features)
     _check_feasible(problems, horizon, gamma)
-    loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+    loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma, stationary_method)
     return loss, _check_gradient(grad, problems, tau)
 
 
@@ -569,10 +594,14 @@ def _check_gradient(grad: np.ndarray, problems: Sequence[Problem], tau: float) -
     )
 
 
-def _total_loss_and_gradient(problems, theta, horizon, tau, gamma) -> tuple[float, np.ndarray]:
+def _total_loss_and_gradient(
+    problems, theta, horizon, tau, gamma, stationary_method: str = "value_iteration"
+) -> tuple[float, np.ndarray]:
     loss, grad, count = 0.0, np.zeros_like(theta), 0.0
     for problem in problems:
-        l_k, g_k, n_k = _problem_loss_and_gradient(problem, theta, horizon, tau, gamma)
+        l_k, g_k, n_k = _problem_loss_and_gradient(
+            problem, theta, horizon, tau, gamma, stationary_method
+        )
         loss += l_k
         grad += g_k
         count += n_k
@@ -740,6 +769,7 @@ def fit_maxent_linear(
     max_iter: int = 500,
     step_size: float = 0.5,
     callback: Any = None,
+    stationary_method: str = "value_iteration",
 ) -> LinearFit:
     """Fit a linear cost ``theta . phi`` by minimising the MaxEnt objective.
 
@@ -774,6 +804,10 @@ def fit_maxent_linear(
         Exponentiated gradient only: the initial step, grown by 1.25 after every step that
         lowers the loss (up to ``20 * step_size``) and halved after one that does not ("bold
         driver").
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
 
     Returns
     -------
@@ -799,6 +833,8 @@ def fit_maxent_linear(
         raise ValueError(f"method == {method!r}, must be 'lbfgs' or 'exponentiated'.")
     # checked whichever method runs (L-BFGS does not use it: a NaN was silently ignored)
     check_scalar(step_size, "step_size", min_value=0.0, include_min=False)
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    _check_method(stationary_method, "stationary_method")
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     _check_feasible(problems, horizon, gamma)
     d = problems[0].n_features
@@ -820,11 +856,14 @@ def fit_maxent_linear(
     if first_exit:
         if initial_weights is None:
             theta0 = _first_exit_start(
-                lambda theta: _total_loss_and_gradient(problems, theta, horizon, tau, gamma), d
+                lambda theta: _total_loss_and_gradient(
+                    problems, theta, horizon, tau, gamma, stationary_method
+                ),
+                d,
             )
         else:
             try:
-                _total_loss_and_gradient(problems, theta0, horizon, tau, gamma)
+                _total_loss_and_gradient(problems, theta0, horizon, tau, gamma, stationary_method)
             except FirstExitDiverges as error:
                 raise FirstExitDiverges(f"initial_weights: {error}") from None
 
@@ -832,7 +871,9 @@ def fit_maxent_linear(
 
     def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
         try:
-            loss, grad = _total_loss_and_gradient(problems, theta, horizon, tau, gamma)
+            loss, grad = _total_loss_and_gradient(
+                problems, theta, horizon, tau, gamma, stationary_method
+            )
         except FirstExitDiverges:
             # A trial step of the line search into weights whose model diverges (never
             # the start, checked above).  +inf would end L-BFGS-B at once (its relative

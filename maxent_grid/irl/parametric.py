@@ -36,6 +36,7 @@ from .._validation import (
     check_temperature,
     readonly,
 )
+from ..dp import _check_method
 from ..exceptions import ConvergenceWarning
 from ._checks import check_demonstrations_feasible, refuse_boolean_weights
 from .linear import (
@@ -272,7 +273,9 @@ def _rows(problem):
     return rows, inverse.ravel(), shape
 
 
-def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
+def _loss_grad(
+    problems, prepared, model, params, horizon, tau, gamma, stationary_method="value_iteration"
+):
     loss = grad = None
     n_total = sum(len(p.demonstrations) for p in problems)
     loss, grad = 0.0, np.zeros_like(params)
@@ -286,7 +289,7 @@ def _loss_grad(problems, prepared, model, params, horizon, tau, gamma):
             check_demonstrations_feasible(
                 mdp, demos, problem.terminal_cost, horizon=horizon, discount=gamma, cost=cost
             )
-        ev, starts = _model_visitation(problem, cost, horizon, tau, gamma)
+        ev, starts = _model_visitation(problem, cost, horizon, tau, gamma, stationary_method)
         counts = np.zeros(inverse.size)
         demo_cost = float(_demo_terminal_costs(problem, horizon, gamma).sum())
         for xi in demos:
@@ -345,19 +348,41 @@ def parametric_loss_and_gradient(
     temperature: float = 1.0,
     discount: float = 1.0,
     terminal_cost: Any = None,
+    stationary_method: str = "value_iteration",
 ) -> tuple[float, np.ndarray]:
-    """The MaxEnt loss ``L`` of a parametric cost ``model`` at ``params``, and ``dL/dparams``."""
+    """The MaxEnt loss ``L`` of a parametric cost ``model`` at ``params``, and ``dL/dparams``.
+
+    Parameters
+    ----------
+    mdp, features, demonstrations, horizon, temperature, discount, terminal_cost
+        As in :func:`~maxent_grid.maxent_loss_and_gradient`.
+    model, params
+        The cost model (as in :func:`fit_maxent_parametric`) and its parameters.
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
+
+    Returns
+    -------
+    loss : float
+        ``L`` of CONVENTIONS.md at the model's cost.
+    gradient : ndarray, shape (n_params,)
+        ``dL/dparams``: the moment gap of Eq. (7.2.1) pulled back through ``model.vjp``.
+    """
     tau = check_temperature(temperature)
     if tau == 0.0:
         raise ValueError(MSG_TEMPERATURE_ZERO)
     horizon = check_horizon(horizon, allow_none=True)
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    _check_method(stationary_method, "stationary_method")
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     _check_model(model, problems[0].n_features)
     theta = _check_params(params, model, "params")
     gamma = check_discount(discount)
     _check_feasible(problems, horizon, gamma)
     loss, grad, _ = _loss_grad(
-        problems, [_rows(p) for p in problems], model, theta, horizon, tau, gamma
+        problems, [_rows(p) for p in problems], model, theta, horizon, tau, gamma, stationary_method
     )
     return loss, grad
 
@@ -379,6 +404,7 @@ def fit_maxent_parametric(
     tol: float = 1e-5,
     rng: Any = 0,
     initial_params: Any = None,
+    stationary_method: str = "value_iteration",
 ) -> ParametricFit:
     """Fit a parametric (e.g. neural) cost by the exact MaxEnt gradient.
 
@@ -399,6 +425,10 @@ def fit_maxent_parametric(
         Initialisation of the parameters, passed to ``model.init_params`` as given.  It is
         checked (an int seed ``>= 0`` or a ``numpy.random.Generator``) whatever the model,
         also one that does not use it (a :class:`LinearCost` starts at zero).
+    stationary_method : {'value_iteration', 'policy_iteration'}, default 'value_iteration'
+        The solver of the stationary forms (``horizon=None``); see
+        :func:`~maxent_grid.soft_value_iteration`.  ``'policy_iteration'`` takes far fewer
+        iterations at discounts near 1 (a 32x32 fit at discount 0.999: 1.9 s against 17.5 s).
 
     Returns
     -------
@@ -416,6 +446,8 @@ def fit_maxent_parametric(
         raise ValueError(f"method == {method!r}, must be 'lbfgs' or 'adam'.")
     # checked whatever the model (a LinearCost ignores it): an int seed >= 0 or a Generator
     check_rng(rng)
+    # checked even where unused (a finite horizon): a misspelt option must not pass
+    _check_method(stationary_method, "stationary_method")
     problems = _as_problems(mdp, features, demonstrations, horizon, terminal_cost)
     _check_feasible(problems, horizon, gamma)
     d = problems[0].n_features
@@ -433,14 +465,16 @@ def fit_maxent_parametric(
         params = model.init_params(rng, output=level)
     elif first_exit and isinstance(model, LinearCost):
         params = _first_exit_start(
-            lambda theta: _loss_grad(problems, prepared, model, theta, horizon, tau, gamma),
+            lambda theta: _loss_grad(
+                problems, prepared, model, theta, horizon, tau, gamma, stationary_method
+            ),
             model.init_params().size,
         )
     else:
         params = model.init_params(rng)
     if first_exit:
         try:
-            _loss_grad(problems, prepared, model, params, horizon, tau, gamma)
+            _loss_grad(problems, prepared, model, params, horizon, tau, gamma, stationary_method)
         except FirstExitDiverges as error:
             raise FirstExitDiverges(f"initial_params: {error}") from None
     record = {"loss": [], "gap_norm": [], "gap_max": [], "step": []}
@@ -449,7 +483,9 @@ def fit_maxent_parametric(
 
     def objective(theta):
         try:
-            loss, grad, gap = _loss_grad(problems, prepared, model, theta, horizon, tau, gamma)
+            loss, grad, gap = _loss_grad(
+                problems, prepared, model, theta, horizon, tau, gamma, stationary_method
+            )
         except FirstExitDiverges as error:
             if method != "lbfgs":
                 raise FirstExitDiverges(
