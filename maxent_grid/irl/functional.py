@@ -650,7 +650,10 @@ def fit_maxent_learch(
     n_rounds : int, default 50
     step_size : float, ("sqrt", a), ("harmonic", a) or callable ``t -> alpha_t``
         Default ``alpha_t = 1/sqrt(t+1)``.  The game between cost and policy needs small,
-        shrinking steps (Sec. 7.2, "Solving the game").
+        shrinking steps (Sec. 7.2, "Solving the game").  The step multiplies the moment gap
+        ``E_model - E_demo`` itself (Eq. 7.2.1), which is ``tau`` times the gradient of the
+        MaxEnt loss ``L``: at a temperature other than 1, one round is gradient descent on
+        ``L`` with step ``alpha_t * tau``.
     update : {"additive", "exponentiated"}
         ``c <- c + alpha h`` or ``c <- c exp(alpha h)`` (log-space; costs stay positive).
     base_cost : float, default 1.0

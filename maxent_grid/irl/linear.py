@@ -483,7 +483,11 @@ def maxent_loss_and_gradient(
     Returns
     -------
     loss : float
-        ``(1/N) sum_i [cost(xi_i)/tau + log Z(s_0^i)]``.
+        ``(1/N) sum_i [cost(xi_i)/tau + log Z(s_0^i)]``: the average negative
+        log-likelihood for deterministic dynamics with ``discount=1``, the
+        maximum-causal-entropy dual otherwise (with ``discount < 1`` the soft recursion's
+        ``log Z`` is not the log-sum over paths of their discounted costs, so
+        ``exp(-L(xi))`` summed over all paths is not 1; see the module docstring).
     gradient : ndarray, shape (n_features,)
         ``(mean_i phi(xi_i) - E[sum_t phi])/tau``: the gradient of the loss being minimised,
         the moment gap of Eq. (7.2.1) (Eq. 7.2.8 averaged).
