@@ -283,10 +283,12 @@ class GridWorld(FrozenArrays):
         palette : mapping of (r, g, b) to a map character, optional
             Defaults to :data:`DEFAULT_PALETTE` (black wall, white free, green start, red
             goal, and terrain colours).  Every pixel's colour must be in the palette.
-            Alpha is ignored.  A 16-bit image (greyscale, or 16 bits per channel RGB /
-            RGBA) is read as 8-bit: its values must be multiples of 257 (``v = 257 g`` is
-            the 16-bit form of the 8-bit value ``g``), so no pixel is rounded into a
-            palette colour it does not have.
+            Alpha is ignored (a fully transparent black pixel is a wall).  A 16-bit image
+            (greyscale, or 16 bits per channel RGB / RGBA) is read as 8-bit: its values
+            must be multiples of 257 (``v = 257 g`` is the 16-bit form of the 8-bit value
+            ``g``), so no pixel is rounded into a palette colour it does not have; 16-bit
+            greyscale with alpha is refused.  An animated image is read from its first
+            frame.
         connectivity, slip, cut_corners, terrain_names, name
             As in :meth:`from_text`.
 
@@ -297,7 +299,9 @@ class GridWorld(FrozenArrays):
         ValueError
             If ``path`` is not a readable image, a palette entry is not an ``(r, g, b)``
             triple of integers in 0..255 mapped to one map character, a pixel's colour is
-            not in the palette, or a 16-bit value is not a multiple of 257.
+            not in the palette (the message names the first such pixel in reading order
+            and every colour missing from the palette), or a 16-bit value is not a multiple
+            of 257.
         """
         try:
             from PIL import Image
@@ -867,16 +871,23 @@ def _cells_from_rgb(rgb: np.ndarray, table: Mapping[tuple[int, int, int], str]) 
     keys = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
     by_key = {(r << 16) | (g << 8) | b: char for (r, g, b), char in table.items()}
     unique, inverse = np.unique(keys, return_inverse=True)
-    chars = []
-    for value in unique.tolist():
-        if value not in by_key:
-            row, col = (int(i) for i in np.argwhere(keys == value)[0])
-            colour = (value >> 16, (value >> 8) & 255, value & 255)
-            raise ValueError(
-                f"pixel ({row}, {col}) has colour {colour}, which is not in the palette "
-                f"(known colours: {sorted(table)})."
-            )
-        chars.append(by_key[value])
+    unknown = np.array([value not in by_key for value in unique.tolist()], dtype=bool)
+    if unknown.any():
+        # the first bad pixel in reading order, and every colour that is not in the palette
+        bad = unknown[inverse.reshape(keys.shape)]
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        colours = [(v >> 16, (v >> 8) & 255, v & 255) for v in unique[unknown].tolist()]
+        value = int(keys[row, col])
+        colour = (value >> 16, (value >> 8) & 255, value & 255)
+        others = [c for c in colours if c != colour]
+        also = (
+            f"; also not in it: {others[:5]}{' ...' if len(others) > 5 else ''}" if others else ""
+        )
+        raise ValueError(
+            f"pixel ({row}, {col}) has colour {colour}, which is not in the palette "
+            f"(known colours: {sorted(table)}){also}."
+        )
+    chars = [by_key[value] for value in unique.tolist()]
     return np.array(chars, dtype="<U1")[inverse.reshape(keys.shape)]
 
 

@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
@@ -352,6 +353,51 @@ def _check_true_model(base: Any) -> None:
         )
 
 
+#: Wrappers that leave the model alone (episode limits, step-order checks, statistics,
+#: rendering): ``from_gymnasium`` reads through them without a word.
+MODEL_PRESERVING_WRAPPERS = frozenset(
+    {
+        "TimeLimit",
+        "OrderEnforcing",
+        "PassiveEnvChecker",
+        "RecordEpisodeStatistics",
+        "RenderCollection",
+        "HumanRendering",
+        "RecordVideo",
+    }
+)
+MSG_MODEL_WRAPPER = (
+    "env is wrapped in {name}, which changes the {what} the agent sees; from_gymnasium "
+    "reads the model from the table env.unwrapped.P and cannot apply it, so the costs or "
+    "states would silently differ from the wrapped environment's. Pass the environment "
+    "without that wrapper (e.g. env.unwrapped) and transform the returned costs yourself."
+)
+
+
+def _check_wrappers(env: Any, base: Any) -> None:
+    """Refuse a wrapper that changes rewards, observations or actions (the imported table
+    would silently disagree with the wrapped environment); warn about other wrappers that
+    are not known to preserve the model."""
+    layer, depth = env, 0
+    while layer is not base and depth < 100 and hasattr(layer, "env"):
+        kind = type(layer)
+        names = [c.__name__ for c in kind.__mro__]
+        for what in ("Reward", "Observation", "Action"):
+            if f"{what}Wrapper" in names or what in kind.__name__:
+                raise ValueError(
+                    MSG_MODEL_WRAPPER.format(name=kind.__name__, what=what.lower() + "s")
+                )
+        if kind.__name__ not in MODEL_PRESERVING_WRAPPERS:
+            warnings.warn(
+                f"from_gymnasium reads the model from env.unwrapped.P and does not apply the "
+                f"wrapper {kind.__name__}: if it changes rewards, states or dynamics, the "
+                "import does not show it.",
+                UserWarning,
+                stacklevel=3,
+            )
+        layer, depth = layer.env, depth + 1
+
+
 def _episode_limit(env: Any, base: Any) -> int | None:
     """The smallest episode limit declared by the spec, a TimeLimit or the environment."""
     limits: list[tuple[str, Any]] = []
@@ -496,6 +542,7 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
                     "initial= is for toy-text tables; a seals-style model carries its own "
                     "initial_state_dist."
                 )
+            _check_wrappers(env, base)
             imported = from_tabular_model(env)
             # the model's own horizon, the spec's max_episode_steps and any TimeLimit
             limits = [h for h in (imported.horizon, _episode_limit(env, base)) if h is not None]
@@ -507,6 +554,7 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
             f"env.unwrapped.P is a {type(table).__name__}; expected a mapping P[s][a] -> "
             "list of (prob, next_state, reward, terminated)."
         )
+    _check_wrappers(env, base)
     _check_true_model(base)
 
     n_states = _space_size(getattr(base, "observation_space", None), "observation_space")

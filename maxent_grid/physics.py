@@ -141,8 +141,9 @@ class PhysicsSettings:
         Cells.
     damping_rate : float > 0
         Velocity decay rate of the floor, 1/s.
-    sim_time : float > 0
-        Simulated seconds per rollout.
+    sim_time : float >= dt
+        Simulated seconds per rollout, as ``round(sim_time / dt)`` steps of ``dt``
+        (``sim_time=0.5, dt=0.3`` simulates 2 steps, 0.6 s).
     dt : float > 0
         pymunk time step.
     iterations : int >= 1
@@ -176,6 +177,12 @@ class PhysicsSettings:
         check_scalar(self.sim_time, "sim_time", min_value=0.0, include_min=False)
         check_scalar(self.dt, "dt", min_value=0.0, include_min=False)
         check_scalar(self.iterations, "iterations", kind=int, min_value=1)
+        if self.sim_time < self.dt:
+            raise ValueError(
+                f"sim_time == {self.sim_time!r} is shorter than one time step dt == "
+                f"{self.dt!r}: a rollout simulates round(sim_time / dt) steps of dt; give "
+                "sim_time >= dt."
+            )
 
     @property
     def n_steps(self) -> int:
@@ -620,8 +627,8 @@ def write_physics_cache(name: str, path: str | Path | None = None) -> Path:
     Raises
     ------
     ValueError
-        If ``name`` is not cached, or a rollout ended outside the free cells (nothing is
-        written then).
+        If ``name`` is not cached, ``path``'s directory does not exist, or a rollout ended
+        outside the free cells (nothing is written then).
     """
     from .maps import load_map
 
@@ -633,12 +640,16 @@ def write_physics_cache(name: str, path: str | Path | None = None) -> Path:
     seed = spec.pop("seed")
     connectivity = spec.pop("connectivity")
     grid = load_map(name, connectivity=connectivity)
-    estimate = physics_transitions(grid, rng=seed, **spec)
-    _check_no_escapes(estimate)
-    payload = _cache_payload(grid, estimate, name)
     if path is None:
         path = Path(__file__).resolve().parent.parent / "assets" / "physics" / f"{name}.npz"
     path = Path(path)
+    if not path.parent.is_dir():  # checked before the simulation, not after it
+        raise ValueError(
+            f"path == {str(path)!r}: the directory {str(path.parent)!r} does not exist."
+        )
+    estimate = physics_transitions(grid, rng=seed, **spec)
+    _check_no_escapes(estimate)
+    payload = _cache_payload(grid, estimate, name)
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **payload)
     tmp = path.with_name(path.name + ".tmp")

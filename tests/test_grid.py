@@ -936,3 +936,17 @@ def test_make_random_map_terrain_as_a_set_of_one_letter_or_a_clear_refusal():
     assert one.text == mg.make_random_map((6, 6), 0, terrain=("w",)).text
     with pytest.raises(TypeError, match=r"got set \(a set has no fixed order"):
         mg.make_random_map((6, 6), 0, terrain={"w", "g"})
+
+
+def test_from_image_names_the_first_unknown_pixel_in_reading_order_and_every_colour(tmp_path):
+    """The message named the first pixel of the numerically smallest unknown colour: with
+    (9, 9, 9) at (1, 0) and (1, 2, 3) at (3, 4) it reported (3, 4), and only that colour."""
+    rgb = np.full((4, 5, 3), 255, dtype=np.uint8)
+    rgb[0, 0] = DEFAULT_PALETTE_INVERSE["S"]
+    rgb[1, 0] = (9, 9, 9)
+    rgb[3, 4] = (1, 2, 3)
+    path = tmp_path / "two_unknown.png"
+    Image.fromarray(rgb, mode="RGB").save(path)
+    message = r"^pixel \(1, 0\) has colour \(9, 9, 9\), .*; also not in it: \[\(1, 2, 3\)\]\.$"
+    with pytest.raises(ValueError, match=message):
+        mg.GridWorld.from_image(path)

@@ -768,3 +768,38 @@ def test_tabular_model_refuses_a_boolean_reward_matrix():
         interop.TabularModel(T, np.array([True, False]), [1.0, 0.0])
     with pytest.raises(TypeError, match="reward_matrix holds booleans"):
         interop.TabularModel(T, [True, False], [1.0, 0.0])
+
+
+# ------------------------------------------- wrappers the table cannot show (probe 5)
+def test_from_gymnasium_refuses_reward_observation_and_action_wrappers():
+    """TransformReward(lambda r: 10 r - 1) was read as if absent: cost 0 where the wrapped
+    environment pays 1."""
+    from gymnasium.spaces import Discrete
+    from gymnasium.wrappers import NormalizeReward, TransformObservation, TransformReward
+
+    base = gym.make("FrozenLake-v1", is_slippery=False)
+    wrapped = [
+        (TransformReward(base, lambda r: 10 * r - 1), "TransformReward", "rewards"),
+        (NormalizeReward(base), "NormalizeReward", "rewards"),
+        (TransformObservation(base, lambda o: 15 - o, Discrete(16)), "TransformObservation",
+         "observations"),
+    ]  # fmt: skip
+    for env, name, what in wrapped:
+        with pytest.raises(
+            ValueError, match=rf"^env is wrapped in {name}, which changes the {what}"
+        ):
+            mg.from_gymnasium(env)
+    # the made environment's own wrappers (TimeLimit, OrderEnforcing, ...) pass silently
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        imported = mg.from_gymnasium(base)
+    assert imported.horizon == 100
+
+
+def test_from_gymnasium_warns_about_an_unknown_wrapper():
+    class Noisy(gym.Wrapper):
+        pass
+
+    with pytest.warns(UserWarning, match="does not apply the wrapper Noisy"):
+        imported = mg.from_gymnasium(Noisy(gym.make("FrozenLake-v1")))
+    assert imported.mdp.n_states == 16

@@ -191,6 +191,8 @@ def test_import_is_lazy_and_missing_pymunk_is_explained(monkeypatch):
         (dict(rng=-3), ValueError, r"rng == -3, an int seed must be >= 0"),
         (dict(rng="x"), TypeError, r"rng must be an int seed"),
         (dict(states=[99]), ValueError, r"states must be state indices in 0..17"),
+        # (probe 5: was "dt == 0.0167 is too coarse ... use dt < 0.003", unreachable advice)
+        (dict(sim_time=1e-9), ValueError, r"sim_time == 1e-09 is shorter than one time step"),
     ],
 )
 def test_physics_rejects_bad_input(kwargs, error, match):
@@ -284,6 +286,16 @@ def test_from_physics_refuses_an_estimate_with_escaped_rollouts(monkeypatch):
         r"lower dt \(now 0\.5\)",
     ):
         from_physics(BEYOND_A_WALL, dt=0.5, **COARSE)
+
+
+def test_the_cache_names_a_missing_directory(tmp_path):
+    """It raised FileNotFoundError on the temporary file ``x.npz.tmp``."""
+    import maxent_grid.physics as physics
+
+    target = tmp_path / "nodir" / "x.npz"
+    with pytest.raises(ValueError, match=r"^path == .*x\.npz': the directory .*nodir' does not"):
+        physics.write_physics_cache("classroom", target)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_cache_refuses_escaped_rollouts(monkeypatch, tmp_path):
