@@ -354,7 +354,7 @@ def _check_true_model(base: Any) -> None:
 
 
 #: Wrappers that leave the model alone (episode limits, step-order checks, statistics,
-#: rendering): ``from_gymnasium`` reads through them without a word.
+#: rendering, resets, exposing the state): ``from_gymnasium`` reads through them silently.
 MODEL_PRESERVING_WRAPPERS = frozenset(
     {
         "TimeLimit",
@@ -364,38 +364,59 @@ MODEL_PRESERVING_WRAPPERS = frozenset(
         "RenderCollection",
         "HumanRendering",
         "RecordVideo",
+        "Autoreset",
+        "ExposePOMDPStateWrapper",  # seals (imitation's MCE IRL set-up)
+        "RolloutInfoWrapper",  # imitation
     }
 )
+#: Gymnasium's transforms of rewards, observations or actions that subclass plain
+#: ``Wrapper`` (the others subclass ``RewardWrapper``, ``ObservationWrapper`` or
+#: ``ActionWrapper``, which are refused by class).
+MODEL_CHANGING_WRAPPERS = {
+    "NormalizeReward": "rewards",
+    "NormalizeObservation": "observations",
+    "FrameStackObservation": "observations",
+    "DelayObservation": "observations",
+    "TimeAwareObservation": "observations",
+    "MaxAndSkipObservation": "observations",
+    "StickyAction": "actions",
+}
 MSG_MODEL_WRAPPER = (
     "env is wrapped in {name}, which changes the {what} the agent sees; from_gymnasium "
-    "reads the model from the table env.unwrapped.P and cannot apply it, so the costs or "
-    "states would silently differ from the wrapped environment's. Pass the environment "
-    "without that wrapper (e.g. env.unwrapped) and transform the returned costs yourself."
+    "reads the model from {source} and cannot apply it, so the costs or states would "
+    "silently differ from the wrapped environment's. Pass the environment without that "
+    "wrapper (e.g. env.unwrapped) and transform the returned costs yourself."
 )
 
 
-def _check_wrappers(env: Any, base: Any) -> None:
-    """Refuse a wrapper that changes rewards, observations or actions (the imported table
-    would silently disagree with the wrapped environment); warn about other wrappers that
-    are not known to preserve the model."""
-    layer, depth = env, 0
-    while layer is not base and depth < 100 and hasattr(layer, "env"):
+def _check_wrappers(env: Any, base: Any, source: str) -> None:
+    """Refuse a wrapper that changes rewards, observations or actions (the imported model,
+    read from ``source``, would silently disagree with the wrapped environment); warn about
+    other wrappers not known to preserve the model."""
+    layer, seen = env, set()
+    while layer is not base and hasattr(layer, "env"):
+        if id(layer) in seen:
+            raise ValueError("env's wrapper chain (env.env.env...) loops back on itself.")
+        seen.add(id(layer))
         kind = type(layer)
-        names = [c.__name__ for c in kind.__mro__]
+        names = {c.__name__ for c in kind.__mro__}
+        changed = MODEL_CHANGING_WRAPPERS.get(kind.__name__)
         for what in ("Reward", "Observation", "Action"):
-            if f"{what}Wrapper" in names or what in kind.__name__:
-                raise ValueError(
-                    MSG_MODEL_WRAPPER.format(name=kind.__name__, what=what.lower() + "s")
-                )
+            if f"{what}Wrapper" in names:
+                changed = what.lower() + "s"
+        if changed is not None:
+            raise ValueError(
+                MSG_MODEL_WRAPPER.format(name=kind.__name__, what=changed, source=source)
+            )
         if kind.__name__ not in MODEL_PRESERVING_WRAPPERS:
             warnings.warn(
-                f"from_gymnasium reads the model from env.unwrapped.P and does not apply the "
+                f"from_gymnasium reads the model from {source} and does not apply the "
                 f"wrapper {kind.__name__}: if it changes rewards, states or dynamics, the "
                 "import does not show it.",
                 UserWarning,
                 stacklevel=3,
             )
-        layer, depth = layer.env, depth + 1
+        layer = layer.env
 
 
 def _episode_limit(env: Any, base: Any) -> int | None:
@@ -542,7 +563,7 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
                     "initial= is for toy-text tables; a seals-style model carries its own "
                     "initial_state_dist."
                 )
-            _check_wrappers(env, base)
+            _check_wrappers(env, base, "env.unwrapped's transition_matrix and reward_matrix")
             imported = from_tabular_model(env)
             # the model's own horizon, the spec's max_episode_steps and any TimeLimit
             limits = [h for h in (imported.horizon, _episode_limit(env, base)) if h is not None]
@@ -554,7 +575,7 @@ def from_gymnasium(env: Any, *, initial: Any = None) -> ImportedMDP:
             f"env.unwrapped.P is a {type(table).__name__}; expected a mapping P[s][a] -> "
             "list of (prob, next_state, reward, terminated)."
         )
-    _check_wrappers(env, base)
+    _check_wrappers(env, base, "the table env.unwrapped.P")
     _check_true_model(base)
 
     n_states = _space_size(getattr(base, "observation_space", None), "observation_space")

@@ -803,3 +803,41 @@ def test_from_gymnasium_warns_about_an_unknown_wrapper():
     with pytest.warns(UserWarning, match="does not apply the wrapper Noisy"):
         imported = mg.from_gymnasium(Noisy(gym.make("FrozenLake-v1")))
     assert imported.mdp.n_states == 16
+
+
+def test_wrapper_messages_name_what_is_read_and_chains_that_loop():
+    """On a seals-style model the messages said "env.unwrapped.P", which it has not; a
+    logging wrapper named ActionLogger was refused as changing the actions; a cyclic
+    wrapper chain warned 100 times."""
+    model = interop.to_tabular_model(mg.GridWorld.from_text("S.G"), np.ones(3))
+    base = SimpleNamespace(
+        **{
+            k: getattr(model, k)
+            for k in ("transition_matrix", "reward_matrix", "initial_state_dist")
+        },
+        horizon=None,
+    )
+
+    class RewardWrapper:  # stands in for gymnasium.RewardWrapper (matched by class name)
+        def __init__(self, env):
+            self.env, self.unwrapped = env, env
+
+    class Scale(RewardWrapper):
+        pass
+
+    class ActionLogger:  # a plain wrapper with a telling name: warned, not refused
+        def __init__(self, env):
+            self.env, self.unwrapped = env, env
+
+    with pytest.raises(ValueError, match=r"from env\.unwrapped's transition_matrix and rew"):
+        interop.from_gymnasium(Scale(base))
+    with pytest.warns(UserWarning, match=r"transition_matrix and reward_matrix and does not"):
+        interop.from_gymnasium(ActionLogger(base))
+    loop = ActionLogger(base)
+    loop.env = ActionLogger(loop)
+    loop.env.unwrapped = base
+    loop.unwrapped = base
+    with pytest.raises(ValueError, match=r"wrapper chain .* loops back on itself"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            interop.from_gymnasium(loop)

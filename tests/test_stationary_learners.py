@@ -344,3 +344,21 @@ def test_the_messages_are_the_solvers_own(world):
     with pytest.raises(ValueError) as learner:
         dp._check_method("newton", "stationary_method")
     assert str(learner.value) == "stationary_" + str(solver.value)
+
+
+def test_learners_advise_their_own_argument_name(world, monkeypatch):
+    """The solver's not-converged advice says method='policy_iteration'; a learner's
+    argument is stationary_method, which its messages now name."""
+    import maxent_grid.irl.functional as functional
+
+    grid, demos = world
+
+    def not_converged(*args, **kwargs):
+        raise mg.ConvergenceWarning("did not converge: ... or use method='policy_iteration'")
+
+    monkeypatch.setattr(functional, "_model_counts_unchecked", not_converged)
+    with pytest.raises(ValueError) as caught:
+        mg.fit_maxent_learch(grid, demos, horizon=None, discount=0.99, n_rounds=1)
+    message = str(caught.value)
+    assert "stationary_method='policy_iteration'" in message
+    assert " method='policy_iteration'" not in message.replace("stationary_method", "")

@@ -361,6 +361,8 @@ def _model_counts(
             if isinstance(problem, ValueError) and "never do" not in str(problem):
                 if "cannot be computed to float64 accuracy" not in str(problem):
                     raise
+            # the solver's advice names its own argument; here it is stationary_method
+            problem = str(problem).replace("method='policy_iteration'", LEARNER_METHOD_ADVICE)
             low = float(np.min(cost)) - margin
             where = "at the starting cost" if round_index == 0 else f"after round {round_index}"
             state = (
@@ -368,9 +370,11 @@ def _model_counts(
                 f"{' after the margin' if margin else ''}, temperature {tau:g})"
             )
             if gamma < 1.0:
+                other = "" if stationary_method == "policy_iteration" else LEARNER_METHOD_ADVICE
                 raise ValueError(
                     f"the discounted (horizon=None, discount={gamma:g}) model did not converge "
-                    f"{state}: {problem} Use a smaller discount or a finite horizon."
+                    f"{state}: {problem} Use a smaller discount, a finite horizon"
+                    f"{', or ' + other if other else ''}."
                 ) from None
             if round_index == 0:
                 fix = "Raise base_cost" + (" or lower margin" if margin else "")
@@ -380,6 +384,10 @@ def _model_counts(
                 f"the first-exit (horizon=None) model did not converge {state}: {problem} "
                 f"{fix}, or use a discount < 1 or a finite horizon."
             ) from None
+
+
+#: How a learner's message advises policy iteration (its argument is ``stationary_method``).
+LEARNER_METHOD_ADVICE = "stationary_method='policy_iteration'"
 
 
 def _model_counts_unchecked(

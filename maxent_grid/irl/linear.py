@@ -367,7 +367,10 @@ def _first_exit_visitation(
             raise FirstExitDiverges(MSG_FIRST_EXIT_DIVERGES.format(detail=error)) from None
     for warning in caught:
         if issubclass(warning.category, ConvergenceWarning):
-            raise FirstExitDiverges(MSG_FIRST_EXIT_DIVERGES.format(detail=warning.message))
+            detail = str(warning.message).replace(
+                "method='policy_iteration'", "stationary_method='policy_iteration'"
+            )  # the solver's advice, in the learner's own argument name
+            raise FirstExitDiverges(MSG_FIRST_EXIT_DIVERGES.format(detail=detail))
         warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
     return ev
 

@@ -75,11 +75,13 @@ def temperature_sweep(
     sub-optimal demonstrations the ``temperature -> 0`` limit collapses the cost and explains
     held-out behaviour poorly, while MaxEnt stays well fitted.
 
-    Without regularisation a linear MaxEnt fit at temperature ``tau`` is the ``tau = 1`` fit
-    with its weights scaled by ``tau`` (only ``cost / tau`` enters the model), so every row
-    at ``tau > 0`` describes the same distribution: equal held-out NLL and visitation error
-    up to the optimiser's tolerance.  The contrast the sweep shows is between those rows and
-    the ``tau = 0`` row, where the model is a planner and the collapse appears.
+    Without regularisation, and with ``terminal_cost`` None or constant (``c_T / tau`` does
+    not scale with the weights), a linear MaxEnt fit at temperature ``tau`` is the
+    ``tau = 1`` fit with its weights scaled by ``tau`` (only ``cost / tau`` enters the
+    model), so every row at ``tau > 0`` describes the same distribution: equal held-out NLL
+    and visitation error up to the optimiser's tolerance.  The contrast the sweep shows is
+    between those rows and the ``tau = 0`` row, where the model is a planner and the
+    collapse appears.
 
     Parameters
     ----------
