@@ -82,36 +82,37 @@ def _suits(mdp: TabularMDP) -> bool:
     return distinct <= max(FEW_PATTERNS, MAX_PATTERN_FRACTION * sample.size)
 
 
+def _first_successors(mdp: TabularMDP, states: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For each of ``states``: its move probabilities ``prob`` (flattened over actions and
+    slots), their successors sorted (``ordered``, ``n_states`` for the moves of
+    probability 0), the sorting ``order``, and ``first``: where each distinct successor
+    first appears in ``ordered``."""
+    n_actions, n_slots = mdp.successors.shape[1:]
+    prob = mdp.probabilities[states].reshape(states.size, n_actions * n_slots)
+    flat = np.where(prob > 0, mdp.successors[states].reshape(prob.shape), mdp.n_states)
+    order = np.argsort(flat.astype(np.int64), axis=1, kind="stable")
+    ordered = np.take_along_axis(flat, order, axis=1)
+    first = ordered < mdp.n_states
+    first[:, 1:] &= ordered[:, 1:] != ordered[:, :-1]
+    return prob, order, first
+
+
 def successor_counts(mdp: TabularMDP, states: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
     """The number of distinct successors (of positive probability, over all actions) of
     each of ``states``: the neighbour lists the kernels pad to the longest one.  Computed
     ``chunk`` states at a time, so the transient memory stays small."""
-    n_actions, n_slots = mdp.successors.shape[1:]
     counts = np.empty(states.size, dtype=np.int64)
     for lo in range(0, states.size, chunk):
         part = states[lo : lo + chunk]
-        prob = mdp.probabilities[part].reshape(part.size, n_actions * n_slots)
-        flat = np.where(prob > 0, mdp.successors[part].reshape(prob.shape), mdp.n_states)
-        flat.sort(axis=1)
-        new = flat < mdp.n_states
-        new[:, 1:] &= flat[:, 1:] != flat[:, :-1]
-        counts[lo : lo + part.size] = new.sum(axis=1)
+        counts[lo : lo + part.size] = _first_successors(mdp, part)[2].sum(axis=1)
     return counts
 
 
 def distinct_moves(mdp: TabularMDP, states: np.ndarray) -> int:
     """How many of ``states`` have distinct moves (see :func:`compiled_pass_suits`)."""
-    n_actions, n_slots = mdp.successors.shape[1:]
-    prob = mdp.probabilities[states].reshape(states.size, n_actions * n_slots)
-    used = prob > 0
-    flat = np.where(used, mdp.successors[states].reshape(prob.shape), mdp.n_states)
-    flat = flat.astype(np.int64)
-    order = np.argsort(flat, axis=1, kind="stable")
-    ordered = np.take_along_axis(flat, order, axis=1)
-    new = ordered < mdp.n_states
-    new[:, 1:] &= ordered[:, 1:] != ordered[:, :-1]
-    rank = np.empty_like(flat)
-    np.put_along_axis(rank, order, np.cumsum(new, axis=1) - 1, axis=1)
-    rank = np.where(used, rank, -1)  # each move as the rank of its successor: numbering-free
+    prob, order, first = _first_successors(mdp, states)
+    rank = np.empty(prob.shape, dtype=np.int64)
+    np.put_along_axis(rank, order, np.cumsum(first, axis=1) - 1, axis=1)
+    rank = np.where(prob > 0, rank, -1)  # each move as the rank of its successor: numbering-free
     keys = np.concatenate([rank.view(np.uint64), np.ascontiguousarray(prob).view(np.uint64)], 1)
     return int(np.unique(keys, axis=0).shape[0])

@@ -809,18 +809,6 @@ class AnomalyDetector(FrozenArrays):
     training_scores: np.ndarray
     solution: SoftSolution
 
-    def __setstate__(self, state: dict) -> None:
-        super().__setstate__(state)
-        # The SoftSolution is restored by its own class; one that does not re-freeze its
-        # arrays on load (numpy unpickles them writeable) is re-frozen here, so that
-        # scoring a restored detector cannot be changed by writing into its policy.
-        solution = self.__dict__.get("solution")
-        if isinstance(solution, SoftSolution):
-            for name in ("values", "q_values", "policy"):
-                array = getattr(solution, name)
-                if isinstance(array, np.ndarray) and array.flags.writeable:
-                    object.__setattr__(solution, name, readonly(array))
-
     def score_samples(self, demonstrations: Any) -> np.ndarray:
         """Scores of ``demonstrations`` (higher = more normal), shape ``(N,)``."""
         return _detector_scores(self, demonstrations)
