@@ -94,6 +94,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 # Idle OpenMP workers spin briefly (GOMP_SPINCOUNT=1000, a few microseconds), then sleep,
@@ -134,6 +135,8 @@ __all__ = [
     "soft_backup",
     "forward_step",
     "expected_visitation",
+    "backward_values",
+    "forward_values",
     "streamed_bytes",
     "VALUE_MEMORY_BUDGET_BYTES",
 ]
@@ -1287,6 +1290,107 @@ def layout_of(
     return layouts[key]
 
 
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """One finite-horizon problem in a :class:`Layout`'s numbering: what the kernels read.
+
+    ``cost_t`` is ``(A, S)``; ``groups`` and ``nz`` are the layout's runs of one pattern and
+    the patterns' non-zero weights; ``last_live`` the backward-reach bound of each block
+    (see :func:`soft_backup`); ``fused_kind`` and ``dense`` the generated kernel, if any.
+    """
+
+    layout: Layout
+    cost_t: np.ndarray
+    terminal_cost: np.ndarray
+    discount: float
+    temperature: float
+    neighbours_t: np.ndarray
+    pattern: np.ndarray
+    groups: tuple
+    nz: tuple
+    nz_weight: np.ndarray
+    everywhere: np.ndarray
+    last_live: np.ndarray
+    fused_kind: int
+    dense: np.ndarray
+    no_policy: np.ndarray
+
+    def backup(self, v_next, v_out, first, t_now, policy_out=None) -> int:
+        """:func:`soft_backup` of ``V_t`` into ``v_out`` (and ``pi_t`` into ``policy_out``,
+        ``(A, S)``, if given) on the blocks with ``first[b] <= t_now``; the number of
+        states computed."""
+        lay = self.layout
+        want = policy_out is not None
+        return soft_backup(
+            self.cost_t, self.neighbours_t, self.pattern, *self.groups, *self.nz,
+            self.nz_weight, self.terminal_cost, self.discount, self.temperature,
+            _readonly(v_next), v_out, lay.chunk_lo, lay.chunk_hi, lay.chunk_order,
+            lay.block_size, first, self.last_live, t_now,
+            policy_out if want else self.no_policy, want, self.fused_kind, self.dense,
+        )  # fmt: skip
+
+
+def _problem(
+    mdp: TabularMDP,
+    cost: np.ndarray,
+    terminal_cost: np.ndarray,
+    horizon: int,
+    temperature: float,
+    discount: float,
+    lay: Layout | None = None,
+    policy_dtype: type = np.float64,
+    fused: bool = True,
+) -> _Problem:
+    """Lay out ``(mdp, cost, terminal_cost)`` for the kernels (``lay`` defaults to
+    :func:`layout_of` ``mdp``); ``policy_dtype`` is the type of the policies stored."""
+    local = local_transitions(mdp)
+    if lay is None:
+        lay = layout_of(mdp)
+    perm, n_states, n_actions = lay.perm, mdp.n_states, mdp.n_actions
+    cost_t = _readonly(np.ascontiguousarray(np.take(cost, perm, axis=0).T, dtype=np.float64))
+    c_term = _readonly(np.ascontiguousarray(terminal_cost[perm], dtype=np.float64))
+    nb_t, pat = _readonly(lay.neighbours_t), _readonly(lay.pattern)
+    bs, n_blocks = lay.block_size, lay.n_blocks
+    # Backward reach: V_t = +inf on every block whose states all need more than H - t
+    # steps to reach a finite terminal cost (only when some terminal cost is infinite,
+    # e.g. a goal enforced with +inf elsewhere); such blocks are filled, not computed.
+    if np.isinf(c_term).any():
+        to_finite = steps_to_finite(nb_t, pat, _readonly(np.isfinite(c_term)))
+        padded = np.full(n_blocks * bs, UNREACHED, dtype=np.int64)
+        padded[:n_states] = to_finite
+        nearest = padded.reshape(n_blocks, bs).min(axis=1)
+        last_live = np.where(nearest == UNREACHED, -1, horizon - np.minimum(nearest, horizon))
+    else:
+        last_live = np.full(n_blocks, horizon, dtype=np.int64)
+    tau = float(temperature)
+    itemsize = np.dtype(policy_dtype).itemsize
+    kind = fused_kind(n_actions, nb_t.shape[0], tau, bs, itemsize) if fused else 0
+    return _Problem(
+        layout=lay,
+        cost_t=cost_t,
+        terminal_cost=c_term,
+        discount=float(discount),
+        temperature=tau,
+        neighbours_t=nb_t,
+        pattern=pat,
+        groups=tuple(
+            _readonly(a)
+            for a in (lay.group_ptr, lay.group_pattern, lay.group_start, lay.group_stop)
+        ),
+        nz=(
+            _readonly(local.nz_ptr),
+            _readonly(local.nz_neighbour.view(np.uint32)),
+            _readonly(local.nz_action.view(np.uint32)),
+        ),
+        nz_weight=_readonly(local.nz_weight),
+        everywhere=_readonly(np.zeros(n_blocks, dtype=np.int64)),
+        last_live=_readonly(last_live.astype(np.int64)),
+        fused_kind=kind,
+        dense=_readonly(fused_weights(local, kind)),
+        no_policy=np.zeros((1, 1), dtype=policy_dtype),
+    )
+
+
 def expected_visitation(
     mdp: TabularMDP,
     cost: np.ndarray,
@@ -1363,41 +1467,17 @@ def expected_visitation(
         horizon, n_states, n_actions, spacing, keep_policy, itemsize, checkpoint_every
     )
 
-    perm, inv = lay.perm, lay.inv
-    cost_t = _readonly(np.ascontiguousarray(np.take(cost, perm, axis=0).T, dtype=np.float64))
-    c_term = _readonly(np.ascontiguousarray(terminal_cost[perm], dtype=np.float64))
-    dist0 = np.ascontiguousarray(initial[perm], dtype=np.float64)
-    gamma, tau = float(discount), float(temperature)
-    plain = _readonly(local.nz_weight)
-    nb_t, pat = _readonly(lay.neighbours_t), _readonly(lay.pattern)
-    groups = tuple(
-        _readonly(a) for a in (lay.group_ptr, lay.group_pattern, lay.group_start, lay.group_stop)
+    stored_type = policy_dtype if keep_policy else np.float64
+    prob = _problem(
+        mdp, cost, terminal_cost, horizon, temperature, discount, lay, stored_type, fused
     )
-    nz = (
-        _readonly(local.nz_ptr),
-        _readonly(local.nz_neighbour.view(np.uint32)),
-        _readonly(local.nz_action.view(np.uint32)),
-    )
-    bs = lay.block_size
-    n_blocks = lay.n_blocks
-    everywhere = _readonly(np.zeros(n_blocks, dtype=np.int64))
-    chunks = (lay.chunk_lo, lay.chunk_hi, lay.chunk_order)
-
-    # Backward reach: V_t = +inf on every block whose states all need more than H - t
-    # steps to reach a finite terminal cost (only when some terminal cost is infinite,
-    # e.g. a goal enforced with +inf elsewhere); such blocks are filled, not computed.
-    if np.isinf(c_term).any():
-        to_finite = steps_to_finite(nb_t, pat, _readonly(np.isfinite(c_term)))
-        padded = np.full(n_blocks * bs, UNREACHED, dtype=np.int64)
-        padded[:n_states] = to_finite
-        nearest = padded.reshape(n_blocks, bs).min(axis=1)
-        last_live = np.where(nearest == UNREACHED, -1, horizon - np.minimum(nearest, horizon))
-    else:
-        last_live = np.full(n_blocks, horizon, dtype=np.int64)
-    last_live = _readonly(last_live.astype(np.int64))
-
-    kind = fused_kind(n_actions, nb_t.shape[0], tau, lay.block_size, itemsize) if fused else 0
-    dense = _readonly(fused_weights(local, kind))
+    cost_t, c_term, gamma, tau = prob.cost_t, prob.terminal_cost, prob.discount, prob.temperature
+    plain, nb_t, pat, groups = prob.nz_weight, prob.neighbours_t, prob.pattern, prob.groups
+    nz = prob.nz
+    bs, n_blocks, everywhere = lay.block_size, lay.n_blocks, prob.everywhere
+    kind, dense = prob.fused_kind, prob.dense
+    inv = lay.inv
+    dist0 = np.ascontiguousarray(initial[lay.perm], dtype=np.float64)
 
     counts = {"backup": 0, "backup_policy": 0, "forward": 0, "forward_stored": 0, "steps": 0}
     # float32 rows do not sum to 1 exactly: renormalised on reading; float64 rows are used
@@ -1408,12 +1488,10 @@ def expected_visitation(
     no_values = _readonly(np.zeros(1))
 
     def backup(v_next, v_out, first, t_now, policy_out=None):
-        head = (cost_t, nb_t, pat, *groups, *nz, plain, c_term, gamma, tau, _readonly(v_next))
-        tail = (v_out, *chunks, bs, first, last_live, t_now)
         if policy_out is None:
-            counts["backup"] += soft_backup(*head, *tail, no_policy, False, kind, dense)
+            counts["backup"] += prob.backup(v_next, v_out, first, t_now)
         else:
-            counts["backup_policy"] += soft_backup(*head, *tail, policy_out, True, kind, dense)
+            counts["backup_policy"] += prob.backup(v_next, v_out, first, t_now, policy_out)
 
     # Backward pass.  Kept: V_t at the multiples of k (and V_H, V_0), and for segment 0
     # either V_1 .. V_k or pi_0 .. pi_{k-1}.
@@ -1505,6 +1583,87 @@ def expected_visitation(
         total_s[inv],
         values0[inv],
     )
+
+
+# ------------------------------------------------------------ values for other passes
+def backward_values(
+    mdp: TabularMDP,
+    cost: np.ndarray,
+    terminal_cost: np.ndarray,
+    horizon: int,
+    temperature: float,
+    discount: float,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """``(t, V_t)`` for ``t = H - 1, ..., 0`` (trusted input), in the original numbering.
+
+    The compiled backups of :func:`expected_visitation`'s backward pass, on every state,
+    for the passes that read only some rows of each ``Q_t`` and ``pi_t`` (anomaly scores,
+    per-step surprise): they compute those rows from ``V_{t+1}``
+    (:func:`maxent_grid.dp._backup_rows`).  Each ``V_t`` is a new array; ``V_H`` is
+    ``terminal_cost``.  Memory: three value vectors.
+    """
+    prob = _problem(mdp, cost, terminal_cost, horizon, temperature, discount)
+    inv = prob.layout.inv
+    buffers = (np.array(prob.terminal_cost), np.zeros(mdp.n_states))
+    for t in range(horizon - 1, -1, -1):
+        v_next, v_out = buffers[(horizon - 1 - t) % 2], buffers[(horizon - t) % 2]
+        prob.backup(v_next, v_out, prob.everywhere, t)
+        yield t, v_out[inv]
+
+
+def forward_values(
+    mdp: TabularMDP,
+    cost: np.ndarray,
+    terminal_cost: np.ndarray,
+    horizon: int,
+    temperature: float,
+    discount: float,
+    checkpoint_every: int | None = None,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """``(t, V_{t+1})`` for ``t = 0, ..., H - 1``, in time order (trusted input), in the
+    original numbering, for a pass that reads some rows of each ``pi_t`` (sampling).
+
+    The backward pass keeps ``V_t`` at the multiples of the segment length ``k``
+    (``checkpoint_every``, else :func:`plan_segments` of the value vectors), and each
+    segment's values are recomputed from its checkpoint when the pass reaches it: one
+    extra backup per step after the first segment, on every state.  The memory is checked
+    before anything is computed (:func:`_check_plan_memory`, naming ``horizon``), and the
+    backward pass runs before this returns.
+    """
+    n_states = mdp.n_states
+    if checkpoint_every is None:
+        spacing = plan_segments(horizon, n_states, 8 * n_states)
+    else:
+        spacing = max(1, min(int(checkpoint_every), horizon))
+    _check_plan_memory(horizon, n_states, mdp.n_actions, spacing, False, 8, checkpoint_every)
+    prob = _problem(mdp, cost, terminal_cost, horizon, temperature, discount)
+    inv, everywhere = prob.layout.inv, prob.everywhere
+    first_segment = min(spacing, horizon)
+    stored: dict[int, np.ndarray] = {horizon: np.array(prob.terminal_cost)}
+    scratch = (np.zeros(n_states), np.zeros(n_states))
+    for t in range(horizon - 1, 0, -1):  # V_0 is not needed
+        v_next = stored[t + 1] if t + 1 in stored else scratch[(t + 1) % 2]
+        keep = t % spacing == 0 or t <= first_segment
+        v_out = np.zeros(n_states) if keep else scratch[t % 2]
+        if keep:
+            stored[t] = v_out
+        prob.backup(v_next, v_out, everywhere, t)
+    pool = [stored[t] for t in range(1, first_segment)]  # reused by the later segments
+
+    def segments() -> Iterator[tuple[int, np.ndarray]]:
+        for start in range(0, horizon, spacing):
+            stop = min(start + spacing, horizon)
+            if start == 0:
+                segment = {t: stored.pop(t) for t in range(1, stop + 1)}
+            else:
+                segment = {stop: stored.pop(stop)}
+                for i, t in enumerate(range(stop - 1, start, -1)):
+                    prob.backup(segment[t + 1], pool[i], everywhere, t)
+                    segment[t] = pool[i]
+            for t in range(start, stop):
+                yield t, segment[t + 1][inv]
+
+    return segments()
 
 
 def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):

@@ -75,7 +75,15 @@ from ._validation import (
     check_terminal_cost,
     readonly,
 )
-from .dp import SoftSolution, _backup, _check_mdp, _operators, soft_value_iteration
+from .dp import (
+    SoftSolution,
+    _backup,
+    _backup_rows,
+    _check_mdp,
+    _compiled_backend,
+    _operators,
+    soft_value_iteration,
+)
 from .grid import GridWorld
 from .irl._checks import check_horizon_size, power_of_two_scale, scaled_std
 from .mdp import TabularMDP
@@ -343,10 +351,15 @@ def _keys(t: np.ndarray, s: np.ndarray, n_states: int) -> np.ndarray:
     return np.unique(np.asarray(t, dtype=np.int64) * n_states + np.asarray(s, dtype=np.int64))
 
 
-def _solve(mdp, cost, horizon, tau, terminal_cost, steps: _Steps | None = None):
+def _solve(
+    mdp, cost, horizon, tau, terminal_cost, steps: _Steps | None = None, compiled: bool = False
+):
     """The soft (``tau > 0``) or hard-min (``tau = 0``) solution: in full, or with
     ``steps`` only where those steps read it (their ``Q_t`` and ``pi_t`` rows, ``V`` at
-    their ends and starts): the same numbers, from the same backups."""
+    their ends and starts): the same numbers, from the same backups.  With ``compiled``
+    (and ``steps``), each ``V_t`` comes from the compiled kernels
+    (:func:`maxent_grid._kernels.backward_values`, equal to the numpy backups' to
+    rounding) and the rows read from ``V_{t+1}`` by the numpy backup's arithmetic."""
     if steps is None:
         return soft_value_iteration(
             mdp, cost, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
@@ -372,9 +385,22 @@ def _solve(mdp, cost, horizon, tau, terminal_cost, steps: _Steps | None = None):
 
     values = np.array(terminal_cost, dtype=np.float64)
     keep(horizon, values, None, None)
-    for t in range(horizon - 1, -1, -1):
-        values, q, pi = _backup(matrix, cost, values, tau, 1.0, terminal_index, terminal_cost)
-        keep(t, values, q, pi)
+    if compiled:
+        from . import _kernels
+
+        for t, values_t in _kernels.backward_values(mdp, cost, terminal_cost, horizon, tau, 1.0):
+            lo, hi = np.searchsorted(at_q, [t * n_states, (t + 1) * n_states])
+            if hi > lo:
+                _, q_rows[lo:hi], p_rows[lo:hi] = _backup_rows(
+                    matrix, cost, values, tau, 1.0, mdp.terminal, terminal_cost,
+                    at_q[lo:hi] - t * n_states,
+                )  # fmt: skip
+            keep(t, values_t, None, None)
+            values = values_t
+    else:
+        for t in range(horizon - 1, -1, -1):
+            values, q, pi = _backup(matrix, cost, values, tau, 1.0, terminal_index, terminal_cost)
+            keep(t, values, q, pi)
     return _StepSolution(
         values=_AtSteps(at_v, v_rows, n_states),
         q_values=_AtSteps(at_q, q_rows, n_states),
@@ -462,6 +488,7 @@ def score_demonstrations(
     temperature: float = 1.0,
     terminal_cost: Any = None,
     include_dynamics: bool = True,
+    backend: str = "auto",
 ) -> AnomalyScores:
     """Exact and approximate anomaly scores of each demonstration, with their parts.
 
@@ -483,6 +510,10 @@ def score_demonstrations(
     include_dynamics : bool, default True
         Add ``log P(s_{t+1}|s_t, a_t)`` to the exact score (no effect for deterministic
         dynamics); ``False`` gives the policy part ``sum_t log pi_t(a_t|s_t)`` only.
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Where the backward pass runs, as in :func:`~maxent_grid.expected_visitation`
+        (``"numba"``: the compiled kernels, several times faster on large grids, equal to
+        ``"numpy"`` to rounding).
 
     Returns
     -------
@@ -523,9 +554,10 @@ def score_demonstrations(
     include_dynamics = check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    compiled = _compiled_backend(mdp, horizon, backend, "score_demonstrations")
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
-    soft = _solve(mdp, cost_arr, horizon, tau, c_term, steps)
-    hard = _solve(mdp, cost_arr, horizon, 0.0, c_term, steps)
+    soft = _solve(mdp, cost_arr, horizon, tau, c_term, steps, compiled)
+    hard = _solve(mdp, cost_arr, horizon, 0.0, c_term, steps, compiled)
     complete = (steps.lengths == horizon) | mdp.terminal[steps.last]
     costs = _running_costs(cost_arr, steps) + np.where(complete, c_term[steps.last], 0.0)
     return AnomalyScores(
@@ -553,6 +585,7 @@ def anomaly_scores(
     per_step: bool = False,
     terminal_cost: Any = None,
     include_dynamics: bool = True,
+    backend: str = "auto",
 ) -> np.ndarray:
     """One anomaly score per demonstration; higher is more normal (scikit-learn's sign).
 
@@ -580,6 +613,10 @@ def anomaly_scores(
     terminal_cost : array_like, shape (n_states,), optional
     include_dynamics : bool, default True
         Exact method only: include the transition log-probabilities.
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Where the backward pass runs, as in :func:`~maxent_grid.expected_visitation`
+        (``"numba"``: the compiled kernels, several times faster on large grids, equal to
+        ``"numpy"`` to rounding).
 
     Returns
     -------
@@ -627,9 +664,11 @@ def anomaly_scores(
     include_dynamics = check_flag(include_dynamics, "include_dynamics")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    compiled = _compiled_backend(mdp, horizon, backend, "anomaly_scores")
     steps = _steps(mdp, _demonstration_list(demonstrations), horizon)
     # the min-cost method needs only the optimal (temperature-0) planner
-    solution = _solve(mdp, cost_arr, horizon, tau if method == "exact" else 0.0, c_term, steps)
+    solve_tau = tau if method == "exact" else 0.0
+    solution = _solve(mdp, cost_arr, horizon, solve_tau, c_term, steps, compiled)
     return _score(mdp, solution, cost_arr, steps, method, tau, include_dynamics, per_step)
 
 
@@ -641,6 +680,7 @@ def step_surprise(
     horizon: int,
     temperature: float = 1.0,
     terminal_cost: Any = None,
+    backend: str = "auto",
 ) -> np.ndarray:
     """Per-step surprise ``-log pi_t(a_t | s_t)`` of one trajectory.
 
@@ -654,6 +694,10 @@ def step_surprise(
     temperature : float, default 1.0
         ``tau > 0``.
     terminal_cost : array_like, shape (n_states,), optional
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Where the backward pass runs, as in :func:`~maxent_grid.expected_visitation`
+        (``"numba"``: the compiled kernels, several times faster on large grids, equal to
+        ``"numpy"`` to rounding).
 
     Returns
     -------
@@ -691,8 +735,10 @@ def step_surprise(
         raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}.")
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    compiled = _compiled_backend(mdp, horizon, backend, "step_surprise")
     steps = _steps(mdp, [trajectory], horizon, name="trajectory", single=True)
-    return 0.0 - _log_policy(_solve(mdp, cost_arr, horizon, tau, c_term, steps), steps)  # no -0.0
+    solution = _solve(mdp, cost_arr, horizon, tau, c_term, steps, compiled)
+    return 0.0 - _log_policy(solution, steps)  # no -0.0
 
 
 # ============================================================================= detection
@@ -1080,6 +1126,7 @@ def axis_deviations(
     temperature: float = 1.0,
     terminal_cost: Any = None,
     moves: str = "realised",
+    backend: str = "auto",
 ) -> AxisDeviations:
     """How many standard deviations each demonstration move is from the model, per grid axis.
 
@@ -1099,6 +1146,8 @@ def axis_deviations(
         test; a move blocked by a wall is 0, and slip is part of the model's spread).
         ``"intended"``: the action's displacement ``grid.actions[a_t]`` (a control-variable
         test), against ``E_pi[actions[a]]``.
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        As in :func:`anomaly_scores`.
 
     Returns
     -------
@@ -1145,9 +1194,10 @@ def axis_deviations(
     tau = check_temperature(temperature)
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
+    compiled = _compiled_backend(mdp, horizon, backend, "axis_deviations")
     items = _demonstration_list(demonstrations)
     steps = _steps(mdp, items, horizon)
-    solution = _solve(mdp, cost_arr, horizon, tau, c_term, steps)
+    solution = _solve(mdp, cost_arr, horizon, tau, c_term, steps, compiled)
     cells = grid.state_cells.astype(np.float64)
     s, t = steps.states, steps.time
     policy = solution.policy[t, s]  # (M, A)
@@ -1496,7 +1546,8 @@ def gradient_diagnostics(
         raise ValueError(MSG_TOO_FEW.format(n=len(items)))
     steps = _steps(mdp, items, horizon, complete=True)
     # With n_samples the paths come from the full solution where it fits the budget, else
-    # from checkpointed policies (sample_from_cost: the same paths for the same rng)
+    # from checkpointed policies (sample_from_cost: the same paths for the same rng, to
+    # rounding where "auto" takes the compiled backend)
     solution = None
     if n_samples is not None and solution_bytes(mdp, horizon) <= SAMPLE_SOLUTION_BUDGET:
         solution = _solve(mdp, cost_arr, horizon, tau, c_term)

@@ -392,6 +392,66 @@ def _backup(
     return values, q_values, policy
 
 
+def _backup_rows(
+    matrix: sp.csr_array,
+    cost: np.ndarray,
+    next_values: np.ndarray,
+    temperature: float,
+    discount: float,
+    terminal: np.ndarray,
+    terminal_values: np.ndarray,
+    states: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows ``states`` of :func:`_backup`'s ``(V_t, Q_t, pi_t)``, bit for bit, in
+    ``O(len(states) A)`` work: for passes that read a few rows per step (a CSR product
+    sums each row in the same order whichever rows it computes)."""
+    n_actions = cost.shape[1]
+    rows = (states[:, None] * n_actions + np.arange(n_actions)).ravel()
+    q_values = _expected_next(matrix[rows], next_values, (states.size, n_actions))
+    if discount != 1.0:
+        q_values *= discount
+    q_values += cost[states]
+    values, policy = _softmin_rows(q_values, temperature)
+    ends = terminal[states]
+    if ends.any():
+        values[ends] = terminal_values[states[ends]]
+        policy[ends] = 0.0
+        q_values[ends] = np.inf
+    return values, q_values, policy
+
+
+#: ``backend="auto"`` compiles (numba) only when ``n_states * n_actions * horizon`` reaches
+#: this, so small problems never pay the JIT start-up.
+NUMBA_MIN_WORK = 2**25
+
+
+def _compiled_backend(mdp: TabularMDP, horizon: int | None, backend: Any, who: str) -> bool:
+    """Whether a finite-horizon pass of ``who`` runs on the compiled kernels
+    (:mod:`maxent_grid._kernels`): ``backend`` checked, and ``"auto"`` decided as
+    :func:`expected_visitation` documents it.  An ImportError, naming ``who``, when
+    ``backend="numba"`` and numba is missing."""
+    if not isinstance(backend, str) or backend not in ("auto", "numpy", "numba"):
+        raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
+    compiled = horizon is not None and (
+        backend == "numba"
+        or (
+            backend == "auto"
+            and mdp.n_states * mdp.n_actions * horizon >= NUMBA_MIN_WORK
+            and importlib.util.find_spec("numba") is not None
+            and compiled_pass_suits(mdp)
+        )
+    )
+    if compiled:
+        try:
+            from . import _kernels  # noqa: F401  (imported here for the message below)
+        except ImportError as error:
+            raise ImportError(
+                f"{who}(backend='numba') needs numba: pip install numba "
+                "(or pip install 'maxent_grid[fast]')."
+            ) from error
+    return compiled
+
+
 # ------------------------------------------------------------------ backward passes
 def soft_value_iteration(
     mdp: TabularMDP,
@@ -1452,10 +1512,6 @@ def _policies_forward(
 OCCUPANCY_WARNING = 1e-9
 OCCUPANCY_ACCURACY = 1e-6
 
-#: ``backend="auto"`` compiles (numba) only when ``n_states * n_actions * horizon`` reaches
-#: this, so small problems never pay the JIT start-up.
-NUMBA_MIN_WORK = 2**25
-
 
 def expected_visitation(
     mdp: TabularMDP,
@@ -1537,8 +1593,7 @@ def expected_visitation(
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     dist0 = _check_initial(initial, mdp)
-    if backend not in ("auto", "numpy", "numba"):
-        raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
+    compiled = _compiled_backend(mdp, horizon, backend, "expected_visitation")
     _check_method(method)
     check_scalar(tol, "tol", min_value=0.0, include_min=False)  # checked even where unused
     check_scalar(max_iter, "max_iter", kind=int, min_value=1)
@@ -1556,22 +1611,9 @@ def expected_visitation(
         )
     if horizon is not None:
         _check_checkpoint_memory(horizon, mdp.n_states, mdp.n_actions, checkpoint_every)
-    if horizon is not None and (
-        backend == "numba"
-        or (
-            backend == "auto"
-            and mdp.n_states * mdp.n_actions * horizon >= NUMBA_MIN_WORK
-            and importlib.util.find_spec("numba") is not None
-            and compiled_pass_suits(mdp)
-        )
-    ):
-        try:
-            from . import _kernels
-        except ImportError as error:
-            raise ImportError(
-                "expected_visitation(backend='numba') needs numba: pip install numba "
-                "(or pip install 'maxent_grid[fast]')."
-            ) from error
+    if compiled:
+        from . import _kernels
+
         total_sa, total_s, values0 = _kernels.expected_visitation(
             mdp, cost_arr, c_term, dist0, horizon, tau, gamma, checkpoint_every=checkpoint_every
         )

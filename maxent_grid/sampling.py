@@ -28,10 +28,12 @@ from ._validation import (
 from .dp import (
     SoftSolution,
     _backup,
+    _backup_rows,
     _check_checkpoint_memory,
     _check_initial,
     _check_mdp,
     _check_policy,
+    _compiled_backend,
     _operators,
     _policies_forward,
 )
@@ -216,6 +218,30 @@ def _sample(
     return [Trajectory(states[i, : lengths[i] + 1], actions[i, : lengths[i]]) for i in range(n)]
 
 
+class _PolicyRows:
+    """``pi_t``'s rows computed from ``V_{t+1}`` on demand, for the compiled values of
+    :func:`sample_from_cost`: ``rows[states]`` is ``pi_t[states]`` of the numpy backup
+    (:func:`~maxent_grid.dp._backup_rows`) of those values."""
+
+    def __init__(self, matrix, cost, temperature, discount, terminal, terminal_cost) -> None:
+        self.parts = (matrix, cost, temperature, discount, terminal, terminal_cost)
+        self.next_values: np.ndarray | None = None
+
+    def each(self, values: Iterable[tuple[int, np.ndarray]]):
+        """``(t, self)`` for each ``(t, V_{t+1})`` of ``values``, set to that step."""
+        for t, next_values in values:
+            self.next_values = next_values
+            yield t, self
+
+    def __getitem__(self, states: np.ndarray) -> np.ndarray:
+        matrix, cost, tau, gamma, terminal, c_term = self.parts
+        unique, inverse = np.unique(states, return_inverse=True)
+        _, _, policy = _backup_rows(
+            matrix, cost, self.next_values, tau, gamma, terminal, c_term, unique
+        )
+        return policy[inverse]
+
+
 def sample_from_cost(
     mdp: TabularMDP,
     cost: Any,
@@ -228,6 +254,7 @@ def sample_from_cost(
     terminal_cost: Any = None,
     initial: Any = None,
     checkpoint_every: int | None = None,
+    backend: str = "auto",
 ) -> list[Trajectory]:
     """Sample ``n`` paths of the soft-optimal (MaxEnt) model of ``cost``, in little memory.
 
@@ -246,7 +273,16 @@ def sample_from_cost(
         As in :func:`sample_trajectories`.
     checkpoint_every : int, optional
         Spacing of the stored values (default: every step if they fit 256 MiB, else
-        ``ceil(sqrt(horizon))``).
+        ``ceil(sqrt(horizon))``; with the compiled backend, the spacing of least memory
+        within 1.5 GiB, :func:`maxent_grid._kernels.plan_segments`).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Where the backups run, as in :func:`~maxent_grid.expected_visitation`: ``"numba"``
+        computes every ``V_t`` in the compiled kernels and each step's policy rows at the
+        paths' states from ``V_{t+1}`` (4-8x faster on large grids; ``V`` agrees with
+        ``"numpy"`` to rounding, so the paths are the same unless a uniform draw falls
+        within rounding of a boundary between two outcomes).  ``"auto"`` takes it on large
+        problems only (``n_states * n_actions * horizon >= 2**25``).  The promise of the
+        same paths as :func:`sample_trajectories` is that of ``backend="numpy"``.
 
     Returns
     -------
@@ -275,9 +311,16 @@ def sample_from_cost(
         checkpoint_every = int(
             check_scalar(checkpoint_every, "checkpoint_every", kind=int, min_value=1)
         )
+    compiled = _compiled_backend(mdp, steps, backend, "sample_from_cost")
     _check_checkpoint_memory(steps, mdp.n_states, mdp.n_actions, checkpoint_every)
     _check_paths_memory(n, steps)
     matrix, _, terminal_index = _operators(mdp)
+    if compiled:
+        from . import _kernels
+
+        values = _kernels.forward_values(mdp, cost_arr, c_term, steps, tau, gamma, checkpoint_every)
+        rows = _PolicyRows(matrix, cost_arr, tau, gamma, mdp.terminal, c_term)
+        return _sample(mdp, rows.each(values), steps, n, generator, dist0)
 
     def backup(next_values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return _backup(matrix, cost_arr, next_values, tau, gamma, terminal_index, c_term)

@@ -361,3 +361,15 @@ def test_sampled_learch_beyond_the_solution_budget_draws_the_same_paths(monkeypa
     assert len(calls) == 3
     np.testing.assert_array_equal(checkpointed.cost, kept.cost)
     np.testing.assert_array_equal(checkpointed.history.loss, kept.history.loss)
+    # and on the compiled backups ("auto" above a lowered work threshold): the same paths,
+    # and a loss equal to rounding
+    from maxent_grid import _kernels, dp
+
+    monkeypatch.setattr(dp, "NUMBA_MIN_WORK", 1)
+    ran = []
+    real = _kernels.backward_values
+    monkeypatch.setattr(_kernels, "backward_values", lambda *a: ran.append(1) or real(*a))
+    compiled = mg.fit_maxent_learch(grid, demos, **kwargs)
+    assert len(ran) == 3  # V_0 of each round
+    np.testing.assert_allclose(compiled.cost, kept.cost, rtol=1e-12)
+    np.testing.assert_allclose(compiled.history.loss, kept.history.loss, rtol=1e-12)

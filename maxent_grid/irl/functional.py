@@ -25,6 +25,7 @@ whatever its size.
 from __future__ import annotations
 
 import warnings
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -43,7 +44,14 @@ from .._validation import (
     check_temperature,
     readonly,
 )
-from ..dp import _backup, _check_method, _operators, expected_visitation, soft_value_iteration
+from ..dp import (
+    _backup,
+    _check_method,
+    _compiled_backend,
+    _operators,
+    expected_visitation,
+    soft_value_iteration,
+)
 from ..exceptions import ConvergenceWarning
 from ..sampling import (
     SAMPLE_SOLUTION_BUDGET,
@@ -604,8 +612,9 @@ def _model_counts_unchecked(
     else:
         n = int(samples) * len(problem.demonstrations)
         if horizon is not None and solution_bytes(mdp, horizon) > SAMPLE_SOLUTION_BUDGET:
-            # the same paths for the same rng, from checkpointed policies (sample_from_cost),
-            # and V_0 from a backward pass that keeps one step: no (H, S, A) arrays
+            # the same paths for the same rng, from checkpointed policies (sample_from_cost;
+            # with the compiled backend on large problems, the same to rounding), and V_0
+            # from a backward pass that keeps one step: no (H, S, A) arrays
             c_term = problem.terminal_cost
             paths = sample_from_cost(
                 mdp, full_cost, n, rng, horizon=horizon, temperature=tau, discount=gamma,
@@ -655,9 +664,15 @@ def _check_samples_memory(samples: int, n_demos: int, mdp, horizon, gamma) -> No
 
 def _initial_values(mdp, cost, horizon, tau, gamma, terminal_cost) -> np.ndarray:
     """``V_0`` of the finite-horizon soft solution, by the backups of
-    :func:`~maxent_grid.soft_value_iteration`, keeping one step at a time."""
-    matrix, _, terminal_index = _operators(mdp)
+    :func:`~maxent_grid.soft_value_iteration`, keeping one step at a time (on the compiled
+    kernels where ``backend="auto"`` would take them: equal to rounding)."""
     c_term = np.zeros(mdp.n_states) if terminal_cost is None else terminal_cost
+    if _compiled_backend(mdp, horizon, "auto", "fit_maxent_learch"):
+        from .. import _kernels
+
+        last = deque(_kernels.backward_values(mdp, cost, c_term, horizon, tau, gamma), maxlen=1)
+        return last[0][1]  # V_0 (horizon >= 1)
+    matrix, _, terminal_index = _operators(mdp)
     values = np.array(c_term, dtype=np.float64)
     for _ in range(horizon):
         values, _, _ = _backup(matrix, cost, values, tau, gamma, terminal_index, c_term)
