@@ -88,6 +88,14 @@ finite terminal cost (a breadth-first distance, :func:`steps_to_finite`) has
 kept as float64: float32 ones (rows renormalised on reading) drift from the float64 result
 by 2e-7 at horizon 160 and 1.1e-6 at horizon 640 on 8-connected grids, past the 1e-6 that
 would make them acceptable.
+
+Values for other passes
+-----------------------
+Sampling and the anomaly scores read only a few rows of each ``Q_t`` and ``pi_t`` (at the
+paths' states).  :func:`backward_values` yields every ``V_t`` backward and
+:func:`forward_values` forward in time (checkpointed as above), both from the same backups,
+in the original state numbering; the caller computes the rows it reads from ``V_{t+1}``
+with the numpy backup's arithmetic (:func:`maxent_grid.dp._backup_rows`).
 """
 
 from __future__ import annotations

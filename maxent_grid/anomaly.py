@@ -67,6 +67,7 @@ from ._validation import (
     check_features,
     check_flag,
     check_horizon,
+    check_horizon_size,
     check_memory,
     check_no_nan,
     check_rng,
@@ -85,7 +86,7 @@ from .dp import (
     soft_value_iteration,
 )
 from .grid import GridWorld
-from .irl._checks import check_horizon_size, power_of_two_scale, scaled_std
+from .irl._checks import power_of_two_scale, scaled_std
 from .mdp import TabularMDP
 from .sampling import (
     SAMPLE_SOLUTION_BUDGET,
@@ -1466,7 +1467,8 @@ def gradient_diagnostics(
         demonstration's start state (their mean is the sample side); needs ``rng``.  The
         paths come from the full soft solution where it fits
         :data:`~maxent_grid.sampling.SAMPLE_SOLUTION_BUDGET`, else from checkpointed
-        policies (:func:`~maxent_grid.sample_from_cost`, the same paths for the same rng).
+        policies (:func:`~maxent_grid.sample_from_cost`, the same paths for the same rng;
+        on large problems, where it takes the compiled backups, the same to rounding).
         One whose paths would not fit in memory is a ``ValueError`` naming ``n_samples``.
     rng : int or numpy.random.Generator, optional
         Required with ``n_samples``.  Without it nothing is random: an ``rng`` is still

@@ -43,6 +43,7 @@ from ._validation import (
     check_discount,
     check_distribution,
     check_horizon,
+    check_horizon_size,
     check_memory,
     check_no_nan,
     check_scalar,
@@ -402,9 +403,11 @@ def _backup_rows(
     terminal_values: np.ndarray,
     states: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rows ``states`` of :func:`_backup`'s ``(V_t, Q_t, pi_t)``, bit for bit, in
-    ``O(len(states) A)`` work: for passes that read a few rows per step (a CSR product
-    sums each row in the same order whichever rows it computes)."""
+    """The rows ``states`` of :func:`_backup`'s ``(V_t, Q_t, pi_t)`` in ``O(len(states) A)``
+    work, for passes that read a few rows per step.  ``Q_t`` is the same bit for bit (a CSR
+    product sums each row in the same order whichever rows it computes); ``V_t`` and
+    ``pi_t`` agree to rounding (``_row_sum``'s BLAS product may sum a row in another order
+    in a batch of another size)."""
     n_actions = cost.shape[1]
     rows = (states[:, None] * n_actions + np.arange(n_actions)).ravel()
     q_values = _expected_next(matrix[rows], next_values, (states.size, n_actions))
@@ -429,7 +432,8 @@ def _compiled_backend(mdp: TabularMDP, horizon: int | None, backend: Any, who: s
     """Whether a finite-horizon pass of ``who`` runs on the compiled kernels
     (:mod:`maxent_grid._kernels`): ``backend`` checked, and ``"auto"`` decided as
     :func:`expected_visitation` documents it.  An ImportError, naming ``who``, when
-    ``backend="numba"`` and numba is missing."""
+    ``backend="numba"`` and the kernels cannot be imported; ``"auto"`` then runs numpy
+    (a numba that is installed but fails to import, say)."""
     if not isinstance(backend, str) or backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend == {backend!r}, must be 'auto', 'numpy' or 'numba'.")
     compiled = horizon is not None and (
@@ -445,6 +449,8 @@ def _compiled_backend(mdp: TabularMDP, horizon: int | None, backend: Any, who: s
         try:
             from . import _kernels  # noqa: F401  (imported here for the message below)
         except ImportError as error:
+            if backend == "auto":
+                return False
             raise ImportError(
                 f"{who}(backend='numba') needs numba: pip install numba "
                 "(or pip install 'maxent_grid[fast]')."
@@ -1611,6 +1617,7 @@ def expected_visitation(
         )
     if horizon is not None:
         _check_checkpoint_memory(horizon, mdp.n_states, mdp.n_actions, checkpoint_every)
+        check_horizon_size(horizon, mdp.n_states, mdp.n_actions)  # the work: 2**44 entries
     if compiled:
         from . import _kernels
 

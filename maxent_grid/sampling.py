@@ -18,6 +18,7 @@ from ._validation import (
     check_discount,
     check_flag,
     check_horizon,
+    check_horizon_size,
     check_memory,
     check_rng,
     check_scalar,
@@ -220,8 +221,8 @@ def _sample(
 
 class _PolicyRows:
     """``pi_t``'s rows computed from ``V_{t+1}`` on demand, for the compiled values of
-    :func:`sample_from_cost`: ``rows[states]`` is ``pi_t[states]`` of the numpy backup
-    (:func:`~maxent_grid.dp._backup_rows`) of those values."""
+    :func:`sample_from_cost`: ``rows[states]`` is ``pi_t[states]`` of the numpy backup of
+    those values, to rounding (:func:`~maxent_grid.dp._backup_rows`)."""
 
     def __init__(self, matrix, cost, temperature, discount, terminal, terminal_cost) -> None:
         self.parts = (matrix, cost, temperature, discount, terminal, terminal_cost)
@@ -273,8 +274,9 @@ def sample_from_cost(
         As in :func:`sample_trajectories`.
     checkpoint_every : int, optional
         Spacing of the stored values (default: every step if they fit 256 MiB, else
-        ``ceil(sqrt(horizon))``; with the compiled backend, the spacing of least memory
-        within 1.5 GiB, :func:`maxent_grid._kernels.plan_segments`).
+        ``ceil(sqrt(horizon))``; with the compiled backend, every step if they fit 1.5 GiB,
+        which recomputes nothing, else the spacing of least memory,
+        :func:`maxent_grid._kernels.plan_segments`).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Where the backups run, as in :func:`~maxent_grid.expected_visitation`: ``"numba"``
         computes every ``V_t`` in the compiled kernels and each step's policy rows at the
@@ -313,6 +315,7 @@ def sample_from_cost(
         )
     compiled = _compiled_backend(mdp, steps, backend, "sample_from_cost")
     _check_checkpoint_memory(steps, mdp.n_states, mdp.n_actions, checkpoint_every)
+    check_horizon_size(steps, mdp.n_states, mdp.n_actions)  # the work: 2**44 entries
     _check_paths_memory(n, steps)
     matrix, _, terminal_index = _operators(mdp)
     if compiled:

@@ -5,8 +5,8 @@ the compiled backups; ``dp._backup_rows`` computes the rows of ``Q_t`` and ``pi_
 pass reads from them.  Sampling (``sample_from_cost``) and the anomaly scores
 (``anomaly_scores``, ``score_demonstrations``, ``step_surprise``, ``axis_deviations``) run on
 them with ``backend="numba"``, and ``"auto"`` takes them on large problems.  The values are
-checked against the plain-loop recursion of ``tests/reference.py``, the rows bit for bit
-against the numpy backup, and every public result against ``backend="numpy"``.
+checked against the plain-loop recursion of ``tests/reference.py``, the rows against the
+numpy backup (``Q`` bit for bit), and every public result against ``backend="numpy"``.
 """
 
 from __future__ import annotations
@@ -98,9 +98,17 @@ def test_forward_values_refuse_a_plan_beyond_memory():
 
 
 # --------------------------------------------------------------------- the rows
+def assert_rows_match(full, rows, states):
+    """``Q`` bit for bit; ``V`` and ``pi`` to rounding (a BLAS row sum may add a row's
+    terms in another order in a batch of another size)."""
+    np.testing.assert_array_equal(rows[1], full[1][states])
+    for whole, part in ((full[0], rows[0]), (full[2], rows[2])):
+        assert_values_close(part, whole[states], rtol=1e-14)
+
+
 @PROPERTY_SETTINGS
 @given(tiny_problems(min_temperature=0.0))
-def test_backup_rows_are_the_backups_rows_bit_for_bit(problem):
+def test_backup_rows_are_the_backups_rows(problem):
     mdp = problem.mdp()
     matrix, _, terminal_index = dp._operators(mdp)
     rng = np.random.default_rng(problem.n_states * 7 + problem.horizon)
@@ -117,8 +125,24 @@ def test_backup_rows_are_the_backups_rows_bit_for_bit(problem):
             matrix, problem.cost, next_values, problem.temperature, discount, mdp.terminal,
             problem.terminal_cost, states,
         )  # fmt: skip
-        for whole, part in zip(full, rows, strict=True):
-            np.testing.assert_array_equal(part, whole[states])
+        assert_rows_match(full, rows, states)
+
+
+@pytest.mark.parametrize("n_rows", [1, 2, 3, 6, 7, 10, 11, 64])
+def test_backup_rows_of_eight_actions_in_batches_of_any_size(n_rows):
+    grid = mg.make_random_map((30, 30), rng=3, connectivity=8, slip=0.1)
+    matrix, _, terminal_index = dp._operators(grid.mdp)
+    rng = np.random.default_rng(n_rows)
+    cost = rng.random((grid.n_states, 8))
+    next_values = 10.0 * rng.normal(size=grid.n_states)
+    c_term = np.zeros(grid.n_states)
+    full = dp._backup(matrix, cost, next_values, 1.0, 1.0, terminal_index, c_term)
+    for _ in range(20):
+        states = rng.integers(0, grid.n_states, size=n_rows)
+        rows = dp._backup_rows(
+            matrix, cost, next_values, 1.0, 1.0, grid.mdp.terminal, c_term, states
+        )
+        assert_rows_match(full, rows, states)
 
 
 # --------------------------------------------------------------------- sampling
@@ -267,3 +291,32 @@ def test_numba_missing_is_an_import_error_naming_the_function(name, monkeypatch)
     monkeypatch.setitem(sys.modules, "maxent_grid._kernels", None)
     with pytest.raises(ImportError, match=rf"{name}\(backend='numba'\) needs numba"):
         CALLS[name](grid, cost, "numba")
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_auto_runs_numpy_where_the_kernels_cannot_be_imported(name, monkeypatch):
+    """numba installed but broken: "auto" falls back to numpy, with the same numbers."""
+    grid, cost = grid_problem(n=4)
+    expected = CALLS[name](grid, cost, "numpy")
+    monkeypatch.setattr(dp, "NUMBA_MIN_WORK", 1)
+    monkeypatch.delattr(mg, "_kernels")
+    monkeypatch.setitem(sys.modules, "maxent_grid._kernels", None)
+    got = CALLS[name](grid, cost, "auto")
+    if isinstance(expected, list):  # paths
+        assert got == expected
+    else:  # arrays, or results holding them
+        field = {"score_demonstrations": "log_likelihood", "axis_deviations": "z"}.get(name)
+        pick = (lambda r: getattr(r, field)) if field else np.asarray
+        np.testing.assert_array_equal(pick(got), pick(expected))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@pytest.mark.parametrize("function", ["expected_visitation", "sample_from_cost"])
+def test_a_horizon_beyond_the_work_limit_is_refused_not_run(function, backend):
+    """2**40 steps fit the checkpoints' memory but not days of computing: refused up front,
+    as every other finite-horizon pass refuses it (2**44 state-action entries)."""
+    grid = mg.GridWorld.from_text("S..\n..G")
+    cost = grid.cost({"step_length": 1.0})
+    args = (grid.mdp, cost) if function == "expected_visitation" else (grid.mdp, cost, 1, 0)
+    with pytest.raises(ValueError, match=r"^horizon == 1099511627776 is too large: the backward"):
+        getattr(mg, function)(*args, horizon=2**40, backend=backend)

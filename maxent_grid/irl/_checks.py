@@ -12,7 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import MAX_ABS_COST, _refuse_booleans, check_features, check_memory
+from .._validation import (
+    MAX_ABS_COST,
+    _refuse_booleans,
+    check_features,
+    check_horizon_size,  # noqa: F401  (the learners import it from here)
+)
 from ..dp import _operators, first_exit_support
 from ..mdp import TabularMDP
 from ..trajectories import Trajectory, _as_trajectory_list
@@ -52,69 +57,10 @@ MSG_DEMO_START_INFEASIBLE = (
 )
 
 
-#: Most state-action entries a finite-horizon backward pass is allowed to touch
-#: (``horizon * n_states * n_actions``, times the number of models solved at once): about
-#: 1.8e13, days of computing.  A larger horizon is refused up front instead of running
-#: for ever (or failing deep inside numpy on an index that overflows int64).
-MAX_BACKUP_ENTRIES = 2**44
-
-#: A horizon whose backward pass is beyond :data:`MAX_BACKUP_ENTRIES`.
-MSG_HORIZON_TOO_LONG = (
-    "{name} == {horizon} is too large: the backward pass makes {horizon} backups of "
-    "n_states * n_actions = {per_step} entries{models} ({total:.3g} in all), beyond the "
-    "{limit:.3g} (2**44) this library attempts; use a smaller {name}, or horizon=None for "
-    "the stationary (discounted or first-exit) form where the function offers it."
-)
-
-
 class CostOverflowError(ValueError):
     """A learned cost (or a built-in predictor's prediction) beyond float64's finite
     range: the boosted learners add "after round k ... rescale the features or lower
     step_size" to it, and only to it (a predictor's own ``ValueError`` passes unchanged)."""
-
-
-def check_horizon_size(
-    horizon: int,
-    n_states: int,
-    n_actions: int,
-    *,
-    name: str = "horizon",
-    n_models: int = 1,
-    stored_per_step: int = 0,
-    what: str = "the values, Q-values and policy",
-) -> None:
-    """Raise ``ValueError`` if a finite ``horizon`` (already checked ``>= 1``) is too large.
-
-    Too large means: the backward pass (``horizon`` backups of ``n_states * n_actions``
-    entries, for each of ``n_models`` models) goes beyond :data:`MAX_BACKUP_ENTRIES`, or,
-    with ``stored_per_step`` (float64 numbers kept for each of the ``horizon + 1`` steps),
-    the kept arrays exceed the machine's memory and swap
-    (:func:`maxent_grid._validation.check_memory`, whose message this is).  The messages
-    name ``name`` and state the work or the memory needed.
-    """
-    per_step = max(n_states * n_actions, 1)
-    total = horizon * per_step * n_models
-    if total > MAX_BACKUP_ENTRIES:
-        raise ValueError(
-            MSG_HORIZON_TOO_LONG.format(
-                name=name,
-                horizon=horizon,
-                per_step=per_step,
-                models=f", for each of {n_models} models" if n_models > 1 else "",
-                total=float(total),
-                limit=float(MAX_BACKUP_ENTRIES),
-            )
-        )
-    if stored_per_step:
-        n_steps = horizon + 1
-        check_memory(
-            8 * stored_per_step * n_steps,
-            name,
-            horizon,
-            f"keeping {what} of every step ({stored_per_step} float64 numbers per step, for "
-            f"{n_steps} steps)",
-            f"; use a smaller {name}",
-        )
 
 
 def check_feature_array(
