@@ -145,6 +145,7 @@ __all__ = [
     "expected_visitation",
     "backward_values",
     "forward_values",
+    "count_moments",
     "streamed_bytes",
     "VALUE_MEMORY_BUDGET_BYTES",
 ]
@@ -1672,6 +1673,103 @@ def forward_values(
                 yield t, segment[t + 1][inv]
 
     return segments()
+
+
+@njit(parallel=True, **_JIT)
+def _moments_blocks(
+    zero_cost, neighbours_t, group_ptr, group_pattern, group_start, group_stop,
+    nz_ptr, nz_neighbour, nz_action, nz_weight, policy, phi_t, mean, second,
+    mean_out, second_out, chunk_lo, chunk_hi, block_size,
+):  # fmt: skip
+    """One step of the count moments' backward recursions (internal numbering), per feature
+    ``k`` (moments ``(d, S)``, ``phi_t`` ``(d, A, S)``, ``policy`` ``(A, S)``)::
+
+        mean_out[k, s]   = sum_a pi(a|s) (phi_k(s, a) + (P mean_k)(s, a))
+        second_out[k, s] = sum_a pi(a|s) (phi_k(s, a) (phi_k(s, a) + 2 (P mean_k)(s, a))
+                                          + (P second_k)(s, a))
+
+    Each ``P mean_k`` and ``P second_k`` is the backup's gather and ``Q`` product
+    (:func:`_gather`, :func:`_q_block` with a zero cost), vectorised over the runs of one
+    pattern.  A zero policy row (a terminal state, where ``Q`` is ``+inf``, or no allowed
+    action) gives 0: its entries are skipped, not multiplied."""
+    n_actions = policy.shape[0]
+    d = mean.shape[0]
+    n_nb = neighbours_t.shape[0]
+    stride = block_size
+    for c in prange(chunk_lo.size):
+        qm = np.empty((n_actions, block_size))
+        qg = np.empty((n_actions, block_size))
+        wm = np.empty(n_nb * stride)
+        wg = np.empty(n_nb * stride)
+        vm = wm.reshape((n_nb, stride))
+        vg = wg.reshape((n_nb, stride))
+        for s0 in range(chunk_lo[c], chunk_hi[c], block_size):
+            b = s0 // block_size
+            n = min(block_size, chunk_hi[c] - s0)
+            for k in range(d):
+                _gather(neighbours_t, mean[k], s0, n, wm, stride)
+                _gather(neighbours_t, second[k], s0, n, wg, stride)
+                _q_block(zero_cost, group_ptr, group_pattern, group_start, group_stop, nz_ptr,
+                         nz_neighbour, nz_action, nz_weight, 1.0, b, s0, n, vm, qm)  # fmt: skip
+                _q_block(zero_cost, group_ptr, group_pattern, group_start, group_stop, nz_ptr,
+                         nz_neighbour, nz_action, nz_weight, 1.0, b, s0, n, vg, qg)  # fmt: skip
+                mo = mean_out[k, s0 : s0 + n]
+                go = second_out[k, s0 : s0 + n]
+                for j in range(n):
+                    mo[j] = 0.0
+                    go[j] = 0.0
+                for a in range(n_actions):
+                    pa = policy[a, s0 : s0 + n]
+                    fa = phi_t[k, a, s0 : s0 + n]
+                    qma = qm[a, :n]
+                    qga = qg[a, :n]
+                    for j in range(n):
+                        live = pa[j] != 0.0
+                        f = fa[j]
+                        q1 = qma[j] if live else 0.0
+                        q2 = qga[j] if live else 0.0
+                        mo[j] += pa[j] * (f + q1)
+                        go[j] += pa[j] * (f * (f + 2.0 * q1) + q2)
+
+
+def count_moments(
+    mdp: TabularMDP,
+    cost: np.ndarray,
+    terminal_cost: np.ndarray,
+    horizon: int,
+    temperature: float,
+    phi: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``M_0`` and ``G_0`` ``(S, d)``: the mean and second moment of the feature counts
+    ``F = sum_t phi(s_t, a_t)`` of the soft model from each start state (trusted input,
+    discount 1), in the original numbering.
+
+    The recursions of :func:`maxent_grid.anomaly._count_moments_from` (``phi`` of shape
+    ``(S, A, d)``, scaled by the caller), each step's ``pi_t`` from the compiled backup that
+    stores the policy (:func:`soft_backup`), and the moments by :func:`_moments_blocks`:
+    equal to the numpy path's to rounding.  Memory: two value vectors, one policy, a zero
+    cost, the features and four ``(d, S)`` moment arrays, whatever the horizon.
+    """
+    prob = _problem(mdp, cost, terminal_cost, horizon, temperature, 1.0)
+    lay = prob.layout
+    n_states, n_actions, d = phi.shape
+    # feature-major, in the layout's numbering: phi_t[k, a, i] = phi(perm[i], a, k)
+    phi_t = _readonly(np.ascontiguousarray(np.transpose(phi[lay.perm], (2, 1, 0)), dtype=float))
+    zero_cost = _readonly(np.zeros((n_actions, n_states)))
+    values = (np.array(prob.terminal_cost), np.zeros(n_states))
+    policy = np.zeros((n_actions, n_states))
+    moments = [np.zeros((d, n_states)) for _ in range(4)]
+    for t in range(horizon - 1, -1, -1):
+        v_next, v_out = values[(horizon - 1 - t) % 2], values[(horizon - t) % 2]
+        prob.backup(v_next, v_out, prob.everywhere, t, policy)
+        mean, second, mean_out, second_out = moments
+        _moments_blocks(
+            zero_cost, prob.neighbours_t, *prob.groups, *prob.nz, prob.nz_weight,
+            _readonly(policy), phi_t, _readonly(mean), _readonly(second), mean_out,
+            second_out, lay.chunk_lo, lay.chunk_hi, lay.block_size,
+        )  # fmt: skip
+        moments = [mean_out, second_out, mean, second]
+    return moments[0].T[lay.inv], moments[1].T[lay.inv]
 
 
 def _check_stuck(local, lay, cost, gamma, v_next, policy, dist, t):

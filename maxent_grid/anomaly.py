@@ -38,7 +38,11 @@ still over-estimates the policy part of the log-likelihood, by ``(V*_0 - V_0)/ta
 Every function here solves the finite-horizon problem (``horizon`` actions, discount 1) of
 CONVENTIONS.md; the scores and forecasts need ``temperature > 0``.  Loops run over time and,
 where unavoidable (validation, sampling per start state), over demonstrations; never over
-states.
+states.  The scores keep only the rows of ``Q_t`` and ``pi_t`` the demonstrations read, so
+their memory does not grow with the horizon; with ``backend="numba"`` (and by default on
+large problems) their backward pass runs on the compiled kernels of
+:func:`~maxent_grid.expected_visitation` (at 512 x 512 with horizon 1024, 4.4 s against
+28 s: ``benchmarks/scoring.py``).
 
 References
 ----------
@@ -1394,10 +1398,7 @@ def _count_moments_from(
     """
     matrix = _operators(mdp)[0]
     n_states, n_actions, d = phi.shape
-    # scaled features lie within +-2: counts within +-2 horizon, their squares far from
-    # overflow for any horizon a backward pass can take
-    scale = power_of_two_scale(np.abs(phi).reshape(-1, d).max(axis=0, initial=0.0))
-    scaled = phi / scale
+    scale, scaled = _scaled_features(phi)
     mean = np.zeros((n_states, d))
     second = np.zeros((n_states, d))
     for policy in policies:
@@ -1406,6 +1407,25 @@ def _count_moments_from(
         future_second = both[:, d:].reshape(n_states, n_actions, d)
         second = np.einsum("sa,sad->sd", policy, scaled * (scaled + 2.0 * future) + future_second)
         mean = np.einsum("sa,sad->sd", policy, scaled + future)
+    return mean * scale, np.maximum(second - mean**2, 0.0), scale
+
+
+def _scaled_features(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each feature divided by a power of 2 near its largest magnitude (exact): scaled
+    features lie within +-2, so counts stay within +-2 horizon and their squares far from
+    overflow for any horizon a backward pass can take."""
+    d = phi.shape[-1]
+    scale = power_of_two_scale(np.abs(phi).reshape(-1, d).max(axis=0, initial=0.0))
+    return scale, phi / scale
+
+
+def _count_moments_compiled(mdp, cost, horizon, tau, terminal_cost, phi):
+    """:func:`_count_moments_from` of the soft model's own policies, on the compiled
+    kernels (:func:`maxent_grid._kernels.count_moments`): equal to rounding."""
+    from . import _kernels
+
+    scale, scaled = _scaled_features(phi)
+    mean, second = _kernels.count_moments(mdp, cost, terminal_cost, horizon, tau, scaled)
     return mean * scale, np.maximum(second - mean**2, 0.0), scale
 
 
@@ -1440,6 +1460,7 @@ def gradient_diagnostics(
     n_samples: int | None = None,
     rng: Any = None,
     alpha: float = 0.05,
+    backend: str = "auto",
 ) -> GradientDiagnostics:
     """Per-feature distribution of ``phi(demo) - phi(sample)`` and which gaps are significant.
 
@@ -1475,6 +1496,9 @@ def gradient_diagnostics(
         checked (an int seed ``>= 0`` or a Generator), then unused.
     alpha : float in (0, 1), default 0.05
         Family-wise significance level (Bonferroni-corrected over the features).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Where the backward sweep of the model's moments (and, with ``n_samples`` beyond
+        the budget, the sampling) runs, as in :func:`anomaly_scores`; equal to rounding.
 
     Returns
     -------
@@ -1550,15 +1574,20 @@ def gradient_diagnostics(
     # With n_samples the paths come from the full solution where it fits the budget, else
     # from checkpointed policies (sample_from_cost: the same paths for the same rng, to
     # rounding where "auto" takes the compiled backend)
+    compiled = _compiled_backend(mdp, horizon, backend, "gradient_diagnostics")
     solution = None
     if n_samples is not None and solution_bytes(mdp, horizon) <= SAMPLE_SOLUTION_BUDGET:
         solution = _solve(mdp, cost_arr, horizon, tau, c_term)
         policies = (solution.policy[t] for t in range(horizon - 1, -1, -1))
-    else:
+    elif not compiled:
         policies = _backward_policies(mdp, cost_arr, horizon, tau, c_term)
     demo_counts = np.zeros((steps.n, d))
     np.add.at(demo_counts, steps.index, phi[steps.states, steps.actions])
-    model_mean, model_variance, variance_scale = _count_moments_from(mdp, policies, phi)
+    if solution is None and compiled:
+        moments = _count_moments_compiled(mdp, cost_arr, horizon, tau, c_term, phi)
+    else:
+        moments = _count_moments_from(mdp, policies, phi)
+    model_mean, model_variance, variance_scale = moments
     # The variance of each difference if the demonstrations were the model's own paths:
     # Var(F | s_0), plus that of the mean of n_samples sampled counts (in units of
     # variance_scale**2, which keeps the squares of huge features finite).
@@ -1588,6 +1617,7 @@ def gradient_diagnostics(
                 samples = sample_from_cost(
                     mdp, cost_arr, which.size * n_samples, generator, horizon=horizon,
                     temperature=tau, terminal_cost=c_term, initial=initial,
+                    backend="numba" if compiled else "numpy",
                 )  # fmt: skip
             counts = feature_counts(phi, samples).reshape(which.size, n_samples, d)
             model_counts[which] = counts.mean(axis=1)

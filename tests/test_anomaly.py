@@ -651,15 +651,20 @@ def test_diagnostics_average_to_the_maxent_gradient(diagnostic_problem):
     assert diag.differences.shape == (len(demos), 3)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
 @pytest.mark.parametrize("seed", range(8))
-def test_the_model_standard_error_is_the_variance_of_the_counts_by_enumeration(seed):
+def test_the_model_standard_error_is_the_variance_of_the_counts_by_enumeration(seed, backend):
     """Var(F | s_0) of the feature counts F = sum_t phi(s_t, a_t) over the model's complete
-    paths (enumerated, with their causal probabilities), against model_standard_error."""
+    paths (enumerated, with their causal probabilities), against model_standard_error; on
+    both backends (the compiled moment recursion, _kernels.count_moments, included)."""
     problem = random_problem(seed, stochastic=seed % 2 == 0, terminal=seed % 4 < 2)
     mdp, tau = problem.mdp(), problem.temperature
     phi = np.random.default_rng(seed).uniform(0.0, 3.0, (mdp.n_states, mdp.n_actions, 2))
     _, _, policy = soft_backward(problem)
-    kwargs = dict(horizon=problem.horizon, temperature=tau, terminal_cost=problem.terminal_cost)
+    kwargs = dict(
+        horizon=problem.horizon, temperature=tau, terminal_cost=problem.terminal_cost,
+        backend=backend,
+    )  # fmt: skip
     for start in starts_of(problem):
         weighted = [(p, w) for p, w in policy_path_probabilities(problem, policy, start) if w > 0]
         prob = np.array([w for _, w in weighted])
@@ -677,9 +682,10 @@ def test_the_model_standard_error_is_the_variance_of_the_counts_by_enumeration(s
         sampled = an.gradient_diagnostics(
             mdp, problem.cost, phi, demos, n_samples=4, rng=seed, **kwargs
         )
-        np.testing.assert_allclose(
-            sampled.model_standard_error, diag.model_standard_error * np.sqrt(1.25), rtol=1e-12
-        )
+        np.testing.assert_allclose(  # (the sampled form's moments come from numpy here)
+            sampled.model_standard_error, diag.model_standard_error * np.sqrt(1.25),
+            rtol=1e-12 if backend == "numpy" else 1e-9,
+        )  # fmt: skip
 
 
 def test_demonstrations_of_the_true_model_that_agree_are_not_flagged_at_infinite_z():

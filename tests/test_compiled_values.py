@@ -230,7 +230,13 @@ def test_compiled_scores_of_the_exact_likelihood():
 
 
 # ---------------------------------------------------------------- the choice
+def _diagnostics(g, c, be):
+    demos = mg.sample_from_cost(g.mdp, c, 3, 1, horizon=6, backend="numpy")
+    return mg.gradient_diagnostics(g.mdp, c, g.features, demos, horizon=6, backend=be)
+
+
 CALLS = {
+    "gradient_diagnostics": _diagnostics,
     "sample_from_cost": lambda g, c, be: mg.sample_from_cost(g.mdp, c, 2, 0, horizon=6, backend=be),
     "anomaly_scores": lambda g, c, be: mg.anomaly_scores(
         g.mdp, c, [mg.Trajectory([0], [])], horizon=6, backend=be
@@ -251,7 +257,7 @@ CALLS = {
 def record_values(monkeypatch):
     """Lower the work threshold and record which compiled value passes ran."""
     calls = []
-    for name in ("backward_values", "forward_values"):
+    for name in ("backward_values", "forward_values", "count_moments"):
         real = getattr(_kernels, name)
 
         def spy(*args, _real=real, _name=name, **kwargs):
@@ -305,7 +311,11 @@ def test_auto_runs_numpy_where_the_kernels_cannot_be_imported(name, monkeypatch)
     if isinstance(expected, list):  # paths
         assert got == expected
     else:  # arrays, or results holding them
-        field = {"score_demonstrations": "log_likelihood", "axis_deviations": "z"}.get(name)
+        field = {
+            "score_demonstrations": "log_likelihood",
+            "axis_deviations": "z",
+            "gradient_diagnostics": "model_standard_error",
+        }.get(name)
         pick = (lambda r: getattr(r, field)) if field else np.asarray
         np.testing.assert_array_equal(pick(got), pick(expected))
 
@@ -320,3 +330,43 @@ def test_a_horizon_beyond_the_work_limit_is_refused_not_run(function, backend):
     args = (grid.mdp, cost) if function == "expected_visitation" else (grid.mdp, cost, 1, 0)
     with pytest.raises(ValueError, match=r"^horizon == 1099511627776 is too large: the backward"):
         getattr(mg, function)(*args, horizon=2**40, backend=backend)
+
+
+# ------------------------------------------------------------------ diagnostics
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_count_moments_are_the_numpy_moments(seed):
+    problem = random_problem(
+        seed, stochastic=True, terminal=seed % 2 == 0, inf_terminal_cost=seed % 3 == 0,
+        forbidden=seed % 3 == 1, horizon=5,
+    )  # fmt: skip
+    mdp = problem.mdp()
+    phi = np.random.default_rng(seed).uniform(-2.0, 3.0, (mdp.n_states, mdp.n_actions, 3))
+    from maxent_grid import anomaly
+
+    args = (mdp, problem.cost, 5, problem.temperature, problem.terminal_cost)
+    policies = anomaly._backward_policies(*args)
+    slow = anomaly._count_moments_from(mdp, policies, phi)
+    fast = anomaly._count_moments_compiled(*args, phi)
+    np.testing.assert_array_equal(fast[2], slow[2])  # the features' scale
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(fast[1], slow[1], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("n_samples", [None, 3])
+def test_compiled_gradient_diagnostics_agree_with_numpy(n_samples, monkeypatch):
+    """The exact form, and the sampled one beyond the solution budget (sampling from
+    the compiled values too)."""
+    from maxent_grid import anomaly
+
+    monkeypatch.setattr(anomaly, "SAMPLE_SOLUTION_BUDGET", 0)
+    grid, cost = grid_problem(n=10)
+    demos = mg.sample_from_cost(grid.mdp, cost, 8, 2, horizon=25, backend="numpy")
+    kwargs = dict(horizon=25, temperature=0.5, n_samples=n_samples)
+    if n_samples:
+        kwargs["rng"] = 4
+    fast = mg.gradient_diagnostics(grid.mdp, cost, grid.features, demos, backend="numba", **kwargs)
+    slow = mg.gradient_diagnostics(grid.mdp, cost, grid.features, demos, backend="numpy", **kwargs)
+    np.testing.assert_allclose(fast.mean, slow.mean, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(fast.model_standard_error, slow.model_standard_error, rtol=1e-9)
+    np.testing.assert_allclose(fast.z, slow.z, rtol=1e-8, atol=1e-8)
+    assert fast.flagged_features == slow.flagged_features
