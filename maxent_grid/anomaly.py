@@ -41,8 +41,9 @@ where unavoidable (validation, sampling per start state), over demonstrations; n
 states.  The scores keep only the rows of ``Q_t`` and ``pi_t`` the demonstrations read, so
 their memory does not grow with the horizon; with ``backend="numba"`` (and by default on
 large problems) their backward pass runs on the compiled kernels of
-:func:`~maxent_grid.expected_visitation` (at 512 x 512 with horizon 1024, 4.4 s against
-28 s: ``benchmarks/scoring.py``).
+:func:`~maxent_grid.expected_visitation`, and so do the diagnostics' count moments (at
+512 x 512 with horizon 1024: scores in 4.6 s against 28 s, diagnostics in 26 s against
+144 s; ``benchmarks/scoring.py``).
 
 References
 ----------
