@@ -280,11 +280,11 @@ def sample_from_cost(
     backend : {"auto", "numpy", "numba"}, default "auto"
         Where the backups run, as in :func:`~maxent_grid.expected_visitation`: ``"numba"``
         computes every ``V_t`` in the compiled kernels and each step's policy rows at the
-        paths' states from ``V_{t+1}`` (4-8x faster on large grids; ``V`` agrees with
-        ``"numpy"`` to rounding, so the paths are the same unless a uniform draw falls
-        within rounding of a boundary between two outcomes).  ``"auto"`` takes it on large
-        problems only (``n_states * n_actions * horizon >= 2**25``).  The promise of the
-        same paths as :func:`sample_trajectories` is that of ``backend="numpy"``.
+        paths' states from ``V_{t+1}`` (3.5x faster at 256 x 256, 8x at 512 x 512; ``V``
+        agrees with ``"numpy"`` to rounding, so the paths are the same unless a uniform
+        draw falls within rounding of a boundary between two outcomes).  ``"auto"`` takes it
+        on large problems only (``n_states * n_actions * horizon >= 2**25``).  The promise
+        of the same paths as :func:`sample_trajectories` is that of ``backend="numpy"``.
 
     Returns
     -------
