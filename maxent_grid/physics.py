@@ -41,8 +41,10 @@ diagonal moves grazing wall corners, sliding along walls.
 
 Determinism
 -----------
-Every rollout builds a fresh :class:`pymunk.Space` with fixed solver settings (``iterations``,
-``dt``, number of steps), and the noise of state ``s`` and action ``a`` comes from its own
+Every state builds a fresh :class:`pymunk.Space` with its walls and fixed solver settings
+(``iterations``, ``dt``, number of steps); each of its rollouts adds a fresh puck, runs, and
+removes it, which gives the same bits as a fresh space per rollout (tested) at a fifth of
+the cost.  The noise of state ``s`` and action ``a`` comes from its own
 stream ``numpy.random.default_rng([seed, s, a])``, where ``seed`` is ``rng`` itself when it
 is an int (a ``Generator`` contributes one draw).  The estimate is therefore reproducible
 bit for bit for a seed (on a given pymunk build), and any subset of states can be
@@ -305,7 +307,8 @@ class _Simulator:
         self._run(space, body)
         return float(body.position[0])
 
-    def rollout(self, edges, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+    def walls(self, edges):
+        """A fresh space holding the wall segments ``edges`` (rows ``x0, y0, x1, y1``)."""
         space = self._space()
         static = space.static_body
         for x0, y0, x1, y1 in edges:
@@ -313,10 +316,24 @@ class _Simulator:
             seg.elasticity = 0.0
             seg.friction = 0.0
             space.add(seg)
+        return space
+
+    def rollout_in(self, space, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        """Push a fresh puck through ``space`` (from :meth:`walls`), then remove it.
+
+        The space holds only its walls again afterwards, so the next rollout in it starts
+        from the same state: it gives the same bits as a rollout in a fresh space (a test
+        checks this), at a fifth of the cost (building the walls dominates a rollout).
+        """
         body = self._puck(space, x, y, vx, vy)
         self._run(space, body)
         px, py = body.position
+        space.remove(body, *body.shapes)
         return float(px), float(py)
+
+    def rollout(self, edges, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        """One rollout in a fresh space with the walls ``edges``."""
+        return self.rollout_in(self.walls(edges), x, y, vx, vy)
 
 
 def _push_noise(
@@ -467,6 +484,7 @@ def physics_transitions(
             edges = [all_edges[i] for i in np.flatnonzero(near)]
         else:
             edges = []
+        space = sim.walls(edges)
         for a in range(n_actions):
             executed, angle, scale = _push_noise(seed, s, a, settings, n_actions)
             tally: dict[int, int] = {}
@@ -478,7 +496,7 @@ def physics_transitions(
                 speed = sim.speed_per_cell * length * sc
                 vx = speed * (cos * dx - sin * dy)
                 vy = speed * (sin * dx + cos * dy)
-                px, py = sim.rollout(edges, c + 0.5, r + 0.5, vx, vy)
+                px, py = sim.rollout_in(space, c + 0.5, r + 0.5, vx, vy)
                 fr, fc = int(np.floor(py)), int(np.floor(px))
                 if 0 <= fr < n_rows and 0 <= fc < n_cols and state_index[fr, fc] >= 0:
                     dest = int(state_index[fr, fc])

@@ -76,6 +76,45 @@ def test_reproducible_bit_for_bit_and_by_subset():
     assert gen.seed >= 0
 
 
+def test_rollouts_in_one_space_per_state_equal_fresh_spaces_bit_for_bit():
+    """A state's rollouts share one space with its walls (the puck is removed after each);
+    every final position equals that of a rollout in a fresh space, on an 8-connected
+    random map with pushes in every direction at up to three cells' speed (corners, walls
+    hit at angles, pucks sliding along walls)."""
+    import pymunk
+
+    from maxent_grid.physics import _Simulator, _wall_edges
+
+    grid = mg.make_random_map((10, 10), rng=3, connectivity=8)
+    sim = _Simulator(pymunk, PhysicsSettings())
+    edges = _wall_edges(grid.cells != mg.grid.WALL)
+    rng = np.random.default_rng(0)
+    for r, c in grid.state_cells[rng.choice(grid.n_states, 12, replace=False)]:
+        space = sim.walls(edges)
+        for _ in range(25):
+            angle, speed = rng.uniform(0, 2 * np.pi), rng.uniform(0, 3) * sim.speed_per_cell
+            push = (c + 0.5, r + 0.5, speed * np.cos(angle), speed * np.sin(angle))
+            assert sim.rollout_in(space, *push) == sim.rollout(edges, *push)
+
+
+def test_the_estimate_equals_one_fresh_space_per_rollout(monkeypatch):
+    """The whole estimate, with every rollout in a fresh space instead, has the same counts."""
+    from maxent_grid.physics import _Simulator
+
+    options = dict(rng=5, n_rollouts=12, angle_noise=0.4, speed_noise=0.4, slip=0.2)
+    shared = physics_transitions(ROOM, **options)
+    walls, rollout_in = _Simulator.walls, _Simulator.rollout_in
+
+    def fresh_space_each_time(self, edges, *push):
+        return rollout_in(self, walls(self, edges), *push)
+
+    monkeypatch.setattr(_Simulator, "walls", lambda self, edges: edges)
+    monkeypatch.setattr(_Simulator, "rollout_in", fresh_space_each_time)
+    fresh = physics_transitions(ROOM, **options)
+    np.testing.assert_array_equal(shared.successors, fresh.successors)
+    np.testing.assert_array_equal(shared.counts, fresh.counts)
+
+
 def test_agrees_exactly_with_the_deterministic_model_on_open_floor():
     est = physics_transitions(ROOM, rng=0, n_rollouts=20, **SMALL_NOISE)
     live = ~ROOM.mdp.terminal
