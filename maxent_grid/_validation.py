@@ -632,19 +632,47 @@ def _refuse_booleans(
         raise TypeError(f"{name} holds booleans; {hint}.")
 
 
-def check_cost(cost: Any, n_states: int, n_actions: int, name: str = "cost") -> np.ndarray:
+def cost_steps(cost: Any) -> int | None:
+    """The length of the time axis of a 3-D (time-varying) ``cost``, else ``None``.
+
+    Anything that is not a 3-D array (ragged lists included) gives ``None``, and
+    :func:`check_cost` then reports what is wrong with it.
+    """
+    try:
+        shape = np.shape(cost)
+    except ValueError:
+        return None
+    return int(shape[0]) if len(shape) == 3 else None
+
+
+def check_cost(
+    cost: Any, n_states: int, n_actions: int, name: str = "cost", *, steps: int | None = None
+) -> np.ndarray:
     """A cost of shape ``(S,)`` (state cost) or ``(S, A)``, broadcast to ``(S, A)``.
 
-    ``+inf`` means "forbidden"; NaN and ``-inf`` are errors, and so is a boolean array
-    (a mask is not a cost: say what a True costs).
+    With ``steps`` (a finite horizon ``H``), a time-varying cost ``c_t(s, a)`` of shape
+    ``(H, S, A)`` is accepted too and returned as it is.  ``+inf`` means "forbidden"; NaN
+    and ``-inf`` are errors, and so is a boolean array (a mask is not a cost: say what a
+    True costs).
     """
     _refuse_booleans(cost, name)
     array = as_float_array(cost, name)
     if array.ndim == 1:
         check_shape(array, (n_states,), name, "n_states,) or (n_states, n_actions")
         checked, array = array, np.broadcast_to(array[:, None], (n_states, n_actions))
+    elif array.ndim == 3 and steps is not None:
+        check_shape(
+            array,
+            (steps, n_states, n_actions),
+            name,
+            "horizon, n_states, n_actions: a time-varying cost c_t(s, a) for t < horizon",
+        )
+        checked = array
     else:
-        check_shape(array, (n_states, n_actions), name, "n_states, n_actions")
+        what = "n_states, n_actions"
+        if steps is not None:
+            what += "), or (horizon, n_states, n_actions"
+        check_shape(array, (n_states, n_actions), name, what)
         checked = array
     with np.errstate(invalid="ignore"):
         if np.abs(checked).max(initial=0.0) <= MAX_ABS_COST:  # the common case, in one pass

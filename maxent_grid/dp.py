@@ -49,6 +49,7 @@ from ._validation import (
     check_scalar,
     check_temperature,
     check_terminal_cost,
+    cost_steps,
     memory_error,
     readonly,
     sum_tolerance,
@@ -477,9 +478,14 @@ def soft_value_iteration(
     ----------
     mdp : TabularMDP
         The dynamics.
-    cost : array_like, shape (n_states,) or (n_states, n_actions)
+    cost : array_like, shape (n_states,), (n_states, n_actions) or (horizon, n_states, n_actions)
         ``c(s, a)``; a state cost is paid by every action taken in that state.  ``+inf``
-        forbids an action.  Terminal states accrue no cost.
+        forbids an action.  Terminal states accrue no cost.  With a finite horizon the cost
+        may change with time: ``cost[t]`` is ``c_t(s, a)``, paid by the action taken at
+        step ``t`` (Sec. 7.2: "nothing essentially different about making each weight or
+        cost a function of t"; its footnote 7 warns that such costs can make decisions
+        time-inconsistent).  Broadcast a time-varying state cost to ``(horizon, n_states,
+        n_actions)``; :func:`expected_visitation` takes constant costs only.
     horizon : int or None
         Number of actions ``H >= 1`` of the finite-horizon problem, or ``None`` for the
         stationary fixed point (needs ``discount < 1`` or terminal states: first exit).
@@ -573,7 +579,13 @@ def soft_value_iteration(
     horizon = check_horizon(horizon, allow_none=True)
     tau = check_temperature(temperature)
     gamma = check_discount(discount)
-    cost = check_cost(cost, mdp.n_states, mdp.n_actions)
+    if horizon is None and getattr(cost, "ndim", None) == 3:
+        raise ValueError(
+            f"cost has shape {cost.shape}: a time-varying cost (horizon, n_states, n_actions) "
+            "needs a finite horizon; the stationary form (horizon=None) takes a cost of shape "
+            "(n_states,) or (n_states, n_actions)."
+        )
+    cost = check_cost(cost, mdp.n_states, mdp.n_actions, steps=horizon)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     # checked even where unused (a finite horizon): a misspelt option must not pass
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
@@ -595,7 +607,13 @@ def soft_value_iteration(
     values[horizon] = c_term
     for t in range(horizon - 1, -1, -1):
         values[t], q_values[t], policy[t] = _backup(
-            matrix, cost, values[t + 1], tau, gamma, terminal_index, c_term
+            matrix,
+            cost if cost.ndim == 2 else cost[t],
+            values[t + 1],
+            tau,
+            gamma,
+            terminal_index,
+            c_term,
         )
     return SoftSolution(
         values=readonly(values),
@@ -1596,6 +1614,12 @@ def expected_visitation(
     horizon = check_horizon(horizon, allow_none=True)
     tau = check_temperature(temperature)
     gamma = check_discount(discount)
+    if cost_steps(cost) is not None:
+        raise ValueError(
+            f"cost has shape {np.shape(cost)}: expected_visitation takes a cost that is "
+            "constant in time, of shape (n_states,) or (n_states, n_actions); for a "
+            "time-varying cost use soft_value_iteration and forward_visitation."
+        )
     cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     dist0 = _check_initial(initial, mdp)

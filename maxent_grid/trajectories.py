@@ -21,6 +21,7 @@ from ._validation import (
     check_features,
     check_horizon,
     check_terminal_cost,
+    cost_steps,
     readonly,
 )
 from .mdp import TabularMDP, check_mdp
@@ -201,16 +202,16 @@ def check_trajectory(
         raise ValueError(f"{name} has {len(trajectory)} steps, more than horizon == {horizon}.")
     if len(trajectory) == 0:
         return
+    # the first impossible step is reported, whichever its kind
     from_terminal = mdp.terminal[states[:-1]]
-    if from_terminal.any():
-        t = int(np.argmax(from_terminal))
-        raise ValueError(
-            f"{name}: step {t} takes an action in terminal state {int(states[t])}; "
-            "a path that reaches a terminal state ends there."
-        )
-    probs = step_probabilities(mdp, trajectory)
-    if (probs <= 0).any():
-        t = int(np.argmax(probs <= 0))
+    impossible = from_terminal | (step_probabilities(mdp, trajectory) <= 0)
+    if impossible.any():
+        t = int(np.argmax(impossible))
+        if from_terminal[t]:
+            raise ValueError(
+                f"{name}: step {t} takes an action in terminal state {int(states[t])}; "
+                "a path that reaches a terminal state ends there."
+            )
         raise ValueError(
             f"{name}: step {t} moves from state {int(states[t])} to {int(states[t + 1])} with "
             f"action {int(actions[t])}, which the dynamics give probability 0 "
@@ -238,7 +239,10 @@ def trajectory_cost(
     Parameters
     ----------
     mdp : TabularMDP
-    cost : array_like, shape (n_states,) or (n_states, n_actions)
+    cost : array_like, shape (n_states,), (n_states, n_actions) or (H, n_states, n_actions)
+        A 3-D cost is time-varying: step ``t`` pays ``cost[t, s_t, a_t]``, as in
+        :func:`~maxent_grid.soft_value_iteration`; trajectories may not be longer than
+        ``H`` steps.
     trajectory : Trajectory or sequence of Trajectory
     terminal_cost : array_like, shape (n_states,), optional
         Paid at the last state (defaults to 0).
@@ -250,16 +254,26 @@ def trajectory_cost(
     """
     mdp = check_mdp(mdp)
     items, single = _as_trajectory_list(trajectory, "trajectory")
-    cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions)
+    cost_arr = check_cost(cost, mdp.n_states, mdp.n_actions, steps=cost_steps(cost))
     c_term = check_terminal_cost(terminal_cost, mdp.n_states)
     gamma = check_discount(discount)
     out = np.empty(len(items))
     for i, xi in enumerate(items):
-        check_trajectory(mdp, xi, name=f"trajectory {i}" if not single else "trajectory")
+        name = f"trajectory {i}" if not single else "trajectory"
+        check_trajectory(mdp, xi, name=name)
         steps = len(xi)
         running = 0.0
+        if cost_arr.ndim == 3 and steps > cost_arr.shape[0]:
+            raise ValueError(
+                f"{name} takes {steps} actions, but the time-varying cost covers "
+                f"{cost_arr.shape[0]} (its first axis): give a cost for every step."
+            )
         if steps:
-            running = float(gamma ** np.arange(steps) @ cost_arr[xi.states[:-1], xi.actions])
+            if cost_arr.ndim == 3:
+                paid = cost_arr[np.arange(steps), xi.states[:-1], xi.actions]
+            else:
+                paid = cost_arr[xi.states[:-1], xi.actions]
+            running = float(gamma ** np.arange(steps) @ paid)
         out[i] = running + gamma**steps * float(c_term[xi.states[-1]])
     return float(out[0]) if single else out
 

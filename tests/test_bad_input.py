@@ -47,6 +47,9 @@ THROUGH_WALL = mg.Trajectory([0, 1, 2], [RIGHT, RIGHT])  # (0,1) -> (0,3) jumps 
 ZERO_PROBABILITY = mg.Trajectory([0, 4], [RIGHT])  # right from (0,0) reaches (0,1), not (1,1)
 OFF_GRID = mg.Trajectory([0, 3], [UP])  # up from the top row stays put
 FROM_TERMINAL = mg.Trajectory([5, 6, 5], [RIGHT, LEFT])
+# an impossible move at step 0 (right from (0,0) reaches (0,1)) comes before the action
+# taken in the terminal state (1,3) at step 2: the first is reported
+BAD_THEN_FROM_TERMINAL = mg.Trajectory([0, 4, 6, 5], [RIGHT, RIGHT, LEFT])
 STATE_OUT_OF_RANGE = mg.Trajectory([0, 99], [RIGHT])
 ACTION_OUT_OF_RANGE = mg.Trajectory([0, 1], [7])
 
@@ -416,7 +419,7 @@ def test_bad_terminal_cost_is_rejected(call, bad, match):
         (np.ones(S + 1), r"cost has shape \(8,\), expected \(7,\) \(n_states,\)"),
         (np.ones((S, A + 1)), r"cost has shape \(7, 5\), expected \(7, 4\)"),
         (np.ones((A, S)), r"cost has shape \(4, 7\), expected \(7, 4\)"),
-        (np.ones((1, S, A)), r"cost has shape \(1, 7, 4\)"),
+        (np.ones((1, S, A + 1)), r"cost has shape \(1, 7, 5\)[,:] "),
         (1.0, r"cost has shape \(\)"),
     ],
 )
@@ -606,6 +609,11 @@ BAD_DEMOS = [
         OFF_GRID, r"step 0 moves from state 0 to 3 with action 0.*probability 0", id="off-grid"
     ),
     pytest.param(FROM_TERMINAL, r"step 1 takes an action in terminal state 6", id="from-terminal"),
+    pytest.param(
+        BAD_THEN_FROM_TERMINAL,
+        r"step 0 moves from state 0 to 4 with action 1.*probability 0",
+        id="first-error-first",
+    ),
     pytest.param(
         STATE_OUT_OF_RANGE, r"state 99 at step 1 is out of range 0\.\.6", id="state-out-of-range"
     ),

@@ -106,6 +106,25 @@ def test_deterministic_loss_is_the_average_negative_log_likelihood():
     np.testing.assert_allclose(grad, nll_grad, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("text", ["S..\n...\n..G", "S.#.\n....\n#..G"])
+def test_the_loss_at_costs_1e6_and_temperature_1e_6_is_within_the_rounding_of_v0(text):
+    """``cost/tau`` and ``log Z`` are each ~4e12 here and cancel to a loss of a few units:
+    it matches the exact negative log-likelihood (``log pi`` summed step by step) to the
+    rounding of ``V_0`` divided by ``tau``, which the docstring states."""
+    grid = mg.GridWorld.from_text(text)
+    w = np.zeros(grid.features.shape[-1])
+    w[grid.feature_names.index("step_length")] = 1e6
+    sol = mg.soft_value_iteration(grid.mdp, grid.features @ w, horizon=6, temperature=1e-6)
+    demos = mg.sample_trajectories(grid.mdp, sol.policy, 8, rng=0)
+    loss, _ = mg.maxent_loss_and_gradient(
+        grid.mdp, grid.features, demos, w, horizon=6, temperature=1e-6
+    )
+    nll = -mg.trajectory_log_likelihood(grid.mdp, sol, demos).mean()
+    assert 1.0 < nll < 20.0  # several shortest paths: a loss of a few nats
+    v0 = np.abs(sol.values[0][[xi.states[0] for xi in demos]]).max()
+    assert abs(loss - nll) <= 2 * np.spacing(v0) / 1e-6
+
+
 def test_stochastic_loss_is_the_dual_not_the_causal_likelihood():
     grid = make_grid(slip=0.3)
     w = np.array([0.3, 2.0, 1.0])

@@ -432,7 +432,9 @@ def _problem_loss_and_gradient(
             f"demonstration {i} starts in state {int(starts[i])}, from which no "
             "path is feasible under this cost (log Z = -inf)."
         )
-    loss_sum = float(demo_costs.sum() / tau + log_z.sum())
+    # each demonstration's cost minus V_0 first, in cost units: cost/tau and log Z can be
+    # ~1e12 apiece (costs 1e6, tau 1e-6) and cancel to a loss of a few units
+    loss_sum = float((demo_costs - ev.values[starts]).sum() / tau)
     if phi.ndim == 2:
         expected = ev.state_actions.sum(axis=1) @ phi
     else:
@@ -492,6 +494,11 @@ def maxent_loss_and_gradient(
         maximum-causal-entropy dual otherwise (with ``discount < 1`` the soft recursion's
         ``log Z`` is not the log-sum over paths of their discounted costs, so
         ``exp(-L(xi))`` summed over all paths is not 1; see the module docstring).
+        It is formed as ``(cost(xi_i) - V_0(s_0^i)) / tau``, so it carries the rounding of
+        ``V_0``, up to about ``2.2e-16 * |V_0| / tau`` (up to 5e-4 where costs add up to 4e6
+        at ``tau = 1e-6``); the gradient does not.
+        :func:`~maxent_grid.trajectory_log_likelihood` sums ``log pi_t`` step by step and
+        stays exact there (deterministic dynamics).
     gradient : ndarray, shape (n_features,)
         ``(mean_i phi(xi_i) - E[sum_t phi])/tau``: the gradient of the loss being minimised,
         the moment gap of Eq. (7.2.1) (Eq. 7.2.8 averaged).
