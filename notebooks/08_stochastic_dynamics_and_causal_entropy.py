@@ -148,8 +148,11 @@ for n in (50, 500, 5000):
     )
 
 # %% [markdown]
-# Both shrink like $1/\sqrt N$ because at the true weights each is zero in expectation;
-# their difference shrinks too, but for a finite set they are different vectors.
+# Both shrink as $N$ grows: at the true weights each is a mean of $N$ terms that are zero in
+# expectation, so its typical size falls like $1/\sqrt N$. A single demonstration set per
+# $N$, as here, scatters around that rate (a 100 times larger set need not give exactly a
+# 10 times smaller gradient). Their difference shrinks too, but for a finite set they are
+# different vectors.
 #
 # ## Dynamics from physics
 #
