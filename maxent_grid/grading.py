@@ -40,7 +40,9 @@ that take no action and keep the mass that reaches them.
 Every case is worth one point; a check's ``max_score`` is its number of cases.  The batteries
 are fixed (seeded), so a check is deterministic; each runs in well under a second.  Messages
 are the module-level ``MSG_*`` constants and the explanations of :data:`DIAGNOSES`, keyed by
-stable names, so an autograder may match them.
+stable names, so an autograder may match them (:data:`CHECK_DIAGNOSES` holds the few that a
+check words in its exercise's own notation; :data:`TIE_PRIORITY` decides which of two
+mistakes that explain as many cases is named first).
 
 In an autograder (``notebooks/exercises/README.md`` has both workflows), an Otter-Grader
 test cell checks one case for one point::
@@ -103,7 +105,9 @@ from .trajectories import Trajectory, expected_feature_counts, feature_counts, t
 __all__ = [
     "CaseResult",
     "CheckResult",
+    "CHECK_DIAGNOSES",
     "DIAGNOSES",
+    "TIE_PRIORITY",
     "case_names",
     "check_combination_gap",
     "check_exponential_family",
@@ -174,8 +178,9 @@ MSG_TIMED_OUT = (
     "loop, or a loop over every path?)."
 )
 MSG_BUDGET_SPENT = (
-    "not run: the earlier cases used up the {seconds:g} s that {check} allows in all (a "
-    "correct answer takes milliseconds)."
+    "not run: the earlier cases used up the {seconds:g} s that check_{check} allows your "
+    "function in all (a correct answer takes milliseconds per case: look for an endless "
+    "loop, or a loop over every path)."
 )
 MSG_COMPLEX = "{name} has complex values; return real numbers."
 MSG_LOW_PRECISION = (
@@ -257,6 +262,13 @@ DIAG_OVERFLOW = (
     "overflow/underflow: exp(-Q / tau) underflows to 0 (or overflows to inf) for large costs "
     "or small temperatures, and 0/0 gives NaN. Subtract the row minimum before "
     "exponentiating (the log-sum-exp trick): V = m - tau * log(sum_a exp(-(Q - m) / tau))."
+)
+DIAG_OVERFLOW_FEATURES = (
+    "overflow/underflow: exp(-F @ w) underflows to 0 when the costs c = F @ w are large (or "
+    "overflows to inf when they are large and negative), and 0/0 or inf/inf gives NaN. "
+    "Shift the costs by their minimum m = c.min() before exponentiating (the log-sum-exp "
+    "trick): p = exp(-(c - m)) / sum(exp(-(c - m))), and log Z = -m + log(sum(exp(-(c - m)))) "
+    "(or scipy.special.logsumexp(-c))."
 )
 DIAG_INF_ROW = (
     "forbidden actions mishandled: +inf means 'forbidden'. A forbidden action gets "
@@ -356,6 +368,16 @@ DIAG_WRONG_START_STATE = (
     "log Z taken at the wrong state: the normaliser is the one of the trajectory's own start "
     "state, log Z(s_0) with s_0 = trajectory.states[0]."
 )
+DIAG_LEARCH_NO_UPDATE = (
+    "no update: the cost came back unchanged, although the teacher and the model visit "
+    "different states, so the round must move the cost. Likely causes: the step was not "
+    "added (return cost + step_size * h.predict(features)), or its result was not assigned "
+    "or returned (a line `cost + step_size * step` on its own, or np.add(...) without "
+    "`out=`, computes the new cost and throws it away: assign it, new_cost = ..., and "
+    "return new_cost). If you did add the step, your regressor predicted 0 everywhere: with "
+    "every row of weight 1, the +1 and -1 rows of each state cancel, so pass the visits as "
+    "sample_weight."
+)
 DIAG_LEARCH_SIGN = (
     "direction reversed: the cost must rise where the model goes and the teacher does not. "
     "The model's visited states get target +1, the demonstrations' -1, and the update adds "
@@ -430,6 +452,7 @@ DIAGNOSES: dict[str, str] = {
     "uniform_expectation": DIAG_UNIFORM_EXPECTATION,
     "planner_approximation": DIAG_PLANNER_APPROXIMATION,
     "wrong_start_state": DIAG_WRONG_START_STATE,
+    "learch_no_update": DIAG_LEARCH_NO_UPDATE,
     "learch_sign": DIAG_LEARCH_SIGN,
     "learch_no_step": DIAG_LEARCH_NO_STEP,
     "learch_replaced": DIAG_LEARCH_REPLACED,
@@ -444,6 +467,36 @@ DIAGNOSES: dict[str, str] = {
 #: Diagnoses that describe a symptom rather than a cause: named after any cause that also
 #: explains the output (summing over actions without the policy also breaks the mass).
 SYMPTOMS = frozenset({"mass_not_conserved"})
+
+#: Diagnoses that win a tie, first first: when two keys explain as many wrong cases, the
+#: one earlier here is named the likely mistake (keys not listed follow, in the order of
+#: :data:`DIAGNOSES`).  An answer that returns its input unchanged comes first (nothing in
+#: it can be judged), then the sign errors: one flipped term, specific and common, that
+#: changes every number, where a numerical symptom such as ``overflow`` shows on the
+#: extreme cases only (``exp(+F @ w) / sum`` explains two wrong cases by its sign and two
+#: by overflow: fix the sign first).
+TIE_PRIORITY: tuple[str, ...] = (
+    "learch_no_update",
+    "cost_sign",
+    "gradient_sign",
+    "gap_sign",
+    "learch_sign",
+    "log_z_sign",
+    "max_instead_of_min",
+)
+
+#: Explanations a check words in its own exercise's notation, in place of
+#: ``DIAGNOSES[key]``: ``CHECK_DIAGNOSES[check][key]``.  The margin tasks write the costs as
+#: ``F @ w`` (outcome features and weights), not ``Q``, ``tau`` and ``V``.
+CHECK_DIAGNOSES: dict[str, dict[str, str]] = {
+    "exponential_family": {"overflow": DIAG_OVERFLOW_FEATURES},
+    "likelihood_gradient": {"overflow": DIAG_OVERFLOW_FEATURES},
+}
+
+
+def _explain(check: str, key: str) -> str:
+    """The explanation of ``key`` as the check ``check`` words it."""
+    return CHECK_DIAGNOSES.get(check, {}).get(key, DIAGNOSES[key])
 
 
 # ---------------------------------------------------------------------------- results
@@ -563,6 +616,11 @@ class _Spec:
     #: Diagnosis key for an output close to the expected one that no variant explains
     #: (a sampled estimate in place of an exact expectation).
     near_miss: str | None = None
+    #: ``(diagnosis key, index of an argument)`` for an answer that returns that argument
+    #: unchanged (a LEARCH round that never adds its step): checked before the variants,
+    #: and then the case's only diagnosis (a variant that happens to leave the argument
+    #: unchanged on this case would only blur it).
+    unchanged: tuple[str, int] | None = None
 
 
 #: Relative size of the error (to ``max |expected|`` of the case) that counts as "close but
@@ -624,8 +682,16 @@ def _sandbox(
         yield caught
 
 
-def _fmt_pair(got: float, expected: float) -> tuple[str, str]:
-    """Both numbers with just enough digits to tell them apart."""
+def _fmt_pair(got: float, expected: float, atol: float = 0.0) -> tuple[str, str]:
+    """Both numbers with just enough digits to tell them apart.
+
+    An expected value within ``atol`` of 0 is shown as 0: it is 0 in exact arithmetic, and
+    rounding noise such as ``-4.44089e-16`` would only puzzle a student.  This is display
+    only (the comparison used the value itself), and it is done only when ``got`` is not
+    within ``atol`` of 0 either, so the pair shown still differs by more than the tolerance.
+    """
+    if abs(expected) <= atol and not abs(got) <= atol:  # (a NaN got is never within atol)
+        expected = 0.0
     for digits in (6, 9, 12, 17):
         pair = (f"{got:.{digits}g}", f"{expected:.{digits}g}")
         if pair[0] != pair[1]:
@@ -712,12 +778,12 @@ def _compare(spec, case, got, expected) -> tuple[list[str], list[str]]:
         if where == "shape":
             messages.append(MSG_WRONG_SHAPE.format(name=name, got=g.shape, expected=e.shape))
         elif np.isnan(g[where]):
-            got_text, expected_text = _fmt_pair(np.nan, float(e[where]))
+            got_text, expected_text = _fmt_pair(np.nan, float(e[where]), case.atol)
             messages.append(
                 MSG_HAS_NAN.format(name=name, index=_index_text(where), expected=expected_text)
             )
         else:
-            got_text, expected_text = _fmt_pair(float(g[where]), float(e[where]))
+            got_text, expected_text = _fmt_pair(float(g[where]), float(e[where]), case.atol)
             messages.append(
                 MSG_MISMATCH.format(
                     name=name,
@@ -733,6 +799,17 @@ def _compare(spec, case, got, expected) -> tuple[list[str], list[str]]:
 
 def _diagnose(spec, case, got, expected, wrong) -> list[str]:
     """Keys of the variants that explain every wrong output of this case."""
+    if spec.unchanged is not None:
+        key, index = spec.unchanged
+        given = np.asarray(case.args[index], dtype=np.float64)
+        if all(
+            _first_mismatch(
+                got[spec.outputs.index(name)], given, case.rtol, case.atol, case.masks.get(name)
+            )
+            is None
+            for name in wrong
+        ):
+            return [key]
     keys: list[str] = []
     for key, variant in spec.variants:
         try:
@@ -933,6 +1010,14 @@ def _printed_advice(spec: _Spec, records: tuple[CaseResult, ...]) -> str:
     return MSG_SOME_PRINTED_NOT_RETURNED.format(function=spec.function, counts="; ".join(counts))
 
 
+def _rank(key: str, count: int) -> tuple:
+    """Sort key of a diagnosis: causes before symptoms, then the most wrong cases explained,
+    then :data:`TIE_PRIORITY`, then the order of :data:`DIAGNOSES`."""
+    priority = TIE_PRIORITY.index(key) if key in TIE_PRIORITY else len(TIE_PRIORITY)
+    order = list(DIAGNOSES).index(key) if key in DIAGNOSES else len(DIAGNOSES)
+    return (key in SYMPTOMS, -count, priority, order)
+
+
 def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
     selected = _select(spec, cases)
     n_cases = len(selected)
@@ -958,10 +1043,7 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
     )
     counts = Counter(key for record in records for key in record.diagnoses)
     score = float(sum(r.score for r in records))
-    order = {key: i for i, key in enumerate(DIAGNOSES)}
-    ranked = tuple(
-        sorted(counts, key=lambda k: (k in SYMPTOMS, -counts[k], order.get(k, len(order))))
-    )
+    ranked = tuple(sorted(counts, key=lambda k: _rank(k, counts[k])))
     feedback = [
         MSG_SUMMARY.format(
             check=spec.check,
@@ -989,14 +1071,15 @@ def _run(spec: _Spec, student: Any, cases: Any) -> CheckResult:
         strong = [key for key in ranked if 2 * counts[key] >= wrong]
         weak = [key for key in ranked if key not in strong]
         if strong:
-            feedback.append(MSG_LIKELY.format(key=strong[0], explanation=DIAGNOSES[strong[0]]))
+            explain = functools.partial(_explain, spec.check)
+            feedback.append(MSG_LIKELY.format(key=strong[0], explanation=explain(strong[0])))
             feedback.extend(
-                MSG_ALSO.format(key=key, explanation=DIAGNOSES[key]) for key in strong[1:3]
+                MSG_ALSO.format(key=key, explanation=explain(key)) for key in strong[1:3]
             )
         elif wrong:
             feedback.append(_closing_advice(spec, failed, weak))
         feedback.extend(
-            MSG_WEAK.format(key=key, k=counts[key], n=wrong, explanation=DIAGNOSES[key])
+            MSG_WEAK.format(key=key, k=counts[key], n=wrong, explanation=_explain(spec.check, key))
             for key in weak[: max(0, 3 - len(strong))]
         )
         ranked = tuple(strong + weak)
@@ -1236,7 +1319,9 @@ def check_exponential_family(maxent_distribution: Callable, *, cases: Any = None
 
     Battery: three outcomes; zero weights (uniform); eight outcomes; large costs and large
     negative costs (a naive ``exp`` under- or overflows).  Diagnoses: ``cost_sign``,
-    ``not_normalised`` (mass not conserved), ``overflow``.
+    ``not_normalised`` (mass not conserved), ``overflow`` (explained in this exercise's
+    notation, :data:`CHECK_DIAGNOSES`); a sign error wins a tie with overflow
+    (:data:`TIE_PRIORITY`).
 
     Parameters
     ----------
@@ -2054,10 +2139,15 @@ def _learch_data(
     return X, y, w
 
 
-def _learch_fit(regressor, X, y, w, unweighted: bool | str = False):
+def _learch_fit(regressor, X, y, w, unweighted: bool = False):
     """Fit a copy of ``regressor`` on the rows of non-zero weight; ``unweighted=True``
-    gives those rows weight 1, ``unweighted="all"`` keeps every row, each of weight 1."""
-    keep = w > 0 if unweighted != "all" else np.ones(len(w), dtype=bool)
+    gives those rows weight 1.
+
+    (Keeping every row, each of weight 1, is no variant: each state then has a row of
+    target +1 and one of -1 with the same features, the fit predicts 0 everywhere and the
+    cost comes back unchanged, which is the ``learch_no_update`` diagnosis.)
+    """
+    keep = w > 0
     h = copy.deepcopy(regressor)
     weights = np.ones(int(keep.sum())) if unweighted else w[keep]
     h.fit(X[keep], y[keep], weights)
@@ -2083,8 +2173,7 @@ def _learch_variant(kind: str):
         X, y, w = _learch_data(P, features, demonstrations, cost, horizon, terminal, **options)
         if kind == "least_squares":
             regressor = LinearLeastSquares()
-        unweighted = {"unweighted": True, "unweighted_all": "all"}.get(kind, False)
-        h = _learch_fit(regressor, X, y, w, unweighted=unweighted)
+        h = _learch_fit(regressor, X, y, w, unweighted=kind == "unweighted")
         step = h.predict(features)
         if kind == "sign":
             return (cost - step_size * step,)
@@ -2215,12 +2304,12 @@ _LEARCH_SPEC = _Spec(
         ("learch_replaced", _learch_variant("replaced")),
         ("learch_replaced", _learch_variant("replaced_no_step")),
         ("learch_unweighted", _learch_variant("unweighted")),
-        ("learch_unweighted", _learch_variant("unweighted_all")),
         ("learch_regressor", _learch_variant("least_squares")),
         ("wrong_start", _learch_variant("uniform_start")),
         ("learch_final_state", _learch_variant("final")),
         ("learch_final_state", _learch_variant("final_demo")),
     ),
+    unchanged=("learch_no_update", 3),  # new_cost is cost
 )
 
 
@@ -2257,10 +2346,11 @@ def check_learch_round(learch_round: Callable, *, cases: Any = None) -> CheckRes
     tree from a constant cost and from an uneven cost; linear least squares with few
     demonstrations; a depth-1 tree on cell coordinates (where least squares in its place
     gives another step); an MDP with one possible path (teacher and model agree: the cost
-    is unchanged).  Diagnoses: ``learch_sign``, ``learch_no_step``, ``learch_replaced``,
-    ``learch_unweighted`` (rows of weight 1, with or without the zero-weight rows),
-    ``learch_regressor``, ``wrong_start``, ``learch_final_state`` (``s_T`` counted on both
-    sides or on the teacher's only).
+    is unchanged).  Diagnoses: ``learch_no_update`` (the cost came back unchanged: the step
+    not added, or its result not assigned or returned; checked first), ``learch_sign``,
+    ``learch_no_step``, ``learch_replaced``, ``learch_unweighted`` (the visited states'
+    rows given weight 1), ``learch_regressor``, ``wrong_start``, ``learch_final_state``
+    (``s_T`` counted on both sides or on the teacher's only).
 
     Parameters
     ----------

@@ -11,6 +11,7 @@ LEARCH round is the library's own MaxEnt-LEARCH.
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -490,8 +491,7 @@ def test_typical_wrong_answer_gets_partial_credit_and_the_right_diagnosis(name, 
     print(result.report())
     assert 0 < result.score < result.max_score
     assert result.diagnoses[0] == key  # named first: "Likely mistake"
-    explanation = grading.DIAGNOSES[key]
-    assert any(explanation in line for line in result.feedback)
+    assert any(explanation_of(name, key) in line for line in result.feedback)
     # each failed case says what was expected and what came back
     for case in result.cases:
         if not case.passed:
@@ -756,6 +756,11 @@ def _function_name(check):
     return grading._SPECS[check.__name__.removeprefix("check_")].function
 
 
+def explanation_of(name, key):
+    """The explanation of ``key`` as the check of exercise ``name`` words it."""
+    return grading.CHECK_DIAGNOSES.get(name, {}).get(key, grading.DIAGNOSES[key])
+
+
 # ------------------------------------------------------ review probe (session 7)
 def test_a_correct_answer_that_writes_to_stderr_keeps_its_marks_and_is_told_why():
     """nbgrader scores a cell that writes to stderr 0, while the report said "all cases
@@ -981,7 +986,7 @@ def log_likelihood_charging_the_final_state(P, cost, trajectory, horizon, temper
     [
         (grading.check_log_likelihood, log_likelihood_charging_the_final_state, "final_state_cost"),
         (grading.check_learch_round, learch_final_on_demo_side, "learch_final_state"),
-        (grading.check_learch_round, learch_no_weights, "learch_unweighted"),
+        (grading.check_learch_round, learch_no_weights, "learch_no_update"),
         (grading.check_log_likelihood, log_likelihood_ignoring_terminal, "forgot_terminal"),
     ],
 )
@@ -1120,3 +1125,194 @@ def test_when_every_failure_is_the_return_type_or_shape_the_advice_is_about_it(c
     assert all(case.problem == "return" for case in result.cases)
     assert result.feedback[-1].startswith("Every failure above is about what")
     assert grading.MSG_NO_DIAGNOSIS not in result.feedback
+
+
+# ------------------------------------------- review: diagnoses, display, time budget
+def learch_returns_its_input(P, features, demos, cost, horizon, terminal, step, regressor):
+    return cost
+
+
+def _fit_learch_data(P, features, demos, cost, horizon, terminal, regressor):
+    model, demo = visits(P, cost, demos, horizon, terminal)
+    n = len(cost)
+    X, y = np.vstack([features, features]), np.r_[np.ones(n), -np.ones(n)]
+    regressor.fit(X, y, sample_weight=np.r_[model, demo])
+    return regressor
+
+
+def learch_step_not_added(P, features, demos, cost, horizon, terminal, step, regressor):
+    _fit_learch_data(P, features, demos, cost, horizon, terminal, regressor)
+    return cost  # the step h.predict(features) never added
+
+
+def learch_result_not_assigned(P, features, demos, cost, horizon, terminal, step, regressor):
+    h = _fit_learch_data(P, features, demos, cost, horizon, terminal, regressor)
+    np.add(cost, step * h.predict(features))  # no out=: the sum is thrown away
+    return cost
+
+
+@pytest.mark.parametrize(
+    "wrong", [learch_returns_its_input, learch_step_not_added, learch_result_not_assigned]
+)
+def test_a_learch_round_that_changes_nothing_is_told_the_cost_came_back_unchanged(wrong):
+    """A no-op answer was told "visits not weighted": a variant that kept every row at
+    weight 1 fits +1 and -1 on the same features, predicts 0 and returns the cost."""
+    result = grading.check_learch_round(wrong)
+    assert result.score == 1  # only the case where the cost should not move
+    assert result.diagnoses == ("learch_no_update",)
+    for case in result.cases:
+        assert case.passed or case.diagnoses == ("learch_no_update",), case
+    likely = grading.MSG_LIKELY.format(
+        key="learch_no_update", explanation=grading.DIAGNOSES["learch_no_update"]
+    )
+    assert likely in result.feedback
+    assert not any("learch_unweighted" in line for line in result.feedback)
+    explanation = grading.DIAGNOSES["learch_no_update"]
+    assert "unchanged" in explanation and "not added" in explanation
+    assert "not assigned or returned" in explanation
+    assert check_is_deterministic(grading.check_learch_round, wrong)
+
+
+def test_fitting_every_row_at_weight_1_is_a_no_update_told_about_sample_weight():
+    """Every row at weight 1 predicts 0: the cost comes back unchanged, and the no-update
+    explanation names that cause too."""
+    result = grading.check_learch_round(learch_no_weights)
+    assert result.diagnoses[0] == "learch_no_update"
+    assert "sample_weight" in grading.DIAGNOSES["learch_no_update"]
+    # weighting only the visited states' rows at 1 is still its own, different mistake
+    assert grading.check_learch_round(learch_unweighted).diagnoses[0] == "learch_unweighted"
+
+
+def _returns_an_input(case, produced) -> bool:
+    arrays = [np.asarray(a, dtype=float) for a in case.args if isinstance(a, np.ndarray)]
+    return all(
+        any(a.shape == p.shape and np.allclose(a, p, equal_nan=True) for a in arrays)
+        for p in produced
+    )
+
+
+@pytest.mark.parametrize("name", list(grading._SPECS))
+def test_no_variant_returns_its_input_unchanged_on_every_case(name):
+    """Such a variant is a no-op in disguise: it would name its mistake for any answer that
+    forgot to change its input."""
+    spec = grading._SPECS[name]
+    for key, variant in spec.variants:
+        verdicts = []
+        for case in spec.battery():
+            try:
+                produced = variant(*grading._fresh(case.args))
+            except Exception:
+                continue
+            if produced is not None:
+                produced = tuple(np.asarray(p, dtype=float) for p in produced)
+                verdicts.append(_returns_an_input(case, produced))
+        assert verdicts and not all(verdicts), (name, key)
+
+
+def test_an_expected_value_that_is_rounding_noise_is_shown_as_zero():
+    case = "one demonstration on a chain"
+    (spec_case,) = [c for c in grading._SPECS["maxent_gradient"].battery() if c.name == case]
+    (expected,) = grading._SPECS["maxent_gradient"].reference(*spec_case.args)
+    assert 0 < abs(expected[0]) <= spec_case.atol  # the noise this test is about
+
+    def off_by_one(*args):
+        return maxent_gradient(*args) + 1.0
+
+    message = grading.check_maxent_gradient(off_by_one, cases=case).cases[0].message
+    assert "gradient[0] is 1, expected 0 (tolerance" in message
+    assert "e-16" not in message
+    # display only: the comparison is unchanged, an exact 0 still passes where 0 is expected
+    assert grading.check_maxent_gradient(maxent_gradient, cases=case).passed
+
+
+@pytest.mark.parametrize(
+    ("got", "expected", "atol", "shown"),
+    [
+        (1.0, -4.440892098500626e-16, 1e-9, ("1", "0")),
+        (np.nan, 3e-17, 1e-9, ("nan", "0")),
+        (0.5, 2e-3, 1e-9, ("0.5", "0.002")),  # larger than atol: shown as it is
+        (-6e-10, 5e-10, 1e-9, ("-6e-10", "5e-10")),  # both near 0: "0" would hide the gap
+    ],
+)
+def test_the_formatting_helper_shows_zero_only_for_noise(got, expected, atol, shown):
+    assert grading._fmt_pair(got, expected, atol) == shown
+
+
+def test_the_time_budget_message_names_the_check_not_the_student_function(monkeypatch):
+    monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
+    monkeypatch.setattr(grading, "CHECK_TIME_LIMIT", 0.3)
+
+    def endless(*args):
+        while True:
+            time.sleep(0.01)
+
+    result = grading.check_combination_gap(endless, cases=grading.case_names("combination_gap")[:3])
+    message = result.cases[2].message
+    assert "the 0.3 s that check_combination_gap allows your function" in message
+    assert "that combination_gap allows" not in message
+
+
+def test_exercise_notebooks_run_each_full_check_once():
+    """A report cell and an ``if check(...).passed`` cell ran the battery twice: an endless
+    loop cost twice the check's time budget."""
+    from pathlib import Path
+
+    exercises = Path(__file__).resolve().parents[1] / "notebooks" / "exercises"
+    paths = sorted(exercises.glob("solutions/*.py")) + sorted(exercises.glob("student/*.py"))
+    assert len(paths) == 12
+    full_call = re.compile(r"grading\.(check_\w+)\(\s*\w+\s*\)")  # no cases=: every case
+    for path in paths:
+        calls = full_call.findall(path.read_text(encoding="utf-8"))
+        assert calls, path
+        repeated = sorted({c for c in calls if calls.count(c) > 1})
+        assert not repeated, (path.name, repeated)
+
+
+def distribution_sign_and_naive(outcome_features, weights):
+    unnormalised = np.exp(outcome_features @ weights)  # sign flipped, no log-sum-exp
+    return unnormalised / unnormalised.sum()
+
+
+def test_a_sign_error_wins_a_tie_with_overflow_and_overflow_speaks_of_features():
+    result = grading.check_exponential_family(distribution_sign_and_naive)
+    counts = {key: sum(key in c.diagnoses for c in result.cases) for key in result.diagnoses}
+    assert counts == {"cost_sign": 2, "overflow": 2}  # a tie, which this test is about
+    assert result.diagnoses == ("cost_sign", "overflow")
+    likely = [line for line in result.feedback if line.startswith("Likely mistake")]
+    assert likely == [
+        grading.MSG_LIKELY.format(key="cost_sign", explanation=grading.DIAGNOSES["cost_sign"])
+    ]
+    overflow = explanation_of("exponential_family", "overflow")
+    assert grading.MSG_ALSO.format(key="overflow", explanation=overflow) in result.feedback
+    assert "F @ w" in overflow and "log-sum-exp" in overflow
+    for softmin_notation in ("Q", "tau", "V ="):
+        assert softmin_notation not in overflow
+    assert check_is_deterministic(grading.check_exponential_family, distribution_sign_and_naive)
+
+
+def test_the_tie_priority_names_known_diagnoses_and_puts_sign_errors_before_overflow():
+    assert set(grading.TIE_PRIORITY) <= set(grading.DIAGNOSES)
+    assert "overflow" not in grading.TIE_PRIORITY
+    for check, overrides in grading.CHECK_DIAGNOSES.items():
+        assert check in grading._SPECS and set(overrides) <= set(grading.DIAGNOSES)
+
+
+def test_a_naive_likelihood_is_told_about_overflow_in_its_own_notation():
+    def naive(outcome_features, weights, observed):
+        cost = outcome_features @ weights
+        z = np.exp(-cost).sum()
+        p = np.exp(-cost) / z
+        return float(cost[observed].mean() + np.log(z)), (
+            outcome_features[observed].mean(axis=0) - p @ outcome_features
+        )
+
+    result = grading.check_likelihood_gradient(naive)
+    assert result.diagnoses[0] == "overflow"
+    assert any(
+        explanation_of("likelihood_gradient", "overflow") in line for line in result.feedback
+    )
+    assert not any(grading.DIAGNOSES["overflow"] in line for line in result.feedback)
+
+
+def check_is_deterministic(check, answer) -> bool:
+    return check(answer).report() == check(answer).report()

@@ -128,7 +128,10 @@ grading.check_forward_step(forward_step, cases="symmetric random walk (one actio
 # ```
 
 # %%
-print(grading.check_forward_step(forward_step).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_forward_step(forward_step)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together
@@ -138,7 +141,7 @@ print(grading.check_forward_step(forward_step).report())
 # probability mass is at a few times; every $D_t$ sums to 1.
 
 # %%
-if grading.check_forward_step(forward_step).passed:
+if result.passed:
     from maxent_grid.plot import plot_small_multiples
 
     grid = mg.load_map("classroom", slip=0.2)

@@ -156,7 +156,10 @@ grading.check_maxent_gradient(maxent_gradient, cases="horizon 1").assert_passed(
 # ```
 
 # %%
-print(grading.check_maxent_gradient(maxent_gradient).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_maxent_gradient(maxent_gradient)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together: learning by gradient descent
@@ -167,7 +170,7 @@ print(grading.check_maxent_gradient(maxent_gradient).report())
 # directions the data cannot see (the features are collinear).
 
 # %%
-if grading.check_maxent_gradient(maxent_gradient).passed:
+if result.passed:
     grid, example = mg.load_example_demonstrations("classroom-water")
     horizon, demos = example.metadata["horizon"], list(example)[:50]
     P, terminal = grid.mdp.to_dense(), np.array(grid.mdp.terminal)

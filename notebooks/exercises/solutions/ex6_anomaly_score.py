@@ -139,7 +139,10 @@ grading.check_log_likelihood(
 # ```
 
 # %%
-print(grading.check_log_likelihood(log_likelihood).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_log_likelihood(log_likelihood)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together: finding the odd one out
@@ -151,7 +154,7 @@ print(grading.check_log_likelihood(log_likelihood).report())
 # $\log p(\xi) \approx -(\mathrm{cost}(\xi) - \min_\xi \mathrm{cost}(\xi))/\tau$.
 
 # %%
-if grading.check_log_likelihood(log_likelihood).passed:
+if result.passed:
     grid = mg.load_map("classroom")
     horizon, tau = 12, 1.0
     # steps dear enough that the model heads for the goal instead of dawdling

@@ -84,7 +84,10 @@ def soft_backup(P, cost, next_values, temperature, terminal):
 
 
 # %%
-print(grading.check_soft_backup(soft_backup).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_soft_backup(soft_backup)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together
@@ -96,7 +99,7 @@ print(grading.check_soft_backup(soft_backup).report())
 # %%
 import maxent_grid as mg
 
-if grading.check_soft_backup(soft_backup).passed:
+if result.passed:
     grid = mg.load_map("classroom")
     P, terminal = grid.mdp.to_dense(), np.array(grid.mdp.terminal)
     cost = grid.cost({"water": 3.0, "step_length": 1.0})

@@ -61,7 +61,10 @@ def learch_round(P, features, demonstrations, cost, horizon, terminal, step_size
 
 
 # %%
-print(grading.check_learch_round(learch_round).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_learch_round(learch_round)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together: your LEARCH against the library's
@@ -70,7 +73,7 @@ print(grading.check_learch_round(learch_round).report())
 # tree and step sizes $\alpha_t = 1/\sqrt{t+1}$, give the cost `fit_maxent_learch` learns.
 
 # %%
-if grading.check_learch_round(learch_round).passed:
+if result.passed:
     from maxent_grid.irl import RegressionTree
 
     grid = mg.GridWorld.from_text(

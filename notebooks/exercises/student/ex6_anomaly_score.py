@@ -54,7 +54,10 @@ def log_likelihood(P, cost, trajectory, horizon, temperature, terminal):
 
 
 # %%
-print(grading.check_log_likelihood(log_likelihood).report())
+# the check runs once, here; the cell below reuses `result` (after you change your
+# function, run this cell again)
+result = grading.check_log_likelihood(log_likelihood)
+print(result.report())
 
 # %% [markdown]
 # ## Putting it together: finding the odd one out
@@ -66,7 +69,7 @@ print(grading.check_log_likelihood(log_likelihood).report())
 # $\log p(\xi) \approx -(\mathrm{cost}(\xi) - \min_\xi \mathrm{cost}(\xi))/\tau$.
 
 # %%
-if grading.check_log_likelihood(log_likelihood).passed:
+if result.passed:
     grid = mg.load_map("classroom")
     horizon, tau = 12, 1.0
     # steps dear enough that the model heads for the goal instead of dawdling
