@@ -28,7 +28,9 @@ cell, an unknown cost name, an unsupported output extension, a missing or read-o
 directory, a bad option value) print one line ``maxent-grid: error: ...`` to stderr and exit
 with status 2, without a traceback and without writing an output file.  Output files are
 written atomically (temporary file, then rename) and reproducibly (the same command gives the
-same bytes).
+same bytes).  A standard output that is closed (``>&-``) or full (``>/dev/full``) is reported
+the same way (one line, status 2; files already written stay complete); a pipe whose reader
+has gone (``| head -1``) ends quietly with status 141.
 
 ``render`` defaults
 -------------------
@@ -52,6 +54,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -82,15 +85,176 @@ class CLIError(Exception):
     """A user error: reported as one ``maxent-grid: error: ...`` line, exit status 2."""
 
 
+#: argparse's message for an option whose value is missing (or was taken for an option).
+_EXPECTED_ONE = re.compile(r"^argument (\S+): expected one argument$")
+
+
+def _looks_negative(token: str) -> bool:
+    """Whether ``token`` reads as a negative value (``-3,4``, ``-1,-1``, ``-.5``), which
+    argparse takes for an option when it follows an option after a space."""
+    return token.startswith("-") and (token[1:2].isdigit() or token[1:2] == ".")
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors become :class:`CLIError` (one line, no usage)."""
+    """An ArgumentParser whose usage errors become :class:`CLIError` (one line, no usage),
+    whose help and version text fail loudly on a closed or full stdout (argparse ignores
+    the error and exits 0), and which explains a negative value after a space."""
+
+    _arg_strings: list[str] | None = None
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        self._arg_strings = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise CLIError(message)
+        raise CLIError(message + self._negative_value_hint(message))
+
+    def _negative_value_hint(self, message: str) -> str:
+        """``" (a value starting with '-' must be given as --figsize=-3,4)"`` when the
+        option of an "expected one argument" error is followed by a negative value."""
+        match = _EXPECTED_ONE.match(message)
+        tokens = self._arg_strings or []
+        if match is None:
+            return ""
+        names = match.group(1).split("/")
+        for option, value in zip(tokens, tokens[1:], strict=False):
+            abbreviated = (
+                len(option) > 2 and option[:2] == "--" and any(n.startswith(option) for n in names)
+            )
+            if (option in names or abbreviated) and (
+                _looks_negative(value) or not self._is_option(value)
+            ):
+                return f" (a value starting with '-' must be given as {option}={value})"
+        return ""
+
+    def _is_option(self, token: str) -> bool:
+        """Whether ``token`` names one of this parser's options (or abbreviates one)."""
+        name = token.split("=", 1)[0]
+        known = self._option_string_actions
+        return name in known or (
+            name.startswith("--") and any(k.startswith(name) for k in known if k[:2] == "--")
+        )
+
+    def _print_message(self, message: str, file: Any = None) -> None:
+        if not message:
+            return
+        if file is None or file is sys.stdout:  # help, usage, version
+            _write_stdout(message)
+        else:
+            file.write(message)
 
 
 def _one_line(message: str) -> str:
     return " ".join(str(message).split())
+
+
+def _plural(count: int, word: str, plural: str | None = None) -> str:
+    """``"1 state"``, ``"2 states"``: ``count`` and ``word`` in the right number."""
+    return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
+def _article(word: str) -> str:
+    """``"an int"``, ``"a list"``: ``word`` after its indefinite article."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _is_file(text: str) -> bool:
+    """``Path(text).is_file()``, False where the system cannot look the name up (a name
+    longer than 255 bytes, a directory on the way that may not be searched)."""
+    try:
+        return Path(text).is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def _is_dir(text: str) -> bool:
+    """``Path(text).is_dir()``, False where the system cannot look the name up."""
+    try:
+        return Path(text).is_dir()
+    except (OSError, ValueError):
+        return False
+
+
+def _resolved(text: str | os.PathLike[str]) -> Path:
+    """``Path(text).resolve()``, or the absolute path where that fails (a symlink loop)."""
+    try:
+        return Path(text).resolve()
+    except (OSError, RuntimeError, ValueError):
+        return Path(os.path.abspath(text))
+
+
+# ---------------------------------------------------------------- standard output
+class _StdoutError(CLIError):
+    """Standard output is closed or cannot be written (a full disk, ``>/dev/full``)."""
+
+
+def _stdout_error(error: OSError | None) -> _StdoutError:
+    if error is None:
+        return _StdoutError(
+            "cannot write to standard output: it is closed (was it redirected with >&-?); "
+            "redirect it to a file or to /dev/null instead"
+        )
+    reason = _one_line(error.strerror or str(error))
+    return _StdoutError(f"cannot write to standard output: {reason}")
+
+
+def _write_stdout(text: str) -> None:
+    """Write ``text`` to stdout; a closed or failing stdout is a :class:`_StdoutError`
+    (a pipe whose reader has gone stays a :class:`BrokenPipeError`)."""
+    stream = sys.stdout
+    if stream is None:
+        raise _stdout_error(None)
+    try:
+        stream.write(text)
+    except BrokenPipeError:
+        raise
+    except OSError as error:
+        raise _stdout_error(error) from None
+    except ValueError:  # "I/O operation on closed file"
+        raise _stdout_error(None) from None
+
+
+def _say(line: str) -> None:
+    """Print one line to stdout (see :func:`_write_stdout`)."""
+    _write_stdout(line + "\n")
+
+
+def _flush_stdout() -> None:
+    """Flush stdout, so that a closed, full or broken stdout shows here and not at
+    interpreter exit (see :func:`_write_stdout`)."""
+    stream = sys.stdout
+    if stream is None:
+        raise _stdout_error(None)
+    try:
+        stream.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as error:
+        raise _stdout_error(error) from None
+    except ValueError:  # "I/O operation on closed file"
+        raise _stdout_error(None) from None
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush of what is still
+    buffered does not fail (and print) again."""
+    try:
+        fileno = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # closed, or not a real file
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fileno)
+    os.close(devnull)
+
+
+def _cannot_write(path: str | os.PathLike[str], error: OSError) -> CLIError:
+    """``cannot write '<path>': <reason>``, the one wording of every failed output file
+    (``error.filename`` when set: the file of several that failed)."""
+    where = error.filename or path
+    reason = _one_line(error.strerror or str(error))
+    return CLIError(f"cannot write {str(where)!r}: {reason}")
 
 
 # ------------------------------------------------------------------ argument types
@@ -140,9 +304,9 @@ def _bounded_int(maximum: int):
 def _distinct_output(output: Path, *inputs: str | None) -> None:
     """Refuse an output path that is one of the command's input files (it would be
     replaced by the output)."""
-    target = Path(output).resolve()
+    target = _resolved(output)
     for name in inputs:
-        if name is not None and Path(name).resolve() == target:
+        if name is not None and _resolved(name) == target:
             raise CLIError(f"output {str(output)!r} is also an input file; choose another path")
 
 
@@ -151,14 +315,14 @@ def _output_path(text: str, suffixes: Sequence[str], option: str = "-o") -> Path
     reported as an 'unsupported extension' of ``''``), any problem a :class:`CLIError`."""
     from ._io import check_output_path
 
-    if text.endswith(("/", os.sep)) or Path(text).is_dir():
+    if text.endswith(("/", os.sep)) or _is_dir(text):
         example = "out." + ("png" if "png" in suffixes else sorted(suffixes)[0])
         raise CLIError(
             f"{option}: {text!r} is a directory; give a file name, e.g. "
             f"{str(Path(text) / example)!r}"
         )
     try:
-        return check_output_path(text, suffixes)
+        return check_output_path(text, suffixes, name=option)
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
 
@@ -215,14 +379,49 @@ def _figsize(text: str) -> tuple[float, float]:
     return width, height
 
 
-def _check_image_size(figsize: Any, dpi: float) -> None:
-    """Refuse an image beyond :data:`MAX_PIXELS_PER_SIDE` pixels a side (a ``CLIError``)."""
+def _render_axes(grid: Any, figsize: tuple[float, float] | None, dpi: float) -> Any:
+    """The axes ``render`` draws on (``plot.new_axes``), after checking the image size
+    with :func:`_check_image_size` (a ``CLIError``): call it before solving."""
+    from . import plot
+
+    if figsize is not None:  # before plot.new_axes, whose own limit is larger
+        _check_image_size(figsize, dpi)
+    try:  # (a Figure allocates no pixels until it is drawn)
+        ax = plot.new_axes(grid, figsize=figsize, dpi=dpi)
+    except ValueError as error:
+        raise CLIError(_one_line(str(error))) from None
+    _check_image_size(ax.figure.get_size_inches(), dpi, default=figsize is None)
+    return ax
+
+
+def _check_image_size(figsize: Any, dpi: float, default: bool = False) -> None:
+    """Refuse an image beyond :data:`MAX_PIXELS_PER_SIDE` pixels a side (a ``CLIError``).
+
+    Parameters
+    ----------
+    figsize : (float, float)
+        Width and height in inches.
+    dpi : float
+        The ``--dpi``.
+    default : bool, default False
+        Whether ``figsize`` is the map's default size (no ``--figsize`` was given): the
+        message then names the default and the largest ``--dpi`` it allows.
+    """
     width, height = (round(float(v) * dpi) for v in figsize)
-    if max(width, height) > MAX_PIXELS_PER_SIDE:
+    if max(width, height) <= MAX_PIXELS_PER_SIDE:
+        return
+    if not default:
         raise CLIError(
             f"the image would be {width} x {height} pixels; --figsize times --dpi must stay "
             f"within {MAX_PIXELS_PER_SIDE} pixels a side"
         )
+    inches = ",".join(f"{float(v):g}" for v in figsize)
+    largest = math.floor(MAX_PIXELS_PER_SIDE / max(float(v) for v in figsize))
+    raise CLIError(
+        f"the image would be {width} x {height} pixels (--dpi {dpi:g} times this map's "
+        f"default figure size {inches} inches); it must stay within {MAX_PIXELS_PER_SIDE} "
+        f"pixels a side: use --dpi {largest} or less, or a smaller --figsize"
+    )
 
 
 # ------------------------------------------------------------------------ costs
@@ -324,7 +523,8 @@ def read_weights_file(path: str) -> dict[str, float] | list[float] | np.ndarray:
         return {str(k): number(v, f"weight of {k!r}") for k, v in weights.items()}
     if isinstance(weights, list):
         return [number(v, f"weights[{i}]") for i, v in enumerate(weights)]
-    raise CLIError(f'--weights: "weights" in {path!r} is a {type(weights).__name__}; {shape_hint}')
+    kind = _article(type(weights).__name__)
+    raise CLIError(f'--weights: "weights" in {path!r} is {kind}; {shape_hint}')
 
 
 def default_weights(grid: Any) -> dict[str, float]:
@@ -362,8 +562,8 @@ def resolve_weights(
     if not isinstance(weights, Mapping):
         if len(weights) != len(names):
             raise CLIError(
-                f"{option}: {len(weights)} weights given, this map has {len(names)} features "
-                f"({', '.join(names)})"
+                f"{option}: {_plural(len(weights), 'weight')} given, this map has "
+                f"{_plural(len(names), 'feature')} ({', '.join(names)})"
             )
         return dict(zip(names, (float(w) for w in weights), strict=True))
     resolved = {}
@@ -379,6 +579,55 @@ def resolve_weights(
 
 
 # ------------------------------------------------------------------- map editing
+#: The first bytes of the image formats a student may hand over as a map, and their names.
+IMAGE_SIGNATURES = (
+    (b"\x89PNG\r\n\x1a\n", "PNG"),
+    (b"\xff\xd8\xff", "JPEG"),
+    (b"GIF87a", "GIF"),
+    (b"GIF89a", "GIF"),
+    (b"BM", "BMP"),
+    (b"II*\x00", "TIFF"),
+    (b"MM\x00*", "TIFF"),
+)
+#: Extensions of image files other than PNG (read as text maps, they fail to decode).
+OTHER_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".gif", ".bmp", ".tif", ".tiff", ".webp")
+
+
+def _image_kind(path: str) -> str | None:
+    """The image format of the file ``path`` by its first bytes (``"JPEG"``), or None."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(16)
+    except (OSError, ValueError):
+        return None
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        return "WebP"
+    return next((kind for magic, kind in IMAGE_SIGNATURES if head.startswith(magic)), None)
+
+
+def _image_map_hint(name: str) -> str | None:
+    """The message for an image map in a file not named ``.png`` (read as a text map, it
+    was 'not a UTF-8 text map'), or None when ``name`` is no such file."""
+    suffix = Path(name).suffix
+    if suffix.lower() == ".png" or not _is_file(name):
+        return None
+    kind = _image_kind(name)
+    if kind is None and suffix.lower() not in OTHER_IMAGE_SUFFIXES:
+        return None
+    png = str(Path(name).with_suffix(".png"))
+    if kind == "PNG":
+        return (
+            f"map {name!r} is a PNG image named {suffix!r}: image maps are read only from "
+            f"files ending in .png, so rename it to {png!r}"
+        )
+    what = f"a {kind} image" if kind else f"an image ({suffix})"
+    return (
+        f"map {name!r} is {what}, but only .png files are read as image maps (any other "
+        f"file is read as a text map); convert it to PNG (e.g. save it as {png!r} in an "
+        "image editor) and give that file"
+    )
+
+
 def _load_grid(spec: str | None, connectivity: int, slip: float) -> Any:
     import maxent_grid as mg
 
@@ -387,7 +636,10 @@ def _load_grid(spec: str | None, connectivity: int, slip: float) -> Any:
         return mg.load_map(name, connectivity=connectivity, slip=slip)
     except (ValueError, TypeError, OSError) as error:
         message = _one_line(str(error))
-        if Path(name).is_file() and name not in message:
+        hint = _image_map_hint(name) if "not a UTF-8 text map" in message else None
+        if hint is not None:
+            message = hint
+        elif _is_file(name) and name not in message:
             message = f"map {name!r}: {message}"
         raise CLIError(message) from None
 
@@ -554,6 +806,8 @@ deterministic and every start reaches a goal within the horizon; otherwise the p
 is used.  With a step cost of 1 at temperature 1, long wandering paths keep much of the
 mass (n_actions * exp(-1) > 1); a lower --temperature or a higher step cost concentrates it
 on short paths.  Cells are R,C with row 0 at the top (see 'maxent-grid maps').
+Cells never visited (expected visits 0, e.g. off the paths at --temperature 0) are left
+white: the dark colour at 0 on the colour bar marks cells visited very little, not never.
 """
 
 
@@ -658,6 +912,8 @@ def run_render(args: argparse.Namespace) -> int:
         raise CLIError(f"argument --temperature: {args.temperature:g} must be >= 0")
     if not 0.0 <= args.slip < 1.0:
         raise CLIError(f"argument --slip: {args.slip:g} must be in [0, 1)")
+    if args.figsize is not None:  # known now: refuse a huge image before any work
+        _check_image_size(args.figsize, args.dpi)
 
     import maxent_grid as mg
 
@@ -694,6 +950,9 @@ def run_render(args: argparse.Namespace) -> int:
             goal_note = "goal not enforced (not reachable from the start)"
         else:
             goal_note = "goal not enforced (not reachable within the horizon)"
+    # The figure (its default size follows the map's shape) before the expensive solve,
+    # so that an image too large is refused at once.
+    ax = _render_axes(grid, args.figsize, args.dpi)
     try:
         visitation = mg.expected_visitation(
             grid.mdp,
@@ -713,20 +972,13 @@ def run_render(args: argparse.Namespace) -> int:
 
     from . import plot
 
-    if args.figsize is not None:  # before plot.new_axes, whose own limit is larger
-        _check_image_size(args.figsize, args.dpi)
-    try:
-        ax = plot.new_axes(grid, figsize=args.figsize, dpi=args.dpi)
-    except ValueError as error:  # e.g. no memory for the canvas
-        raise CLIError(_one_line(str(error))) from None
-    _check_image_size(ax.figure.get_size_inches(), args.dpi)
     plot.plot_visitation(grid, visitation.states, ax=ax, log=args.log, starts=placed.starts)
     if policy is not None:
         stride = max(1, math.ceil(max(grid.shape) / MAX_ARROWS_PER_SIDE))
         plot.plot_policy(grid, policy, ax=ax, stride=stride, color="white", edgecolor="black")
     if demos is not None:
         plot.plot_trajectories(grid, demos, ax=ax, color=DEMO_COLOR)
-        goal_note += f", {len(demos)} demonstration{'s' if len(demos) != 1 else ''} drawn"
+        goal_note += f", {_plural(len(demos), 'demonstration')} drawn"
     name = grid.name or "map"
     ax.set_title(
         f"{name}: expected visits, horizon {horizon}, temperature {args.temperature:g}",
@@ -734,12 +986,13 @@ def run_render(args: argparse.Namespace) -> int:
     )
     try:
         plot.save_figure(ax.figure, output)
-    except (OSError, ValueError) as error:
-        reason = getattr(error, "strerror", None) or str(error)
-        raise CLIError(f"cannot write {str(output)!r}: {_one_line(reason)}") from None
-    print(
-        f"rendered {name} ({n_rows}x{n_cols}, {grid.n_states} states), horizon {horizon}, "
-        f"temperature {args.temperature:g}, {goal_note} -> {output}"
+    except OSError as error:
+        raise _cannot_write(output, error) from None
+    except ValueError as error:
+        raise CLIError(f"cannot write {str(output)!r}: {_one_line(str(error))}") from None
+    _say(
+        f"rendered {name} ({n_rows}x{n_cols}, {_plural(grid.n_states, 'state')}), horizon "
+        f"{horizon}, temperature {args.temperature:g}, {goal_note} -> {output}"
     )
     return 0
 
@@ -770,7 +1023,7 @@ def run_maps(args: argparse.Namespace) -> int:
     header = ("name", "size", "states", "description")
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(3)]
     for name, size, states, description in [header, *rows]:
-        print(f"{name:<{widths[0]}}  {size:>{widths[1]}}  {states:>{widths[2]}}  {description}")
+        _say(f"{name:<{widths[0]}}  {size:>{widths[1]}}  {states:>{widths[2]}}  {description}")
     return 0
 
 
@@ -851,12 +1104,31 @@ def _load_demos(path: str, grid: Any, option: str, args: argparse.Namespace | No
         raise CLIError(f"{option}: {message}") from None
 
 
-def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.ndarray]:
+def _demo_horizon(
+    demos: Any, grid: Any, horizon: int | None, source: str | None = None
+) -> tuple[int, np.ndarray]:
     """Horizon (default: the longest demonstration) and the terminal cost to use.
 
     When every demonstration ends at a goal and the dynamics are deterministic, the goal
     is enforced (``+inf`` terminal cost elsewhere), as in ``render``.
+
+    Parameters
+    ----------
+    demos : sequence of Trajectory
+    grid : GridWorld
+    horizon : int or None
+        The horizon to use; None for the longest demonstration.
+    source : str, optional
+        Where ``horizon`` comes from when the user did not give ``--horizon``, e.g.
+        ``"stored in the weights file 'w.json'"``; the messages then name it instead of
+        an option the user never gave.
+
+    Returns
+    -------
+    (int, ndarray)
+        The horizon and the terminal cost.
     """
+    given = horizon is not None and source is None  # from --horizon
     longest = max(len(xi) for xi in demos)
     if horizon is None and longest == 0:
         raise CLIError(
@@ -865,7 +1137,11 @@ def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.n
         )
     horizon = longest if horizon is None else horizon
     if horizon < longest:
-        raise CLIError(f"--horizon {horizon} is shorter than the longest demonstration ({longest})")
+        where = f"--horizon {horizon}" if source is None else f"the horizon {horizon} {source}"
+        raise CLIError(
+            f"{where} is shorter than the longest demonstration "
+            f"({_plural(longest, 'step')}); give --horizon {longest} or more"
+        )
     ends = np.array([xi.states[-1] for xi in demos])
     if grid.mdp.terminal[ends].all() and grid.mdp.is_deterministic:
         # (with slip no policy reaches the goal for sure: +inf elsewhere would make every
@@ -873,11 +1149,31 @@ def _demo_horizon(demos: Any, grid: Any, horizon: int | None) -> tuple[int, np.n
         return horizon, np.where(grid.mdp.terminal, 0.0, np.inf)
     for i, xi in enumerate(demos):
         if len(xi) < horizon and not grid.mdp.terminal[xi.states[-1]]:
+            if given:
+                where = f"--horizon {horizon}"
+            elif source is not None:
+                where = f"the horizon {horizon} {source}"
+            else:
+                where = f"the default horizon {horizon} (the longest demonstration)"
             raise CLIError(
-                f"demonstration {i} has {len(xi)} steps and does not end at a goal; with "
-                f"--horizon {horizon} every demonstration needs {horizon} steps or a goal"
+                f"demonstration {i} has {_plural(len(xi), 'step')} and does not end at a "
+                f"goal; with {where} every demonstration needs {_plural(horizon, 'step')} "
+                f"or a goal{_horizon_suggestion(demos, grid, longest)}"
             )
     return horizon, np.zeros(grid.n_states)
+
+
+def _horizon_suggestion(demos: Any, grid: Any, longest: int) -> str:
+    """``"; give --horizon 5"`` when one horizon fits every demonstration (each one that
+    does not end at a goal is exactly that long), else why none does."""
+    short = sorted({len(xi) for xi in demos if not grid.mdp.terminal[xi.states[-1]]})
+    if len(short) == 1 and short[0] >= max(longest, 1):
+        return f"; give --horizon {short[0]}"
+    return (
+        "; no single --horizon fits them all: the demonstrations that do not end at a goal "
+        f"are {', '.join(map(str, short[:5]))}{', ...' if len(short) > 5 else ''} steps long, "
+        f"and the horizon must equal each of them and be at least {max(longest, 1)}"
+    )
 
 
 FIT_EPILOG = """\
@@ -959,7 +1255,11 @@ def run_fit(args: argparse.Namespace) -> int:
     from ._io import FIGURE_FORMATS
 
     output = _output_path(args.output, ("json",))
-    curve = _output_path(args.curve or str(curve_path(output)), FIGURE_FORMATS, "--curve")
+    curve = _output_path(
+        args.curve or str(curve_path(output)),
+        FIGURE_FORMATS,
+        "--curve" if args.curve else "the default --curve (OUT with the suffix .curve.png)",
+    )
     _distinct_output(output, args.demos, args.map)
     _distinct_output(curve, args.demos, args.map)
     import maxent_grid as mg
@@ -1018,7 +1318,9 @@ def run_fit(args: argparse.Namespace) -> int:
     from . import plot
 
     ax = plot.plot_learning_curve({"objective": fit.history.loss}, xlabel="evaluation")
-    ax.set_title(f"{args.method} on {grid.name}: {len(demos)} demonstrations", fontsize="medium")
+    ax.set_title(
+        f"{args.method} on {grid.name}: {_plural(len(demos), 'demonstration')}", fontsize="medium"
+    )
     from ._io import write_files_atomic
 
     try:  # both files or neither
@@ -1026,16 +1328,13 @@ def run_fit(args: argparse.Namespace) -> int:
             [(output, _json_bytes(document)), (curve, plot.figure_bytes(ax, curve.suffix))]
         )
     except OSError as error:
-        where = error.filename or output
-        raise CLIError(
-            f"cannot write {str(where)!r}: {_one_line(error.strerror or str(error))}"
-        ) from None
+        raise _cannot_write(output, error) from None
     except ValueError as error:
         raise CLIError(f"cannot write {str(curve)!r}: {_one_line(str(error))}") from None
     status = "converged" if fit.converged else "not converged"
-    print(
-        f"fit {args.method} on {grid.name} ({len(demos)} demonstrations, horizon {horizon}, "
-        f"{status}) -> {output}; learning curve -> {curve}"
+    _say(
+        f"fit {args.method} on {grid.name} ({_plural(len(demos), 'demonstration')}, horizon "
+        f"{horizon}, {status}) -> {output}; learning curve -> {curve}"
     )
     return 0
 
@@ -1079,7 +1378,7 @@ def _add_score_arguments(parser: argparse.ArgumentParser) -> None:
 def _stored(path: str, key: str) -> Any:
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # (RecursionError: deep nesting)
         return None
     return data.get(key) if isinstance(data, dict) else None
 
@@ -1100,10 +1399,18 @@ def run_score(args: argparse.Namespace) -> int:
     cost = cost_from_weights(grid, user, "--weights")
     demos = list(_load_demos(args.demos, grid, "DEMOS", args))
     stored_horizon = _stored(args.weights, "horizon")
-    requested = args.horizon
-    if requested is None and isinstance(stored_horizon, int) and stored_horizon >= 1:
-        requested = max(stored_horizon, max(len(xi) for xi in demos))
-    horizon, terminal_cost = _demo_horizon(demos, grid, requested)
+    requested, source = args.horizon, None
+    if (
+        requested is None
+        and isinstance(stored_horizon, int)
+        and not isinstance(stored_horizon, bool)
+        and stored_horizon >= 1
+    ):
+        longest = max(len(xi) for xi in demos)
+        requested = max(stored_horizon, longest)
+        if stored_horizon >= longest:
+            source = f"stored in the weights file {args.weights!r} (the fit's horizon)"
+    horizon, terminal_cost = _demo_horizon(demos, grid, requested, source)
     stored_tau = _stored(args.weights, "temperature")
     tau = args.temperature
     if tau is None:
@@ -1145,12 +1452,12 @@ def run_score(args: argparse.Namespace) -> int:
     try:
         write_bytes_atomic(output, buffer.getvalue().encode("utf-8"))
     except OSError as error:
-        raise CLIError(f"cannot write {str(output)!r}: {_one_line(str(error))}") from None
+        raise _cannot_write(output, error) from None
     worst = int(order[0])
-    print(
-        f"scored {len(demos)} demonstrations on {grid.name} (horizon {horizon}, temperature "
-        f"{tau:g}); most anomalous: demo {worst} (log p = {scores.log_likelihood[worst]:.4g})"
-        f" -> {output}"
+    _say(
+        f"scored {_plural(len(demos), 'demonstration')} on {grid.name} (horizon {horizon}, "
+        f"temperature {tau:g}); most anomalous: demo {worst} "
+        f"(log p = {scores.log_likelihood[worst]:.4g}) -> {output}"
     )
     return 0
 
@@ -1228,6 +1535,9 @@ def run_sample(args: argparse.Namespace) -> int:
             temperature=args.temperature,
             terminal_cost=terminal_cost,
         )
+    except ValueError as error:
+        raise CLIError(_one_line(str(error))) from None
+    try:
         mg.save_demonstrations(
             output,
             demos,
@@ -1246,11 +1556,13 @@ def run_sample(args: argparse.Namespace) -> int:
                 },
             },
         )
-    except (ValueError, OSError) as error:
+    except OSError as error:
+        raise _cannot_write(output, error) from None
+    except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
-    print(
-        f"sampled {args.n} trajectories on {grid.name} (horizon {horizon}, temperature "
-        f"{args.temperature:g}, seed {args.seed}) -> {output}"
+    _say(
+        f"sampled {_plural(args.n, 'trajectory', 'trajectories')} on {grid.name} (horizon "
+        f"{horizon}, temperature {args.temperature:g}, seed {args.seed}) -> {output}"
     )
     return 0
 
@@ -1348,13 +1660,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             args = parser.parse_args(argv)
         except SystemExit as done:  # --help / --version
+            _flush_stdout()  # (help on a full stdout is an error, not status 0)
             return int(done.code or 0) if not isinstance(done.code, str) else EXIT_USAGE
         if args.command is None:
             names = ", ".join(c.name for c in SUBCOMMANDS)
             raise CLIError(f"a command is required ({names}); see 'maxent-grid --help'")
         status = int(args.run(args))
-        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        _flush_stdout()  # a closed, full or broken stdout shows here, not at interpreter exit
         return status
+    except _StdoutError as error:
+        # stdout is closed (``>&-``) or full (``>/dev/full``): say so on stderr, and point
+        # stdout at /dev/null so that the interpreter's final flush does not fail again.
+        # Output files are complete: they were written (atomically) before the summary.
+        _silence_stdout()
+        print(f"{PROG}: error: {_one_line(str(error))}", file=sys.stderr)
+        return EXIT_USAGE
     except CLIError as error:
         print(f"{PROG}: error: {_one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
@@ -1362,6 +1682,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The reader of a pipe (``maxent-grid maps | head -1``) stopped reading: stop
         # quietly, as command-line tools do, with stdout pointed at /dev/null so that the
         # interpreter's final flush does not fail again.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        _silence_stdout()
         return EXIT_BROKEN_PIPE

@@ -223,6 +223,16 @@ ERROR_CASES = {
         ["render", "classroom", "--dpi", "2400", "--figsize", "12.8,7.2"],
         "the image would be 30720 x 17280 pixels",
     ),
+    "negative figsize after a space": (
+        ["render", "--figsize", "-3,4"],
+        "argument --figsize: expected one argument (a value starting with '-' must be given "
+        "as --figsize=-3,4)",
+    ),
+    "negative start after a space": (
+        ["render", "--start", "-1,-1"],
+        "(a value starting with '-' must be given as --start=-1,-1)",
+    ),
+    "negative figsize with =": (["render", "--figsize=-3,4"], "argument --figsize: '-3' must"),
     "no command": ([], "a command is required"),
     "unknown command": (["frobnicate"], "invalid choice: 'frobnicate'"),
 }
@@ -522,3 +532,194 @@ def test_a_weights_file_json_cannot_hold_is_one_line(tmp_path, capsys):
         )
         assert line.startswith(f"{ERROR_PREFIX}--weights: {str(weights)!r} is not readable JSON")
     assert not out.exists()
+
+
+# ------------------------------------------------------ review probe 4: the environment
+LONG = "a" * 300  # a file name longer than the 255 bytes file systems allow
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["render", "classroom", "-o", f"{LONG}.png"], "-o"),
+        (["sample", "--map", "classroom", "-o", f"{LONG}.json"], "-o"),
+        (["fit", "d.json", "--map", "classroom", "-o", f"{LONG}.json"], "-o"),
+        (["fit", "d.json", "--map", "m", "--curve", f"{LONG}.png", "-o", "w.json"], "--curve"),
+        (["score", "d.json", "--map", "m", "--weights", "w.json", "-o", f"{LONG}.csv"], "-o"),
+    ],
+)  # fmt: skip
+def test_a_file_name_too_long_is_one_line(tmp_path, capsys, monkeypatch, args, option):
+    """``Path(text).is_dir()`` on a 300-byte name raised OSError (ENAMETOOLONG) before the
+    output check: a traceback, exit status 1."""
+    monkeypatch.chdir(tmp_path)
+    line = _one_error_line(capsys, cli.main(args))
+    assert line.startswith(f"{ERROR_PREFIX}{option} '{LONG}.")
+    assert "bytes, more than the 255 bytes a file name may have" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("where", [["render"], ["fit", "d.json", "--map"]])
+def test_a_map_name_too_long_is_one_line(tmp_path, capsys, monkeypatch, where):
+    """The handler of ``_load_grid`` called ``Path(name).is_file()``, which raised again."""
+    monkeypatch.chdir(tmp_path)
+    out = "x.png" if where == ["render"] else "x.json"
+    (tmp_path / "d.json").write_text('{"trajectories": [{"cells": [[1, 1]]}]}')
+    line = _one_error_line(capsys, cli.main([*where, f"{LONG}.txt", "-o", out]))
+    assert line.startswith(f"{ERROR_PREFIX}map '{LONG}.txt' cannot be used: File name too long")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json"]
+    assert not cli._is_file(LONG) and not cli._is_dir(LONG)
+
+
+class FullStdout:
+    """A stdout on a full disk: every write and flush fails with ENOSPC."""
+
+    def write(self, text):
+        raise OSError(28, "No space left on device")
+
+    def flush(self):
+        raise OSError(28, "No space left on device")
+
+
+FULL = f"{ERROR_PREFIX}cannot write to standard output: No space left on device\n"
+
+
+@pytest.mark.parametrize("stdout", [None, FullStdout()], ids=["closed", "full"])
+@pytest.mark.parametrize("argv", [["maps"], ["render", "--help"], ["--version"]])
+def test_a_closed_or_full_stdout_is_one_line(capsys, monkeypatch, stdout, argv):
+    """``maps >&-`` raised AttributeError on ``None.flush()``, ``maps >/dev/full`` OSError
+    (tracebacks, status 1), and ``render --help >/dev/full`` exited 0."""
+    monkeypatch.setattr(sys, "stdout", stdout)
+    status = cli.main(argv)
+    err = capsys.readouterr().err
+    assert status == cli.EXIT_USAGE
+    if stdout is None:
+        assert err.startswith(f"{ERROR_PREFIX}cannot write to standard output: it is closed")
+        assert err.count("\n") == 1
+    else:
+        assert err == FULL
+
+
+def test_render_to_a_full_stdout_keeps_the_image_complete(tmp_path, capsys, monkeypatch):
+    from PIL import Image
+
+    out = tmp_path / "out.png"
+    monkeypatch.setattr(sys, "stdout", FullStdout())
+    status = cli.main(["render", "classroom", *SMALL, "-o", str(out)])
+    assert status == cli.EXIT_USAGE and capsys.readouterr().err == FULL
+    with Image.open(out) as png:  # written (atomically) before the summary line failed
+        png.verify()
+    assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux)")
+def test_a_closed_or_full_stdout_in_a_real_process(tmp_path):
+    """No second message from the interpreter's final flush, and no traceback."""
+    command = [*INVOCATIONS["module"], "render", "classroom", *SMALL, "-o", "x.png"]
+    with open("/dev/full", "w") as full:
+        result = subprocess.run(
+            command, stdout=full, stderr=subprocess.PIPE, text=True, cwd=tmp_path, timeout=120
+        )
+    assert result.returncode == cli.EXIT_USAGE and result.stderr == FULL
+    assert (tmp_path / "x.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    closed = subprocess.run(
+        [*INVOCATIONS["module"], "maps"],
+        stdout=subprocess.DEVNULL,  # replaced below: the child starts with fd 1 closed
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=120,
+        preexec_fn=lambda: os.close(1),
+    )
+    assert closed.returncode == cli.EXIT_USAGE
+    lines = closed.stderr.splitlines()
+    assert len(lines) == 1 and "standard output: it is closed" in lines[0], closed.stderr
+
+
+def test_a_huge_image_is_refused_before_the_solve(tmp_path, capsys, monkeypatch):
+    """``render terrain-512 --figsize 100,100 --dpi 2400`` solved for 30 s before
+    refusing the image."""
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the map was loaded or solved before the size check")
+
+    out = tmp_path / "t.png"
+    monkeypatch.setattr(cli, "_load_grid", no_work)
+    line = _one_error_line(
+        capsys, cli.main(["render", "--figsize", "100,100", "--dpi", "2400", "-o", str(out)])
+    )
+    assert "the image would be 240000 x 240000 pixels" in line
+    monkeypatch.undo()
+    # The default size depends on the map only: refused right after loading it.
+    monkeypatch.setattr(mg, "expected_visitation", no_work)
+    line = _one_error_line(
+        capsys, cli.main(["render", "classroom", "--dpi", "2400", "-o", str(out)])
+    )
+    assert line == (
+        f"{ERROR_PREFIX}the image would be 19200 x 17760 pixels (--dpi 2400 times this map's "
+        "default figure size 8,7.4 inches); it must stay within 16384 pixels a side: use "
+        "--dpi 2048 or less, or a smaller --figsize"
+    )
+    assert not out.exists()
+
+
+def test_an_image_map_not_named_png_is_explained(tmp_path, capsys):
+    """A JPEG map was 'not a UTF-8 text map'."""
+    from PIL import Image
+
+    Image.new("RGB", (5, 5)).save(tmp_path / "ok.jpg")
+    mg.load_map("classroom").to_image(tmp_path / "m.png")
+    (tmp_path / "m.png").rename(tmp_path / "m.jpeg")
+    out = tmp_path / "x.png"
+    line = _one_error_line(capsys, cli.main(["render", str(tmp_path / "ok.jpg"), "-o", str(out)]))
+    assert (
+        f"map {str(tmp_path / 'ok.jpg')!r} is a JPEG image, but only .png files are read as "
+        in line
+    )
+    assert f"convert it to PNG (e.g. save it as {str(tmp_path / 'ok.png')!r}" in line
+    line = _one_error_line(capsys, cli.main(["render", str(tmp_path / "m.jpeg"), "-o", str(out)]))
+    assert (
+        "is a PNG image named '.jpeg': image maps are read only from files ending in .png, so "
+        f"rename it to {str(tmp_path / 'm.png')!r}" in line
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.jpeg", "ok.jpg"]
+
+
+def test_counts_and_articles_are_grammatical(tmp_path, capsys):
+    """'1 states', 'is a int', '1 weights given'."""
+    assert [cli._plural(n, "state") for n in (0, 1, 2)] == ["0 states", "1 state", "2 states"]
+    assert cli._plural(1, "trajectory", "trajectories") == "1 trajectory"
+    assert cli._article("int") == "an int" and cli._article("list") == "a list"
+    (tmp_path / "one.txt").write_text("S\n")
+    status = cli.main(["render", str(tmp_path / "one.txt"), *SMALL, "-o", str(tmp_path / "o.png")])
+    assert status == 0 and "(1x1, 1 state)," in capsys.readouterr().out
+    weights = tmp_path / "w.json"
+    out = str(tmp_path / "x.png")
+    weights.write_text('{"weights": 3}')
+    line = _one_error_line(
+        capsys, cli.main(["render", "classroom", "--weights", str(weights), "-o", out])
+    )
+    assert f'"weights" in {str(weights)!r} is an int;' in line
+    weights.write_text('{"weights": [1]}')
+    line = _one_error_line(
+        capsys, cli.main(["render", "classroom", "--weights", str(weights), "-o", out])
+    )
+    assert "--weights: 1 weight given, this map has 3 features" in line
+
+
+def test_render_help_says_unvisited_cells_are_white(capsys):
+    assert cli.main(["render", "--help"]) == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert (
+        "Cells never visited (expected visits 0, e.g. off the paths at --temperature 0) are "
+        "left white" in help_text
+    )
+
+
+def test_the_dash_hint_only_follows_a_value(capsys):
+    """A value after a space that starts with '-' gets the '=' hint; a real option does not."""
+    line = _one_error_line(capsys, cli.main(["render", "classroom", "-o", "-x.png"]))
+    assert line.endswith("(a value starting with '-' must be given as -o=-x.png)")
+    line = _one_error_line(capsys, cli.main(["render", "--fig", "-3,4", "-o", "x.png"]))
+    assert line.endswith("(a value starting with '-' must be given as --fig=-3,4)")
+    for follower in ("--dpi", "--dp"):
+        line = _one_error_line(capsys, cli.main(["render", "--figsize", follower, "50"]))
+        assert line == f"{ERROR_PREFIX}argument --figsize: expected one argument"

@@ -400,3 +400,112 @@ def test_demonstrations_read_with_other_map_options_get_a_hint(workdir):
         "--connectivity 8, --slip 0: run it with the file's options"
     )
     assert not (workdir / "x.json").exists()
+
+
+# ------------------------------------------------------ review probe 4 (fixD)
+def _one_line_err(capsys, status):
+    captured = capsys.readouterr()
+    assert status == cli.EXIT_USAGE, captured.err
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("maxent-grid: error: "), captured.err
+    assert "Traceback" not in captured.err and captured.out == ""
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def short_and_fitted(tmp_path_factory):
+    """``d1.json`` sampled with --horizon 1, ``d.json`` with the default 16, and
+    ``w.json`` fitted on ``d.json`` (its horizon, the longest demonstration, stored)."""
+    path = tmp_path_factory.mktemp("horizon")
+    for args in (
+        ["sample", "--map", "classroom", "--horizon", "1", "-n", "3", "-o", "d1.json"],
+        ["sample", "--map", "classroom", "-n", "10", "-o", "d.json"],
+        ["fit", "d.json", "--map", "classroom", "-o", "w.json"],
+    ):
+        assert cli.main([str(path / a) if a.endswith(".json") else a for a in args]) == 0
+    return path
+
+
+def test_score_names_the_horizon_of_the_weights_file(short_and_fitted, capsys):
+    """score said 'with --horizon 16' when the 16 came from the weights file."""
+    capsys.readouterr()
+    path = short_and_fitted
+    stored = json.loads((path / "w.json").read_text())["horizon"]
+    assert stored > 1
+    out = path / "s.csv"
+    argv = ["score", str(path / "d1.json"), "--map", "classroom", "--weights", str(path / "w.json")]
+    line = _one_line_err(capsys, cli.main([*argv, "-o", str(out)]))
+    assert line == (
+        "maxent-grid: error: demonstration 0 has 1 step and does not end at a goal; with the "
+        f"horizon {stored} stored in the weights file {str(path / 'w.json')!r} (the fit's "
+        f"horizon) every demonstration needs {stored} steps or a goal; give --horizon 1"
+    )
+    assert "--horizon 16" not in line and not out.exists()
+    assert cli.main([*argv, "--horizon", "1", "-o", str(out)]) == 0  # the suggestion works
+    assert "scored 3 demonstrations" in capsys.readouterr().out
+    out.unlink()
+    # The default horizon and an explicit --horizon are named as such; with several
+    # lengths no single horizon fits.
+    (path / "mixed.json").write_text(
+        '{"trajectories": [{"cells": [[1, 1], [2, 1]]}, {"cells": [[1, 1], [2, 1], [3, 1]]}]}'
+    )
+    fit = ["fit", str(path / "mixed.json"), "--map", "classroom", "-o", str(path / "x.json")]
+    line = _one_line_err(capsys, cli.main([*fit, "--horizon", "3"]))
+    assert "with --horizon 3 every demonstration needs 3 steps or a goal; no single" in line
+    line = _one_line_err(capsys, cli.main(fit))
+    assert "with the default horizon 2 (the longest demonstration) every demonstration" in line
+    assert line.endswith(
+        "no single --horizon fits them all: the demonstrations that do not end at a goal are "
+        "1, 2 steps long, and the horizon must equal each of them and be at least 2"
+    )
+
+
+@pytest.mark.parametrize("command", ["sample", "score"])
+def test_a_full_disk_is_named_as_in_render_and_fit(short_and_fitted, monkeypatch, capsys, command):
+    """sample printed "[Errno 28] No space left on device: 'keep.json'" where render and fit
+    print "cannot write 'keep.json': No space left on device"."""
+    import errno
+
+    from maxent_grid import _io
+
+    path = short_and_fitted
+    keep = path / ("keep.json" if command == "sample" else "keep.csv")
+    keep.write_text("old\n")
+    before = set(path.iterdir())
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(_io.os, "fsync", full_disk)
+    if command == "sample":
+        argv = ["sample", "--map", "classroom", "-n", "2", "-o", str(keep)]
+    else:
+        argv = ["score", str(path / "d.json"), "--map", "classroom", "--weights"]
+        argv += [str(path / "w.json"), "-o", str(keep)]
+    line = _one_line_err(capsys, cli.main(argv))
+    assert line == f"maxent-grid: error: cannot write {str(keep)!r}: No space left on device"
+    assert keep.read_text() == "old\n" and set(path.iterdir()) == before  # no temporary file
+    keep.unlink()
+
+
+def test_fit_counts_one_demonstration_in_the_singular(short_and_fitted, capsys):
+    path = short_and_fitted
+    demos = mg.load_demonstrations(path / "d.json", mg.load_map("classroom"))[:1]
+    mg.save_demonstrations(path / "one.json", demos, grid=mg.load_map("classroom"))
+    capsys.readouterr()
+    out = path / "one_w.json"
+    assert cli.main(["fit", str(path / "one.json"), "--map", "classroom", "-o", str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "(1 demonstration, horizon" in summary and "demonstrations" not in summary
+    assert cli.main(["sample", "--map", "classroom", "-n", "1", "-o", str(path / "s1.json")]) == 0
+    assert capsys.readouterr().out.startswith("sampled 1 trajectory on classroom")
+
+
+def test_a_deeply_nested_demonstration_file_is_one_line(tmp_path, capsys):
+    """Reading the file's map options for a hint raised RecursionError (a traceback)."""
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    out = tmp_path / "x.json"
+    line = _one_line_err(
+        capsys, cli.main(["fit", str(tmp_path / "deep.json"), "--map", "classroom", "-o", str(out)])
+    )
+    assert "is not a demonstration set: unreadable JSON" in line and not out.exists()
