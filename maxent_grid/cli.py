@@ -119,14 +119,24 @@ class _Parser(argparse.ArgumentParser):
         if match is None:
             return ""
         names = match.group(1).split("/")
+        # argparse stops at the first occurrence of the option without a value: the one
+        # followed by a word that starts with '-' (a negative number, or a value such as
+        # '-x.png') and is no option of this parser
         for option, value in zip(tokens, tokens[1:], strict=False):
             abbreviated = (
                 len(option) > 2 and option[:2] == "--" and any(n.startswith(option) for n in names)
             )
-            if (option in names or abbreviated) and (
-                _looks_negative(value) or not self._is_option(value)
+            if (
+                (option in names or abbreviated)
+                and value.startswith("-")
+                and (_looks_negative(value) or not self._is_option(value))
             ):
-                return f" (a value starting with '-' must be given as {option}={value})"
+                if option.startswith("--"):
+                    spelled = f"{option}={value}"
+                else:  # '-o=-x' would give '=-x': the long name, or the value attached
+                    long = [n for n in names if n.startswith("--")]
+                    spelled = f"{long[0]}={value}" if long else f"{option}{value}"
+                return f" (a value starting with '-' must be given as {spelled})"
         return ""
 
     def _is_option(self, token: str) -> bool:
@@ -1406,9 +1416,10 @@ def run_score(args: argparse.Namespace) -> int:
         and not isinstance(stored_horizon, bool)
         and stored_horizon >= 1
     ):
-        longest = max(len(xi) for xi in demos)
-        requested = max(stored_horizon, longest)
-        if stored_horizon >= longest:
+        # the fit's horizon when every demonstration fits in it, else (requested None)
+        # the default: the longest demonstration
+        if stored_horizon >= max(len(xi) for xi in demos):
+            requested = stored_horizon
             source = f"stored in the weights file {args.weights!r} (the fit's horizon)"
     horizon, terminal_cost = _demo_horizon(demos, grid, requested, source)
     stored_tau = _stored(args.weights, "temperature")

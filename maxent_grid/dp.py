@@ -579,9 +579,9 @@ def soft_value_iteration(
     horizon = check_horizon(horizon, allow_none=True)
     tau = check_temperature(temperature)
     gamma = check_discount(discount)
-    if horizon is None and getattr(cost, "ndim", None) == 3:
+    if horizon is None and cost_steps(cost) is not None:
         raise ValueError(
-            f"cost has shape {cost.shape}: a time-varying cost (horizon, n_states, n_actions) "
+            f"cost has shape {np.shape(cost)}: a time-varying cost (horizon, n_states, n_actions) "
             "needs a finite horizon; the stationary form (horizon=None) takes a cost of shape "
             "(n_states,) or (n_states, n_actions)."
         )

@@ -471,10 +471,13 @@ SYMPTOMS = frozenset({"mass_not_conserved"})
 #: Diagnoses that win a tie, first first: when two keys explain as many wrong cases, the
 #: one earlier here is named the likely mistake (keys not listed follow, in the order of
 #: :data:`DIAGNOSES`).  An answer that returns its input unchanged comes first (nothing in
-#: it can be judged), then the sign errors: one flipped term, specific and common, that
-#: changes every number, where a numerical symptom such as ``overflow`` shows on the
-#: extreme cases only (``exp(+F @ w) / sum`` explains two wrong cases by its sign and two
-#: by overflow: fix the sign first).
+#: it can be judged), then the sign errors, ahead of every other key in a tie: one flipped
+#: term, specific and common, that changes every number, where a numerical symptom such as
+#: ``overflow`` shows on the extreme cases only (``exp(+F @ w) / sum`` explains two wrong
+#: cases by its sign and two by overflow: fix the sign first), and where a structural
+#: mistake (``transposed_P``, ``forgot_cost``) that explains as many cases is the less
+#: likely reading of one wrong term.  ``max_instead_of_min`` (a flipped comparison) is
+#: listed with them, so it also comes before ``hard_min`` in a tie.
 TIE_PRIORITY: tuple[str, ...] = (
     "learch_no_update",
     "cost_sign",

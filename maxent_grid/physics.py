@@ -43,8 +43,9 @@ Determinism
 -----------
 Every state builds a fresh :class:`pymunk.Space` with its walls and fixed solver settings
 (``iterations``, ``dt``, number of steps); each of its rollouts adds a fresh puck, runs, and
-removes it, which gives the same bits as a fresh space per rollout (tested) at a fifth of
-the cost.  The noise of state ``s`` and action ``a`` comes from its own
+removes it, which gives the same bits as a fresh space per rollout (tested) in less than
+half the time (building the walls was most of a rollout: whole estimates run 2.3-2.7x
+faster).  The noise of state ``s`` and action ``a`` comes from its own
 stream ``numpy.random.default_rng([seed, s, a])``, where ``seed`` is ``rng`` itself when it
 is an int (a ``Generator`` contributes one draw).  The estimate is therefore reproducible
 bit for bit for a seed (on a given pymunk build), and any subset of states can be
@@ -270,7 +271,9 @@ def _wall_edges(free: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 class _Simulator:
-    """Fresh-space rollouts of one puck with fixed settings."""
+    """Rollouts of one puck with fixed settings, in a space with the walls of its state
+    (:meth:`walls`, :meth:`rollout_in`) or, for reference, in a fresh space each
+    (:meth:`rollout`)."""
 
     def __init__(self, pymunk: Any, settings: PhysicsSettings) -> None:
         self.pymunk = pymunk
@@ -323,7 +326,7 @@ class _Simulator:
 
         The space holds only its walls again afterwards, so the next rollout in it starts
         from the same state: it gives the same bits as a rollout in a fresh space (a test
-        checks this), at a fifth of the cost (building the walls dominates a rollout).
+        checks this), without rebuilding the walls, which took most of a fresh rollout.
         """
         body = self._puck(space, x, y, vx, vy)
         self._run(space, body)

@@ -265,7 +265,8 @@ def trajectory_cost(
         running = 0.0
         if cost_arr.ndim == 3 and steps > cost_arr.shape[0]:
             raise ValueError(
-                f"{name} takes {steps} actions, but the time-varying cost covers "
+                f"{name} takes {steps} action{'s' if steps != 1 else ''}, but the "
+                "time-varying cost covers "
                 f"{cost_arr.shape[0]} (its first axis): give a cost for every step."
             )
         if steps:

@@ -429,6 +429,29 @@ def test_cost_shape_mismatch_is_rejected(name, cost, match):
         cost_consumers(cost)[name]()
 
 
+def test_functions_of_a_constant_cost_refuse_a_time_varying_one():
+    """Only soft_value_iteration (finite horizon) and trajectory_cost take a cost of shape
+    (horizon, S, A); every other function taking a cost refuses it with a clear message."""
+    cost = np.ones((3, S, A))
+    calls = {
+        "expected_visitation": lambda: mg.expected_visitation(MDP, cost, horizon=3),
+        "sample_from_cost": lambda: mg.sample_from_cost(MDP, cost, 2, 0, horizon=3),
+        "anomaly_scores": lambda: mg.anomaly_scores(MDP, cost, [GOOD], horizon=3),
+        "score_demonstrations": lambda: mg.score_demonstrations(MDP, cost, [GOOD], horizon=3),
+        "step_surprise": lambda: mg.step_surprise(MDP, cost, GOOD, horizon=3),
+        "forecast_goals": lambda: mg.forecast_goals(MDP, cost, GOOD, [6], horizon=3),
+    }
+    for call in calls.values():
+        with raises(ValueError, r"cost has shape \(3, 7, 4\)"):
+            call()
+    with raises(ValueError, r"expected_visitation takes a cost that is constant in time"):
+        calls["expected_visitation"]()
+    nested = cost.tolist()  # a nested list is recognised as time-varying too
+    with raises(ValueError, r"time-varying cost .* needs a finite horizon"):
+        mg.soft_value_iteration(MDP, nested, horizon=None, discount=0.9)
+    assert mg.soft_value_iteration(MDP, nested, horizon=3).policy.shape == (3, S, A)
+
+
 def test_non_numeric_cost_is_a_type_error():
     with raises(TypeError, "cost must be a numeric array"):
         mg.soft_value_iteration(MDP, ["a"] * S, horizon=2)

@@ -717,9 +717,16 @@ def test_render_help_says_unvisited_cells_are_white(capsys):
 def test_the_dash_hint_only_follows_a_value(capsys):
     """A value after a space that starts with '-' gets the '=' hint; a real option does not."""
     line = _one_error_line(capsys, cli.main(["render", "classroom", "-o", "-x.png"]))
-    assert line.endswith("(a value starting with '-' must be given as -o=-x.png)")
+    assert line.endswith("(a value starting with '-' must be given as --output=-x.png)")
     line = _one_error_line(capsys, cli.main(["render", "--fig", "-3,4", "-o", "x.png"]))
     assert line.endswith("(a value starting with '-' must be given as --fig=-3,4)")
+    # the occurrence argparse stopped at is named, not an earlier one with a good value
+    args = ["render", "classroom", "--start", "1,1", "-o", "x.png", "--start", "-2,1"]
+    line = _one_error_line(capsys, cli.main(args))
+    assert line.endswith("(a value starting with '-' must be given as --start=-2,1)")
+    args = ["render", "classroom", "--horizon", "5", "--start", "1,1", "--horizon", "-o", "x"]
+    line = _one_error_line(capsys, cli.main(args))
+    assert line == f"{ERROR_PREFIX}argument --horizon: expected one argument"
     for follower in ("--dpi", "--dp"):
         line = _one_error_line(capsys, cli.main(["render", "--figsize", follower, "50"]))
         assert line == f"{ERROR_PREFIX}argument --figsize: expected one argument"

@@ -458,6 +458,16 @@ def test_score_names_the_horizon_of_the_weights_file(short_and_fitted, capsys):
         "no single --horizon fits them all: the demonstrations that do not end at a goal are "
         "1, 2 steps long, and the horizon must equal each of them and be at least 2"
     )
+    # A weights file whose horizon is shorter than the longest demonstration is not used:
+    # the default horizon is named, not a --horizon the user never gave.
+    w1 = path / "w1.json"
+    short = ["fit", str(path / "d1.json"), "--map", "classroom", "-o", str(w1)]
+    assert cli.main(short) == 0 and json.loads(w1.read_text())["horizon"] == 1
+    capsys.readouterr()
+    scored = ["score", str(path / "mixed.json"), "--map", "classroom", "--weights", str(w1)]
+    line = _one_line_err(capsys, cli.main([*scored, "-o", str(out)]))
+    assert "with the default horizon 2 (the longest demonstration) every demonstration" in line
+    assert "--horizon 2 every" not in line and not out.exists()
 
 
 @pytest.mark.parametrize("command", ["sample", "score"])

@@ -495,8 +495,9 @@ def maxent_loss_and_gradient(
         ``log Z`` is not the log-sum over paths of their discounted costs, so
         ``exp(-L(xi))`` summed over all paths is not 1; see the module docstring).
         It is formed as ``(cost(xi_i) - V_0(s_0^i)) / tau``, so it carries the rounding of
-        ``V_0``, up to about ``2.2e-16 * |V_0| / tau`` (up to 5e-4 where costs add up to 4e6
-        at ``tau = 1e-6``); the gradient does not.
+        ``V_0``: an ulp or two of ``V_0`` divided by ``tau`` (an ulp of 4e6 is 4.7e-10, so
+        up to about 1e-3 where costs add up to 4e6 at ``tau = 1e-6``); the gradient does
+        not.
         :func:`~maxent_grid.trajectory_log_likelihood` sums ``log pi_t`` step by step and
         stays exact there (deterministic dynamics).
     gradient : ndarray, shape (n_features,)
