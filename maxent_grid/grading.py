@@ -378,6 +378,13 @@ DIAG_LEARCH_NO_UPDATE = (
     "every row of weight 1, the +1 and -1 rows of each state cancel, so pass the visits as "
     "sample_weight."
 )
+DIAG_FORWARD_NO_STEP = (
+    "no step: the distribution came back unchanged. D_{t+1} is the mass of D_t pushed "
+    "through the policy and the dynamics, D_{t+1}(s') = sum_{s, a} D_t(s) pi_t(a|s) "
+    "P(s'|s, a), plus the mass that terminal states keep; likely the new array was "
+    "computed but not returned (return next_distribution, not distribution), or a loop "
+    "added into a copy it then threw away."
+)
 DIAG_LEARCH_SIGN = (
     "direction reversed: the cost must rise where the model goes and the teacher does not. "
     "The model's visited states get target +1, the demonstrations' -1, and the update adds "
@@ -453,6 +460,7 @@ DIAGNOSES: dict[str, str] = {
     "planner_approximation": DIAG_PLANNER_APPROXIMATION,
     "wrong_start_state": DIAG_WRONG_START_STATE,
     "learch_no_update": DIAG_LEARCH_NO_UPDATE,
+    "forward_no_step": DIAG_FORWARD_NO_STEP,
     "learch_sign": DIAG_LEARCH_SIGN,
     "learch_no_step": DIAG_LEARCH_NO_STEP,
     "learch_replaced": DIAG_LEARCH_REPLACED,
@@ -480,6 +488,7 @@ SYMPTOMS = frozenset({"mass_not_conserved"})
 #: listed with them, so it also comes before ``hard_min`` in a tie.
 TIE_PRIORITY: tuple[str, ...] = (
     "learch_no_update",
+    "forward_no_step",
     "cost_sign",
     "gradient_sign",
     "gap_sign",
@@ -1894,6 +1903,7 @@ _FORWARD_SPEC = _Spec(
         ("policy_ignored", lambda P, d, pi, term: _push(P, d, pi, term, use_policy="uniform")),
     ),
     properties=_forward_properties,
+    unchanged=("forward_no_step", 1),  # next_distribution is distribution
 )
 
 
@@ -1916,7 +1926,8 @@ def check_forward_step(forward_step: Callable, *, cases: Any = None) -> CheckRes
 
     Battery: a deterministic chain; random stochastic dynamics and policy; mass arriving at
     a goal; mass already at the goal; a slippery grid with a goal; a symmetric random walk
-    with one action.  Diagnoses: ``forgot_terminal``, ``mass_not_conserved``,
+    with one action.  Diagnoses: ``forward_no_step`` (the distribution came back
+    unchanged; checked first), ``forgot_terminal``, ``mass_not_conserved``,
     ``transposed_P``, ``policy_ignored``.
 
     Parameters

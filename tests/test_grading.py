@@ -1173,6 +1173,22 @@ def test_a_learch_round_that_changes_nothing_is_told_the_cost_came_back_unchange
     assert check_is_deterministic(grading.check_learch_round, wrong)
 
 
+def test_a_forward_step_that_returns_its_input_is_told_the_distribution_came_back():
+    """A forward step returning ``distribution`` itself (or an untouched copy) got "No
+    common mistake matches your output"."""
+    for wrong in (lambda P, d, pi, term: d, lambda P, d, pi, term: np.array(d, copy=True)):
+        result = grading.check_forward_step(wrong)
+        assert result.diagnoses == ("forward_no_step",)
+        assert 0 <= result.score < result.max_score
+        for case in result.cases:
+            assert case.passed or case.diagnoses == ("forward_no_step",), case
+        likely = grading.MSG_LIKELY.format(
+            key="forward_no_step", explanation=grading.DIAGNOSES["forward_no_step"]
+        )
+        assert likely in result.feedback
+        assert check_is_deterministic(grading.check_forward_step, wrong)
+
+
 def test_fitting_every_row_at_weight_1_is_a_no_update_told_about_sample_weight():
     """Every row at weight 1 predicts 0: the cost comes back unchanged, and the no-update
     explanation names that cause too."""
