@@ -44,8 +44,8 @@ Determinism
 Every state builds a fresh :class:`pymunk.Space` with its walls and fixed solver settings
 (``iterations``, ``dt``, number of steps); each of its rollouts adds a fresh puck, runs, and
 removes it, which gives the same bits as a fresh space per rollout (tested) in less than
-half the time (building the walls was most of a rollout: whole estimates run 2.3-2.7x
-faster).  The noise of state ``s`` and action ``a`` comes from its own
+half the time (building the walls was most of a rollout: whole estimates run 2.3-3x
+faster; the cached classroom model, 33,600 rollouts, in 4.7 s instead of 14.4 s).  The noise of state ``s`` and action ``a`` comes from its own
 stream ``numpy.random.default_rng([seed, s, a])``, where ``seed`` is ``rng`` itself when it
 is an int (a ``Generator`` contributes one draw).  The estimate is therefore reproducible
 bit for bit for a seed (on a given pymunk build), and any subset of states can be
