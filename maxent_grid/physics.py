@@ -35,9 +35,13 @@ Where it agrees with the analytic slip model
 --------------------------------------------
 On open floor and with small continuous noise every push lands in the neighbouring cell it
 aims at, so the estimate equals the analytic model of the same ``slip`` up to binomial
-sampling error (and exactly, for ``slip = 0``); pushes into walls stay put in both.  They
-differ where physics differs: large noise (pushes that fall short or overshoot a cell),
-diagonal moves grazing wall corners, sliding along walls.
+sampling error (and exactly, for ``slip = 0``); pushes straight into walls stay put in
+both.  They differ where physics differs: large noise (pushes that fall short or overshoot
+a cell), and, with 8-connectivity, diagonal pushes next to walls.  A diagonal push into a
+wall or the map's border slides along it into the cell beside (from the top row, up-right
+ends one cell to the right), where the analytic model stays put; one aimed past a wall
+corner hits the corner, as the analytic model without ``cut_corners`` has it (so
+:func:`from_physics` refuses ``cut_corners=True``).
 
 Determinism
 -----------
@@ -45,9 +49,10 @@ Every state builds a fresh :class:`pymunk.Space` with its walls and fixed solver
 (``iterations``, ``dt``, number of steps); each of its rollouts adds a fresh puck, runs, and
 removes it, which gives the same bits as a fresh space per rollout (tested) in less than
 half the time (building the walls was most of a rollout: whole estimates run 2.3-3x
-faster; the cached classroom model, 33,600 rollouts, in 4.7 s instead of 14.4 s).  The noise of state ``s`` and action ``a`` comes from its own
-stream ``numpy.random.default_rng([seed, s, a])``, where ``seed`` is ``rng`` itself when it
-is an int (a ``Generator`` contributes one draw).  The estimate is therefore reproducible
+faster; the cached classroom model, 33,600 rollouts, in 4.7 s instead of 14.4 s).  The
+noise of state ``s`` and action ``a`` comes from its own stream
+``numpy.random.default_rng([seed, s, a])``, where ``seed`` is ``rng`` itself when it is an
+int (a ``Generator`` contributes one draw).  The estimate is therefore reproducible
 bit for bit for a seed (on a given pymunk build), and any subset of states can be
 re-simulated alone.
 
@@ -554,7 +559,19 @@ def _as_grid(map: Any, connectivity, cut_corners, terrain_names, name) -> GridWo
             "map must be a GridWorld, a text map (str) or a 2-D array of cell characters, "
             f"got {type(map).__name__} ({map!r})."
         )
+    if cut_corners is True or (isinstance(map, GridWorld) and map.cut_corners):
+        raise ValueError(
+            "cut_corners=True describes diagonal moves past a wall corner, which the "
+            "simulated puck never makes (it hits the corner); give cut_corners=False (the "
+            "default), or a grid built with it."
+        )
     if isinstance(map, GridWorld):
+        given = [k for k, v in (("terrain_names", terrain_names), ("name", name)) if v is not None]
+        if given:
+            raise ValueError(
+                f"{' and '.join(given)} apply to a text map or cells; a GridWorld keeps its "
+                "own (rebuild it first with grid.with_options(...))."
+            )
         if connectivity is not None and connectivity != map.connectivity:
             return map.with_options(connectivity=connectivity, slip=0.0)
         return map.with_options(slip=0.0)
@@ -594,8 +611,11 @@ def from_physics(
     rng : int or numpy.random.Generator, default 0
     connectivity : {4, 8}, optional
         Default: the grid's, or 4.
-    cut_corners, terrain_names, name
-        As in :meth:`GridWorld.from_text` (for a text map or cells).
+    cut_corners : bool, default False
+        Must be False: the puck never passes a wall corner diagonally.
+    terrain_names, name
+        As in :meth:`GridWorld.from_text`, for a text map or cells only (a GridWorld keeps
+        its own: giving them with one is an error).
     **options
         :class:`PhysicsSettings` fields: ``slip``, ``angle_noise``, ``speed_noise``,
         ``n_rollouts``, ``puck_radius``, ...
@@ -611,7 +631,8 @@ def from_physics(
     ValueError
         If ``dt`` is too coarse for the pushes drawn (see :func:`physics_transitions`), or
         a rollout ended outside the free cells (``n_escaped > 0``): the estimate would not
-        keep a push into a wall in place.
+        keep a push into a wall in place; for ``cut_corners=True`` (or a grid built with
+        it); for ``terrain_names`` or ``name`` given with a GridWorld.
 
     Examples
     --------

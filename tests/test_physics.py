@@ -248,6 +248,37 @@ def test_bad_map_and_grid_arguments():
         load_physics_map("campus")
 
 
+def test_cut_corners_and_options_a_gridworld_ignores_are_refused():
+    """The puck never passes a wall corner diagonally, so a grid claiming cut_corners=True
+    would be rebuilt (with_options) with dynamics the estimate does not have; terrain names
+    and a name given with a GridWorld were silently dropped."""
+    with pytest.raises(ValueError, match=r"cut_corners=True describes diagonal moves past"):
+        from_physics(".....\n.#...\n.....", connectivity=8, cut_corners=True, n_rollouts=2)
+    cutting = mg.GridWorld.from_text("....\n.#..", connectivity=8, cut_corners=True)
+    with pytest.raises(ValueError, match=r"cut_corners=True describes"):
+        from_physics(cutting, n_rollouts=2)
+    with pytest.raises(ValueError, match=r"^terrain_names and name apply to a text map"):
+        from_physics(ROOM, terrain_names={".": "floor"}, name="x", n_rollouts=2)
+    with pytest.raises(ValueError, match=r"^name apply to a text map or cells"):
+        from_physics(ROOM, name="x", n_rollouts=2)
+
+
+def test_a_diagonal_push_into_the_border_slides_along_it():
+    """The documented difference from the analytic model with 8-connectivity: from the top
+    row, up-right ends one cell to the right (the analytic model stays put); a straight push
+    into the border stays put in both, and on open floor the diagonal lands where it aims."""
+    grid = mg.GridWorld.from_text(".....\n.....\n.....", connectivity=8)
+    est = from_physics(grid, n_rollouts=3, angle_noise=0.0, speed_noise=0.0, rng=0)
+    up_right = next(a for a, move in enumerate(grid.actions) if tuple(move) == (-1, 1))
+    up = next(a for a, move in enumerate(grid.actions) if tuple(move) == (-1, 0))
+    P, analytic = est.mdp.to_dense(), grid.mdp.to_dense()
+    top, middle = grid.state_of(0, 2), grid.state_of(1, 2)
+    assert P[top, up_right, grid.state_of(0, 3)] == 1.0
+    assert analytic[top, up_right, top] == 1.0
+    assert P[top, up, top] == analytic[top, up, top] == 1.0
+    assert P[middle, up_right, grid.state_of(0, 3)] == 1.0
+
+
 def test_gridworld_from_physics_accepts_a_built_in_map_name():
     import maxent_grid as mg
 
