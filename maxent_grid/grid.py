@@ -11,7 +11,11 @@ a letter (``a-z``,    a terrain class, e.g. ``w`` water or ``g`` grass; name it 
 ``A-Z`` but S, G)     ``terrain_names={"w": "water"}``
 ====================  ======================================================================
 
-If a map has no ``S``, the initial distribution is uniform over all non-goal cells.
+If a map has no ``S``, the initial distribution is uniform over all non-goal cells.  A map
+may have no ``G`` (then no state is terminal: finite-horizon and discounted problems need
+none), and a goal that no start can reach is not an error either (a first-exit problem on
+such a map gives ``V = +inf`` where no exit is sure, see
+:func:`~maxent_grid.first_exit_support`).
 
 States and cells
 ----------------
@@ -133,9 +137,16 @@ def _parse_text(text: str) -> np.ndarray:
     width = len(lines[0])
     for i, line in enumerate(lines):
         if len(line) != width:
+            hint = ""
+            if any(row[:1].isspace() for row in lines):
+                hint = (
+                    "; some rows are indented and others not: indent every row alike (a "
+                    "first row on the line of the opening quotes has no indent, so start "
+                    "the map on a new line)"
+                )
             raise ValueError(
                 f"map row {i} has length {len(line)}, expected {width} (all rows must be "
-                "equally long)."
+                f"equally long{hint})."
             )
     cells = np.array([list(line) for line in lines], dtype="<U1")
     for (row, col), char in np.ndenumerate(cells):

@@ -747,8 +747,13 @@ def test_two_terrain_classes_of_one_map_cannot_share_a_name():
 
 
 def test_ragged_or_empty_maps_are_rejected():
-    with raises(ValueError, r"map row 1 has length 2, expected 3"):
+    with raises(
+        ValueError, r"map row 1 has length 2, expected 3 \(all rows must be equally long\)\.$"
+    ):
         mg.GridWorld.from_text("S.G\n..")
+    # a first row on the line of the opening quotes, the others indented
+    with raises(ValueError, r"map row 1 has length 7, expected 3 .*indent every row alike"):
+        mg.GridWorld.from_text("S..\n    .#.\n    ..G")
     with raises(ValueError, "text is empty"):
         mg.GridWorld.from_text("\n   \n")
     with raises(TypeError, "text must be a str"):
