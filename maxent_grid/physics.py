@@ -39,9 +39,10 @@ sampling error (and exactly, for ``slip = 0``); pushes straight into walls stay 
 both.  They differ where physics differs: large noise (pushes that fall short or overshoot
 a cell), and, with 8-connectivity, diagonal pushes next to walls.  A diagonal push into a
 wall or the map's border slides along it into the cell beside (from the top row, up-right
-ends one cell to the right), where the analytic model stays put; one aimed past a wall
-corner hits the corner, as the analytic model without ``cut_corners`` has it (so
-:func:`from_physics` refuses ``cut_corners=True``).
+ends one cell to the right), where the analytic model stays put.  One aimed past a wall
+corner hits the corner and may slide off it into a straight neighbour, where the analytic
+model (without ``cut_corners``) stays put too; it never passes the corner, so
+:func:`from_physics` refuses ``cut_corners=True``.
 
 Determinism
 -----------
@@ -559,7 +560,8 @@ def _as_grid(map: Any, connectivity, cut_corners, terrain_names, name) -> GridWo
             "map must be a GridWorld, a text map (str) or a 2-D array of cell characters, "
             f"got {type(map).__name__} ({map!r})."
         )
-    if cut_corners is True or (isinstance(map, GridWorld) and map.cut_corners):
+    asked = isinstance(cut_corners, bool | np.bool_) and bool(cut_corners)
+    if asked or (isinstance(map, GridWorld) and map.cut_corners):
         raise ValueError(
             "cut_corners=True describes diagonal moves past a wall corner, which the "
             "simulated puck never makes (it hits the corner); give cut_corners=False (the "
@@ -569,8 +571,9 @@ def _as_grid(map: Any, connectivity, cut_corners, terrain_names, name) -> GridWo
         given = [k for k, v in (("terrain_names", terrain_names), ("name", name)) if v is not None]
         if given:
             raise ValueError(
-                f"{' and '.join(given)} apply to a text map or cells; a GridWorld keeps its "
-                "own (rebuild it first with grid.with_options(...))."
+                f"{' and '.join(given)} appl{'y' if len(given) > 1 else 'ies'} to a text map "
+                "or cells; a GridWorld keeps its own (rebuild it first with "
+                "grid.with_options(...))."
             )
         if connectivity is not None and connectivity != map.connectivity:
             return map.with_options(connectivity=connectivity, slip=0.0)

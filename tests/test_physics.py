@@ -257,9 +257,11 @@ def test_cut_corners_and_options_a_gridworld_ignores_are_refused():
     cutting = mg.GridWorld.from_text("....\n.#..", connectivity=8, cut_corners=True)
     with pytest.raises(ValueError, match=r"cut_corners=True describes"):
         from_physics(cutting, n_rollouts=2)
+    with pytest.raises(ValueError, match=r"cut_corners=True describes"):
+        from_physics("....\n.#..", connectivity=8, cut_corners=np.True_, n_rollouts=2)
     with pytest.raises(ValueError, match=r"^terrain_names and name apply to a text map"):
         from_physics(ROOM, terrain_names={".": "floor"}, name="x", n_rollouts=2)
-    with pytest.raises(ValueError, match=r"^name apply to a text map or cells"):
+    with pytest.raises(ValueError, match=r"^name applies to a text map or cells"):
         from_physics(ROOM, name="x", n_rollouts=2)
 
 
