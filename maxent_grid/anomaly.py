@@ -877,17 +877,29 @@ class AnomalyDetector(FrozenArrays):
         return _detector_scores(self, demonstrations)
 
     def decision_function(self, demonstrations: Any) -> np.ndarray:
-        """``score_samples - offset``: negative for anomalies, shape ``(N,)``."""
-        return _decision(self.score_samples(demonstrations), self.offset)
+        """``score_samples - offset``: negative for anomalies, shape ``(N,)``.
+
+        A score within the rounding of its sum from the offset (``4 (horizon + 1)`` units
+        of float64 epsilon of ``max(1, |offset|)``: a score adds up to ``horizon`` per-step
+        terms of one sign) gives exactly 0, on the threshold.  Paths of equal likelihood,
+        such as equally long shortest paths under deterministic dynamics, differ only by
+        that rounding, so ``predict`` does not split them.
+        """
+        return _decision(self.score_samples(demonstrations), self.offset, self.horizon)
 
     def predict(self, demonstrations: Any) -> np.ndarray:
         """``+1`` for inliers (``decision >= 0``) and ``-1`` for anomalies, shape ``(N,)``."""
         return np.where(self.decision_function(demonstrations) >= 0, 1, -1)
 
 
-def _decision(scores: np.ndarray, offset: float) -> np.ndarray:
+def _decision(scores: np.ndarray, offset: float, horizon: int) -> np.ndarray:
+    """``scores - offset``, 0 within the rounding tolerance of :meth:`decision_function`."""
+    tol = 0.0
+    if math.isfinite(offset):
+        tol = 4.0 * (horizon + 1) * np.finfo(np.float64).eps * max(1.0, abs(offset))
     with np.errstate(invalid="ignore"):
-        return np.where(scores == offset, 0.0, scores - offset)
+        difference = scores - offset
+        return np.where((scores == offset) | (np.abs(difference) <= tol), 0.0, difference)
 
 
 def _detector_scores(detector: AnomalyDetector, demonstrations: Any) -> np.ndarray:

@@ -439,6 +439,48 @@ def test_scores_stay_finite_where_the_policy_underflows():
 
 
 # ------------------------------------------------------------------ detector and the AUC
+def test_the_detector_does_not_split_equally_likely_paths():
+    """The 57 sampled shortest paths (cost 9) have one likelihood, -cost/tau - log Z, but
+    their per-step sums differ by a few ulps (7 distinct values), and the 5% offset fell
+    inside the group: predict flagged 2 of them.  Scores within the rounding of the offset
+    are on the threshold now."""
+    grid = mg.GridWorld.from_text(
+        """
+        S....
+        .www.
+        .....
+        ....G
+        """,
+        terrain_names={"w": "water"},
+    )
+    cost = grid.cost({"water": 4.0, "step_length": 1.0})
+    goal_only = np.where(grid.mdp.terminal, 0.0, np.inf)
+    options = dict(horizon=9, temperature=0.5, terminal_cost=goal_only)
+    paths = mg.sample_from_cost(grid.mdp, cost, 200, 0, **options)
+    scored = mg.score_demonstrations(grid.mdp, cost, paths, **options)
+    detector = an.fit_anomaly_detector(grid.mdp, cost, paths, contamination=0.05, **options)
+    shortest = scored.costs == scored.costs.min()
+    assert shortest.sum() > 20
+    assert len(np.unique(scored.log_likelihood[shortest])) > 1  # the rounding is there
+    spread = np.ptp(scored.log_likelihood[shortest])
+    assert spread <= 4 * 10 * np.finfo(float).eps * abs(detector.offset)
+    assert (
+        len(np.unique(detector.predict([p for p, s in zip(paths, shortest, strict=True) if s])))
+        == 1
+    )
+    decision = detector.decision_function(paths)
+    near = np.abs(scored.log_likelihood - detector.offset) <= spread
+    assert np.all(decision[near] == 0.0)
+    # a real anomaly is still one: through the water, (0,0) -> (0,1) -> (1,1..3) -> goal
+    cells = [(0, 0), (0, 1), (1, 1), (1, 2), (1, 3), (1, 4), (2, 4), (3, 4)]
+    moves = [tuple(move) for move in grid.actions]
+    steps = zip(cells, cells[1:], strict=False)
+    actions = [moves.index((r1 - r0, c1 - c0)) for (r0, c0), (r1, c1) in steps]
+    wet = mg.Trajectory([grid.state_of(*cell) for cell in cells], actions)
+    assert detector.score_samples([wet])[0] < detector.offset - 1.0
+    assert detector.predict([wet]).tolist() == [-1]
+
+
 def test_detector_follows_scikit_learn_conventions():
     grid = benchmark_grid()
     cost, c_term, normal, anomalies = make_benchmark(grid)
@@ -457,10 +499,18 @@ def test_detector_follows_scikit_learn_conventions():
     )
     np.testing.assert_allclose(detector.training_scores, scores)
     assert detector.offset == pytest.approx(np.percentile(scores, 10.0))
-    np.testing.assert_allclose(detector.decision_function(train), scores - detector.offset)
+    # scores - offset, and exactly 0 within the rounding of a sum of HORIZON terms
+    tol = 4 * (HORIZON + 1) * np.finfo(float).eps * max(1.0, abs(detector.offset))
+    decision = detector.decision_function(train)
+    np.testing.assert_allclose(decision, scores - detector.offset, atol=tol)
+    assert np.all(decision[np.abs(scores - detector.offset) <= tol] == 0.0)
     predicted = detector.predict(train)
     assert set(np.unique(predicted)) <= {-1, 1}
-    assert abs((predicted == -1).sum() - 0.1 * len(train)) <= 1.0
+    # 10% below the offset, give or take one, except that scores tied with the offset
+    # (to rounding) are inliers
+    flagged, tied = (predicted == -1).sum(), (np.abs(scores - detector.offset) <= tol).sum()
+    assert flagged <= 0.1 * len(train) + 1.0
+    assert flagged + tied >= 0.1 * len(train) - 1.0
     # the held-out anomalies are all below the threshold
     held_out = anomalies["random walks"][10:] + anomalies["detours"]
     assert (detector.predict(held_out) == -1).all()
@@ -497,8 +547,9 @@ def test_contamination_offset_handles_minus_inf():
     assert an.contamination_offset(scores, 0.2) == -np.inf
     assert an.contamination_offset(scores, 0.5) == -3.0
     assert an.contamination_offset([-4.0, -2.0], 0.5) == -3.0
-    decision = an._decision(scores, -np.inf)
+    decision = an._decision(scores, -np.inf, 4)
     assert not np.isnan(decision).any()
+    assert decision.tolist() == [0.0, 0.0, np.inf, np.inf, np.inf]  # no tolerance at -inf
 
 
 SCORE_VALUES = st.sampled_from([-np.inf, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0])
