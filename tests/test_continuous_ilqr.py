@@ -279,6 +279,17 @@ def test_no_laplace_approximation_without_positive_curvature():
     assert sol.regularization == 0.0 and np.isfinite(sol.log_partition)
 
 
+def test_a_negative_state_cost_is_named_when_quu_is_not_positive_definite():
+    """With R = 1 and Q = Qf = -10 I the control cost is positive definite, and Quu fails
+    through the state cost in the value: the message named only the control cost."""
+    dyn = LinearDynamics(np.eye(2), [[0.0], [1.0]])
+    cost = QuadraticCost(-10.0 * np.eye(2), [[1.0]], Qf=-10.0 * np.eye(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        with pytest.raises(ValueError, match=r"make the state costs \(Q, Qf\) positive semi"):
+            ilqr(dyn, cost, [1.0, 0.0], np.zeros((5, 1)))
+
+
 def test_regularization_above_its_maximum_is_rejected():
     dyn = LinearDynamics([[1.0]], [[1.0]])
     cost = QuadraticCost(np.eye(1), np.eye(1))

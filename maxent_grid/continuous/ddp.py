@@ -83,8 +83,10 @@ MSG_NOT_CONVERGED = (
 MSG_NO_LAPLACE = (
     "the curvature Quu at the ilqr solution{element} is not positive definite: the Laplace "
     "approximation does not exist there (log Z would be +inf). A control the cost does not "
-    "penalise, a cost unbounded below in the controls, or a saddle: make the control cost "
-    "positive definite."
+    "penalise, a cost unbounded below in the controls, or a saddle: Quu = R + f_u' V_xx "
+    "f_u (f_u the dynamics' control Jacobian) also carries the state cost through the "
+    "value, so make the state costs (Q, Qf) positive semi-definite, or the control cost R "
+    "larger."
 )
 MSG_NO_LAPLACE_SINGULAR = (
     "the curvature Quu at the ilqr solution{element} is positive definite but too small to "
