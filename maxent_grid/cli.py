@@ -210,20 +210,25 @@ def _stdout_error(error: OSError | None) -> _StdoutError:
     return _StdoutError(f"cannot write to standard output: {reason}")
 
 
-def _write_stdout(text: str) -> None:
-    """Write ``text`` to stdout; a closed or failing stdout is a :class:`_StdoutError`
-    (a pipe whose reader has gone stays a :class:`BrokenPipeError`)."""
+def _on_stdout(method: str, *args: Any) -> None:
+    """Call ``sys.stdout.<method>(*args)``; a closed or failing stdout is a
+    :class:`_StdoutError` (a pipe whose reader has gone stays a :class:`BrokenPipeError`)."""
     stream = sys.stdout
     if stream is None:
         raise _stdout_error(None)
     try:
-        stream.write(text)
+        getattr(stream, method)(*args)
     except BrokenPipeError:
         raise
     except OSError as error:
         raise _stdout_error(error) from None
     except ValueError:  # "I/O operation on closed file"
         raise _stdout_error(None) from None
+
+
+def _write_stdout(text: str) -> None:
+    """Write ``text`` to stdout (see :func:`_on_stdout`)."""
+    _on_stdout("write", text)
 
 
 def _say(line: str) -> None:
@@ -233,18 +238,8 @@ def _say(line: str) -> None:
 
 def _flush_stdout() -> None:
     """Flush stdout, so that a closed, full or broken stdout shows here and not at
-    interpreter exit (see :func:`_write_stdout`)."""
-    stream = sys.stdout
-    if stream is None:
-        raise _stdout_error(None)
-    try:
-        stream.flush()
-    except BrokenPipeError:
-        raise
-    except OSError as error:
-        raise _stdout_error(error) from None
-    except ValueError:  # "I/O operation on closed file"
-        raise _stdout_error(None) from None
+    interpreter exit (see :func:`_on_stdout`)."""
+    _on_stdout("flush")
 
 
 def _silence_stdout() -> None:
@@ -390,17 +385,18 @@ def _figsize(text: str) -> tuple[float, float]:
 
 
 def _render_axes(grid: Any, figsize: tuple[float, float] | None, dpi: float) -> Any:
-    """The axes ``render`` draws on (``plot.new_axes``), after checking the image size
-    with :func:`_check_image_size` (a ``CLIError``): call it before solving."""
+    """The axes ``render`` draws on (``plot.new_axes``), after checking the size of the
+    map's default figure with :func:`_check_image_size` (a ``CLIError``) when no
+    ``--figsize`` is given (:func:`run_render` checks a given one before loading the map):
+    call it before solving."""
     from . import plot
 
-    if figsize is not None:  # before plot.new_axes, whose own limit is larger
-        _check_image_size(figsize, dpi)
     try:  # (a Figure allocates no pixels until it is drawn)
         ax = plot.new_axes(grid, figsize=figsize, dpi=dpi)
     except ValueError as error:
         raise CLIError(_one_line(str(error))) from None
-    _check_image_size(ax.figure.get_size_inches(), dpi, default=figsize is None)
+    if figsize is None:
+        _check_image_size(ax.figure.get_size_inches(), dpi, default=True)
     return ax
 
 

@@ -611,9 +611,9 @@ def test_render_to_a_full_stdout_keeps_the_image_complete(tmp_path, capsys, monk
     assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
 
 
-@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux)")
 def test_a_closed_or_full_stdout_in_a_real_process(tmp_path):
-    """No second message from the interpreter's final flush, and no traceback."""
+    """No second message from the interpreter's final flush, and no traceback (Linux: the
+    full stdout is /dev/full, which the project's CI machines have)."""
     command = [*INVOCATIONS["module"], "render", "classroom", *SMALL, "-o", "x.png"]
     with open("/dev/full", "w") as full:
         result = subprocess.run(

@@ -788,14 +788,18 @@ def test_sys_exit_does_not_escape_the_check():
     assert "called sys.exit() (SystemExit 3)" in result.cases[0].message
 
 
+def _endless(*args):
+    """A student function that never returns."""
+    while True:
+        time.sleep(0.01)
+
+
 def test_an_endless_loop_is_stopped_at_the_time_limit(monkeypatch):
     monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
 
-    def endless(*args):
-        while True:
-            time.sleep(0.01)
-
-    result = grading.check_combination_gap(endless, cases=grading.case_names("combination_gap")[:1])
+    result = grading.check_combination_gap(
+        _endless, cases=grading.case_names("combination_gap")[:1]
+    )
     assert result.score == 0 and result.cases[0].error_type == "TimedOut"
     assert "ran for more than 0.2 s" in result.cases[0].message
 
@@ -822,12 +826,8 @@ def test_a_check_stops_within_its_time_budget(monkeypatch):
     monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
     monkeypatch.setattr(grading, "CHECK_TIME_LIMIT", 0.3)
 
-    def endless(*args):
-        while True:
-            time.sleep(0.01)
-
     names = grading.case_names("combination_gap")[:3]
-    result = grading.check_combination_gap(endless, cases=names)
+    result = grading.check_combination_gap(_endless, cases=names)
     assert [c.error_type for c in result.cases] == ["TimedOut"] * 3
     assert "not run: the earlier cases used up the 0.3 s" in result.cases[2].message
 
@@ -1258,11 +1258,9 @@ def test_the_time_budget_message_names_the_check_not_the_student_function(monkey
     monkeypatch.setattr(grading, "CASE_TIME_LIMIT", 0.2)
     monkeypatch.setattr(grading, "CHECK_TIME_LIMIT", 0.3)
 
-    def endless(*args):
-        while True:
-            time.sleep(0.01)
-
-    result = grading.check_combination_gap(endless, cases=grading.case_names("combination_gap")[:3])
+    result = grading.check_combination_gap(
+        _endless, cases=grading.case_names("combination_gap")[:3]
+    )
     message = result.cases[2].message
     assert "the 0.3 s that check_combination_gap allows your function" in message
     assert "that combination_gap allows" not in message
