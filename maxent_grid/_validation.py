@@ -529,6 +529,69 @@ def check_flag(value: Any, name: str) -> bool:
     raise TypeError(f"{name} must be True or False, got {value!r}.")
 
 
+#: The floating-point types a caller may ask results in (CONVENTIONS.md: "float64 unless
+#: the caller asks for float32").
+RESULT_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
+
+
+def check_dtype(dtype: Any, name: str = "dtype") -> np.dtype:
+    """The precision a caller asks its results in: ``numpy.float64`` or ``numpy.float32``.
+
+    Anything ``numpy.dtype`` reads as one of them will do (``np.float32``, ``"float32"``,
+    ``"f4"``, ``float``); ``None`` is numpy's default, float64.  Another type (float16,
+    an integer type, a big-endian float) is a ``ValueError``, and what is no dtype at all a
+    ``TypeError``, both naming ``name``.
+    """
+    if isinstance(dtype, bool | np.bool_):
+        raise TypeError(f"{name} must be np.float64 or np.float32, got {dtype!r}.")
+    try:
+        resolved = np.dtype(dtype)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"{name} == {dtype!r} is not a numpy dtype; give np.float64 (the default) or "
+            "np.float32."
+        ) from None
+    if resolved not in RESULT_DTYPES:
+        what = resolved.name if resolved.isnative else f"{resolved.str!r}, a non-native byte order"
+        raise ValueError(
+            f"{name} == {what}: results come in float64 (the default) or float32, in native "
+            "byte order (float32 halves the memory of the returned arrays; every step is "
+            "still computed in float64)."
+        )
+    return np.dtype(resolved.name)
+
+
+def store_as(out: np.ndarray, values: np.ndarray, what: str) -> None:
+    """``out[...] = values``, refusing a finite value that ``out``'s float32 cannot hold.
+
+    A float64 value beyond float32's range (about ``3.4e38``) would become ``inf``, which
+    the package reads as "forbidden", so it is a ``ValueError`` naming ``what`` and the way
+    out (``dtype=np.float64``) instead.
+    """
+    if out.dtype == values.dtype:
+        out[...] = values
+        return
+    with np.errstate(over="ignore"):
+        out[...] = values
+    overflow = np.isinf(out) & np.isfinite(values)
+    if overflow.any():
+        largest = float(np.max(np.abs(values[overflow])))
+        raise ValueError(
+            f"{what} reach {largest:.3g}, beyond the range of float32 "
+            f"({float(np.finfo(out.dtype).max):.3g}): dtype={out.dtype.name} would turn them "
+            "into inf (forbidden); ask for dtype=np.float64 (the default)."
+        )
+
+
+def as_dtype(values: np.ndarray, dtype: np.dtype, what: str) -> np.ndarray:
+    """``values`` in ``dtype`` (itself when it already is), checked as :func:`store_as`."""
+    if values.dtype == dtype:
+        return values
+    out = np.empty(values.shape, dtype=dtype)
+    store_as(out, values, what)
+    return out
+
+
 def check_name(value: Any, name: str = "name") -> str | None:
     """An optional name: a ``str`` or ``None`` (a ``TypeError`` naming ``name`` otherwise)."""
     if value is not None and not isinstance(value, str):

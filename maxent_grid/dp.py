@@ -22,6 +22,7 @@ forward); nothing here builds a dense ``(S, A, S)`` array.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import warnings
@@ -38,10 +39,12 @@ from ._auto import compiled_pass_suits
 from ._validation import (
     SUM_TOLERANCE,
     FrozenArrays,
+    as_dtype,
     as_float_array,
     check_cost,
     check_discount,
     check_distribution,
+    check_dtype,
     check_horizon,
     check_horizon_size,
     check_memory,
@@ -52,6 +55,7 @@ from ._validation import (
     cost_steps,
     memory_error,
     readonly,
+    store_as,
     sum_tolerance,
 )
 from .exceptions import ConvergenceWarning, StuckMassError
@@ -329,15 +333,19 @@ MSG_USE_FUSED = (
 
 
 def _allocate_steps(
-    shapes: tuple[tuple[int, ...], ...], horizon: int, what: str
+    shapes: tuple[tuple[int, ...], ...],
+    horizon: int,
+    what: str,
+    dtype: Any = np.float64,
 ) -> tuple[np.ndarray, ...]:
-    """Empty float64 arrays of ``shapes`` (each led by a time axis of about ``horizon``), or
-    a ValueError naming ``horizon`` and the memory they would need (:data:`MSG_USE_FUSED`):
-    numpy's own errors ("Maximum allowed dimension exceeded") name neither."""
-    n_bytes = 8 * sum(int(np.prod(shape, dtype=object)) for shape in shapes)
+    """Empty arrays of ``shapes`` (each led by a time axis of about ``horizon``) in
+    ``dtype``, or a ValueError naming ``horizon`` and the memory they would need
+    (:data:`MSG_USE_FUSED`): numpy's own errors ("Maximum allowed dimension exceeded")
+    name neither."""
+    n_bytes = np.dtype(dtype).itemsize * sum(int(np.prod(shape, dtype=object)) for shape in shapes)
     check_memory(n_bytes, "horizon", horizon, what, MSG_USE_FUSED)
     try:
-        return tuple(np.empty(shape) for shape in shapes)
+        return tuple(np.empty(shape, dtype=dtype) for shape in shapes)
     except MemoryError:
         raise memory_error(n_bytes, "horizon", horizon, what, MSG_USE_FUSED) from None
 
@@ -471,6 +479,7 @@ def soft_value_iteration(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     method: str = "value_iteration",
+    dtype: Any = np.float64,
 ) -> SoftSolution:
     """Soft (softmin) value iteration: the MaxEnt backward pass.
 
@@ -539,12 +548,21 @@ def soft_value_iteration(
         iteration also needs the last change times the expected number of steps to exit
         within ``tol`` (the error bound of a first-exit fixed point: its jumps could
         otherwise stop on the ever slower fall of values that diverge to ``-inf``).
+    dtype : {numpy.float64, numpy.float32}, default numpy.float64
+        The precision of the returned arrays.  Every backup is computed in float64 either
+        way, so a float32 solution is the float64 one rounded, bit for bit, in half the
+        memory (``12 H S A`` bytes instead of ``24 H S A``, most of it ``q_values`` and
+        ``policy``).  Rounded to float32, values near ``1e6`` keep about 0.06 of a cost
+        unit, and probabilities below about ``1.4e-45`` become 0, so a likelihood computed
+        from such a solution can be ``-inf`` where float64's is finite.  A finite value
+        beyond float32's range (``3.4e38``) is a ValueError, not ``inf``.
 
     Returns
     -------
     SoftSolution
         ``values`` ``(H+1, S)``, ``q_values`` and ``policy`` ``(H, S, A)``, and the
         ``log_partition`` property ``-V_0 / tau``; without the time axis when stationary.
+        Arrays in ``dtype``.
 
     Notes
     -----
@@ -591,30 +609,43 @@ def soft_value_iteration(
     tol = float(check_scalar(tol, "tol", min_value=0.0, include_min=False))
     max_iter = int(check_scalar(max_iter, "max_iter", kind=int, min_value=1))
     _check_method(method)
+    dtype = check_dtype(dtype)
     matrix, _, terminal_index = _operators(mdp)
     shape = (mdp.n_states, mdp.n_actions)
 
     if horizon is None:
-        return _stationary_soft_value_iteration(
+        sol = _stationary_soft_value_iteration(
             matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter, method
+        )
+        if dtype == sol.values.dtype:
+            return sol
+        return dataclasses.replace(
+            sol,
+            values=readonly(as_dtype(sol.values, dtype, "the values V")),
+            q_values=readonly(as_dtype(sol.q_values, dtype, "the q_values Q")),
+            policy=readonly(as_dtype(sol.policy, dtype, "the policy")),
         )
 
     values, q_values, policy = _allocate_steps(
         ((horizon + 1, mdp.n_states), (horizon, *shape), (horizon, *shape)),
         horizon,
         "the solution's values, q_values and policy (horizon, n_states, n_actions)",
+        dtype,
     )
-    values[horizon] = c_term
+    store_as(values[horizon], c_term, "the terminal costs c_T")
+    next_values = c_term  # V_{t+1}, carried in float64 whatever dtype stores
     for t in range(horizon - 1, -1, -1):
-        values[t], q_values[t], policy[t] = _backup(
+        next_values, q_t, policy[t] = _backup(
             matrix,
             cost if cost.ndim == 2 else cost[t],
-            values[t + 1],
+            next_values,
             tau,
             gamma,
             terminal_index,
             c_term,
         )
+        store_as(values[t], next_values, f"the values V_{t}")
+        store_as(q_values[t], q_t, f"the q_values Q_{t}")
     return SoftSolution(
         values=readonly(values),
         q_values=readonly(q_values),
@@ -1261,6 +1292,7 @@ def forward_visitation(
     initial: Any = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
+    dtype: Any = np.float64,
 ) -> Visitation:
     """Push the initial distribution through a policy: ``D_t`` and ``rho_t``.
 
@@ -1299,12 +1331,18 @@ def forward_visitation(
         states must add up to the start mass: off by more than ``OCCUPANCY_WARNING``
         (1e-9, relative) gives a ConvergenceWarning, by more than ``OCCUPANCY_ACCURACY``
         (1e-6) a ValueError (paths that take ~1e12 steps or more to exit defeat float64).
+    dtype : {numpy.float64, numpy.float32}, default numpy.float64
+        The precision of the returned arrays.  Each step is computed in float64 either way
+        (a float32 policy, such as that of a float32 :class:`SoftSolution`, is read in
+        float64 and its rows renormalised), so a float32 visitation is the float64 one
+        rounded, in half the memory; its rows sum to 1 within float32's rounding (about
+        ``1e-7`` relative), not float64's.
 
     Returns
     -------
     Visitation
         ``states`` ``(H+1, S)`` with rows summing to 1 and ``state_actions`` ``(H, S, A)``;
-        or, for an occupancy, ``(S,)`` and ``(S, A)``.
+        or, for an occupancy, ``(S,)`` and ``(S, A)``.  Arrays in ``dtype``.
 
     Notes
     -----
@@ -1328,6 +1366,7 @@ def forward_visitation(
     gamma = check_discount(discount)  # checked even where unused, as tol and max_iter
     check_scalar(tol, "tol", min_value=0.0, include_min=False)
     check_scalar(max_iter, "max_iter", kind=int, min_value=1)
+    dtype = check_dtype(dtype)
     _, transpose, terminal_index = _operators(mdp)
     if gamma != 1.0 and (pol.ndim == 3 or horizon is not None):
         _check_time_indexed_discount(gamma, policy)
@@ -1345,7 +1384,14 @@ def forward_visitation(
         steps = check_horizon(horizon)
         policy_at = lambda t: pol  # noqa: E731
     else:
-        return _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter)
+        occ = _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter)
+        if dtype == occ.states.dtype:
+            return occ
+        return dataclasses.replace(
+            occ,
+            states=readonly(as_dtype(occ.states, dtype, "the occupancy's visits")),
+            state_actions=readonly(as_dtype(occ.state_actions, dtype, "the occupancy's visits")),
+        )
 
     # a caller's rows may sum to 1 +- SUM_TOLERANCE, which would hide lost mass from the
     # cheap screen: the zero rows are found once, here
@@ -1356,12 +1402,14 @@ def forward_visitation(
         ((steps + 1, mdp.n_states), (steps, mdp.n_states, mdp.n_actions)),
         steps,
         "the visitation's states and state_actions (horizon, n_states, n_actions)",
+        dtype,
     )
-    states[0] = dist0
+    states[0] = dist = dist0  # D_t, carried in float64 whatever dtype stores
     for t in range(steps):
-        state_actions[t], states[t + 1] = _forward_step(
-            transpose, states[t], policy_at(t), terminal_index, t, dead_at(t)
+        state_actions[t], dist = _forward_step(
+            transpose, dist, policy_at(t), terminal_index, t, dead_at(t)
         )
+        states[t + 1] = dist
     return Visitation(readonly(states), readonly(state_actions), horizon=steps, discount=1.0)
 
 
@@ -1551,6 +1599,7 @@ def expected_visitation(
     max_iter: int = DEFAULT_MAX_ITER,
     backend: str = "auto",
     method: str = "value_iteration",
+    dtype: Any = np.float64,
 ) -> ExpectedVisitation:
     """Backward and forward pass fused: ``sum_t discount**t rho_t`` without ``(H, S, A)`` arrays.
 
@@ -1587,13 +1636,17 @@ def expected_visitation(
         (:func:`maxent_grid._auto.compiled_pass_suits`: grids are; irregular random
         dynamics, or one state with many more successors than the rest, run several
         times faster with numpy).  ``horizon=None`` always runs the numpy solver.
+    dtype : {numpy.float64, numpy.float32}, default numpy.float64
+        The precision of the returned arrays: the pass runs in float64 either way and a
+        float32 result is the float64 one rounded (a ValueError where a finite ``V_0``
+        exceeds float32's range).
 
     Returns
     -------
     ExpectedVisitation
-        ``state_actions`` ``(S, A)``, ``states`` ``(S,)`` and ``values`` ``V_0`` ``(S,)``.
-        The result itself behaves as the ``(S, A)`` array ``state_actions`` (``ev.shape``,
-        ``np.asarray(ev)``, ``ev.sum()``, arithmetic).
+        ``state_actions`` ``(S, A)``, ``states`` ``(S,)`` and ``values`` ``V_0`` ``(S,)``,
+        in ``dtype``.  The result itself behaves as the ``(S, A)`` array ``state_actions``
+        (``ev.shape``, ``np.asarray(ev)``, ``ev.sum()``, arithmetic).
 
     Notes
     -----
@@ -1625,6 +1678,7 @@ def expected_visitation(
     dist0 = _check_initial(initial, mdp)
     compiled = _compiled_backend(mdp, horizon, backend, "expected_visitation")
     _check_method(method)
+    dtype = check_dtype(dtype)
     check_scalar(tol, "tol", min_value=0.0, include_min=False)  # checked even where unused
     check_scalar(max_iter, "max_iter", kind=int, min_value=1)
     if terminal_cost is not None:  # the default c_T = 0 forbids no start
@@ -1648,14 +1702,7 @@ def expected_visitation(
         total_sa, total_s, values0 = _kernels.expected_visitation(
             mdp, cost_arr, c_term, dist0, horizon, tau, gamma, checkpoint_every=checkpoint_every
         )
-        return ExpectedVisitation(
-            state_actions=readonly(total_sa),
-            states=readonly(total_s),
-            values=readonly(values0),
-            temperature=tau,
-            discount=gamma,
-            horizon=horizon,
-        )
+        return _expected_result(total_sa, total_s, values0, tau, gamma, horizon, dtype)
     matrix, transpose, terminal_index = _operators(mdp)
 
     if horizon is None:
@@ -1683,7 +1730,7 @@ def expected_visitation(
                 "is not the first-exit / discounted solution, and its occupancy fails: "
                 f"{error}"
             ) from None
-        return ExpectedVisitation(occ.state_actions, occ.states, sol.values, tau, gamma, None)
+        return _expected_result(occ.state_actions, occ.states, sol.values, tau, gamma, None, dtype)
 
     n_states, n_actions = mdp.n_states, mdp.n_actions
 
@@ -1713,11 +1760,24 @@ def expected_visitation(
     for t, policy_t in policies:
         forward(t, policy_t)
     total_s += weight * arrived
+    return _expected_result(total_sa, total_s, values0, tau, gamma, horizon, dtype)
+
+
+def _expected_result(
+    total_sa: np.ndarray,
+    total_s: np.ndarray,
+    values0: np.ndarray,
+    temperature: float,
+    discount: float,
+    horizon: int | None,
+    dtype: np.dtype,
+) -> ExpectedVisitation:
+    """The :class:`ExpectedVisitation` of a pass's float64 sums, in ``dtype``."""
     return ExpectedVisitation(
-        state_actions=readonly(total_sa),
-        states=readonly(total_s),
-        values=readonly(values0),
-        temperature=tau,
-        discount=gamma,
+        state_actions=readonly(as_dtype(total_sa, dtype, "the expected visits")),
+        states=readonly(as_dtype(total_s, dtype, "the expected visits")),
+        values=readonly(as_dtype(values0, dtype, "the values V_0")),
+        temperature=temperature,
+        discount=discount,
         horizon=horizon,
     )
