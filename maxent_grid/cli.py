@@ -30,7 +30,9 @@ with status 2, without a traceback and without writing an output file.  Output f
 written atomically (temporary file, then rename) and reproducibly (the same command gives the
 same bytes).  A standard output that is closed (``>&-``) or full (``>/dev/full``) is reported
 the same way (one line, status 2; files already written stay complete); a pipe whose reader
-has gone (``| head -1``) ends quietly with status 141.
+has gone (``| head -1``) ends quietly with status 141.  Ctrl-C stops a command with one line
+``maxent-grid: interrupted`` and status 130, leaving no partial file.  A solve of more than
+:data:`LONG_SOLVE_WORK` state-action-steps says so on stderr when stderr is a terminal.
 
 ``render`` defaults
 -------------------
@@ -68,6 +70,13 @@ PROG = "maxent-grid"
 EXIT_USAGE = 2
 #: Exit status when stdout is a pipe whose reader has gone (as after SIGPIPE: 128 + 13).
 EXIT_BROKEN_PIPE = 141
+#: Exit status after Ctrl-C (as after SIGINT: 128 + 2).
+EXIT_INTERRUPTED = 130
+#: A solve of at least this many state-action-steps (``n_states * n_actions * horizon``)
+#: says so on a terminal's stderr before it starts: at a few nanoseconds per
+#: state-action-step it takes half a minute or more (``render terrain-512 --horizon
+#: 100000``, 9.2e10 of them, takes minutes).
+LONG_SOLVE_WORK = 2**33
 #: Default ``render`` cost: weight of ``step_length`` and of each non-free terrain class.
 DEFAULT_STEP_COST = 1.0
 DEFAULT_TERRAIN_COST = 0.5
@@ -959,6 +968,7 @@ def run_render(args: argparse.Namespace) -> int:
     # The figure (its default size follows the map's shape) before the expensive solve,
     # so that an image too large is refused at once.
     ax = _render_axes(grid, args.figsize, args.dpi)
+    note_long_solve("render", grid.mdp, horizon)
     try:
         visitation = mg.expected_visitation(
             grid.mdp,
@@ -1034,6 +1044,26 @@ def run_maps(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------- progress
+def note_long_solve(command: str, mdp: Any, horizon: int, stream: Any = None) -> bool:
+    """Say on a terminal's stderr that ``command``'s solve of ``horizon`` steps on ``mdp``
+    will take a while, when its work reaches :data:`LONG_SOLVE_WORK`; return whether it did.
+
+    Silent when the stream is not a terminal (piped or redirected), as :class:`Progress` is,
+    so that scripts see only errors on stderr.
+    """
+    stream = sys.stderr if stream is None else stream
+    work = mdp.n_states * mdp.n_actions * horizon
+    if work < LONG_SOLVE_WORK or not getattr(stream, "isatty", lambda: False)():
+        return False
+    stream.write(
+        f"{PROG} {command}: solving {mdp.n_states:,} states x {mdp.n_actions} actions x "
+        f"{horizon:,} steps ({float(work):.2g} state-action-steps), which takes a while; "
+        "Ctrl-C stops it\n"
+    )
+    stream.flush()
+    return True
+
+
 class Progress:
     """A one-line progress bar on a terminal's stderr; silent when stderr is piped."""
 
@@ -1422,6 +1452,7 @@ def run_score(args: argparse.Namespace) -> int:
     tau = args.temperature
     if tau is None:
         tau = float(stored_tau) if isinstance(stored_tau, int | float) and stored_tau > 0 else 1.0
+    note_long_solve("score", grid.mdp, horizon)
     try:
         scores = mg.score_demonstrations(
             grid.mdp, cost, demos, horizon=horizon, temperature=tau, terminal_cost=terminal_cost
@@ -1530,6 +1561,7 @@ def run_sample(args: argparse.Namespace) -> int:
     horizon = args.horizon if args.horizon is not None else _horizon_for(grid, distance)
     enforce = distance <= horizon
     terminal_cost = np.where(grid.mdp.terminal, 0.0, np.inf) if enforce else None
+    note_long_solve("sample", grid.mdp, horizon)
     try:
         # (values at checkpoints, policies recomputed per stretch: no (H, S, A) arrays,
         # which on terrain-512 would take 20 GB)
@@ -1685,6 +1717,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CLIError as error:
         print(f"{PROG}: error: {_one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        # Ctrl-C: one line, no traceback from wherever the solve was.  Output files are
+        # written atomically, so none is left half-written.
+        print(f"\n{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader of a pipe (``maxent-grid maps | head -1``) stopped reading: stop
         # quietly, as command-line tools do, with stdout pointed at /dev/null so that the

@@ -730,3 +730,81 @@ def test_the_dash_hint_only_follows_a_value(capsys):
     for follower in ("--dpi", "--dp"):
         line = _one_error_line(capsys, cli.main(["render", "--figsize", follower, "50"]))
         assert line == f"{ERROR_PREFIX}argument --figsize: expected one argument"
+
+
+class _FakeTerminal:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+
+def test_a_long_solve_says_so_on_a_terminal(monkeypatch, tmp_path):
+    """render, score and sample announce a solve of LONG_SOLVE_WORK state-action-steps or
+    more on a terminal's stderr (here the threshold is lowered to the classroom map's)."""
+    grid = mg.load_map("classroom")
+    work = grid.mdp.n_states * grid.mdp.n_actions * 24
+    monkeypatch.setattr(cli, "LONG_SOLVE_WORK", work)
+    terminal = _FakeTerminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    out = tmp_path / "long.png"
+    argv = ["render", "classroom", "--horizon", "24", *SMALL, "-o", str(out)]
+    assert cli.main(argv) == 0 and out.exists()
+    expected = (
+        f"maxent-grid render: solving {grid.mdp.n_states} states x {grid.mdp.n_actions} "
+        f"actions x 24 steps ({float(work):.2g} state-action-steps), which takes a while; "
+        "Ctrl-C stops it\n"
+    )
+    assert terminal.text == expected
+    terminal.text = ""
+    assert cli.main(["render", "classroom", "--horizon", "23", *SMALL, "-o", str(out)]) == 0
+    assert terminal.text == ""  # below the threshold: nothing
+    demos = tmp_path / "d.json"
+    assert cli.main(["sample", "--map", "classroom", "--horizon", "24", "-o", str(demos)]) == 0
+    assert terminal.text.startswith("maxent-grid sample: solving ")
+
+
+def test_a_long_solve_is_silent_when_stderr_is_not_a_terminal(tmp_path):
+    grid = mg.load_map("classroom")
+    with open(tmp_path / "stderr.txt", "w") as handle:
+        assert not cli.note_long_solve("render", grid.mdp, 10**9, stream=handle)
+    assert (tmp_path / "stderr.txt").read_text() == ""
+    assert cli.note_long_solve("render", grid.mdp, 10**9, stream=_FakeTerminal())
+    assert not cli.note_long_solve("render", grid.mdp, 10, stream=_FakeTerminal())
+
+
+def test_ctrl_c_stops_with_one_line_and_no_file(monkeypatch, tmp_path, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mg, "expected_visitation", interrupted)
+    out = tmp_path / "out.png"
+    assert cli.main(["render", "classroom", *SMALL, "-o", str(out)]) == cli.EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "\nmaxent-grid: interrupted\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_while_writing_leaves_no_partial_file(monkeypatch, tmp_path, capsys):
+    """Interrupted while the output is being staged: neither the file nor its temporary."""
+    from maxent_grid import _io
+
+    real_fsync = os.fsync
+
+    def interrupted(fd):
+        real_fsync(fd)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(_io.os, "fsync", interrupted)
+    out = tmp_path / "demos.json"
+    assert cli.main(["sample", "--map", "classroom", "-o", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
