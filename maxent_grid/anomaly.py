@@ -1754,11 +1754,25 @@ def _check_prior(prior: Any, n_goals: int) -> np.ndarray:
 
 
 def _check_miss_cost(miss_cost: Any) -> float:
-    """A real number or ``+inf`` (the default: the goal must be reached)."""
+    """A real number ``>= 0`` or ``+inf`` (the default: the goal must be reached).
+
+    ``miss_cost`` is the terminal cost of a path that misses goal ``g``, paid instead of
+    the 0 of reaching it: a negative value would make missing the goal cheaper than
+    reaching it, a model of avoiding ``g`` rather than heading there.  0 is the limit of a
+    soft deadline that does not care whether the goal is reached (well defined, and
+    continuous with small positive values), so it is allowed.
+    """
     if isinstance(miss_cost, numbers.Real) and not isinstance(miss_cost, bool):
         if miss_cost == math.inf:
             return math.inf
-    return float(check_scalar(miss_cost, "miss_cost"))
+    value = float(check_scalar(miss_cost, "miss_cost")) + 0.0  # -0.0 -> 0.0
+    if value < 0:
+        raise ValueError(
+            f"miss_cost == {value!r}, must be >= 0 (or inf): it is the terminal cost of "
+            "missing the goal, paid instead of the goal's 0, so a negative value would make "
+            "missing the goal cheaper than reaching it."
+        )
+    return value
 
 
 class _GoalModels:
@@ -1921,8 +1935,9 @@ def forecast_goals(
         ``p(goal)``; uniform by default.
     miss_cost : float, default inf
         Terminal cost of ending anywhere but the goal (after ``horizon`` actions, or in
-        another terminal state of the MDP).  ``inf``: the goal must be reached within the
-        horizon.  Give a finite value with stochastic dynamics (see Notes).
+        another terminal state of the MDP), ``>= 0`` (reaching the goal costs 0 there, so a
+        negative value would make missing it cheaper).  ``inf``: the goal must be reached
+        within the horizon.  Give a finite value with stochastic dynamics (see Notes).
 
     Returns
     -------

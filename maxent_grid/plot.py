@@ -46,7 +46,14 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from ._io import check_output_path, write_bytes_atomic
-from ._validation import as_float_array, check_flag, check_memory, check_name, check_scalar
+from ._validation import (
+    _refuse_booleans,
+    as_float_array,
+    check_flag,
+    check_memory,
+    check_name,
+    check_scalar,
+)
 from .dp import SoftSolution
 from .grid import DEFAULT_PALETTE, GridWorld
 from .trajectories import _as_trajectory_list, check_trajectory
@@ -108,6 +115,11 @@ MAX_STRIDE = 2**31 - 1
 MSG_NOT_A_GRID = "grid must be a GridWorld, got {type}."
 MSG_PER_STATE = "{name} has shape {shape}, expected ({n_states},) (one value per state)."
 MSG_NAN = "{name} contains NaN at state(s) {states}."
+#: The hint of the TypeError for a boolean array of per-state values (a mask is no value).
+MSG_BOOLEAN_VALUES = (
+    "values per state are numbers, not a mask: give np.asarray({name}, dtype=float) if the "
+    "0/1 values are meant"
+)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -254,9 +266,11 @@ def _check_limit(value: Any, name: str, log: bool = False, **bounds: Any) -> flo
 
 
 def _per_state(values: Any, grid: GridWorld, name: str) -> np.ndarray:
-    """A finite-or-infinite float array of shape ``(n_states,)``; NaN raises."""
+    """A finite-or-infinite float array of shape ``(n_states,)``; NaN raises, and so do
+    booleans (a ``TypeError``: numpy would draw a mask as visits 0 and 1)."""
     if hasattr(values, "states") and not isinstance(values, np.ndarray):
         values = values.states  # Visitation / ExpectedVisitation
+    _refuse_booleans(values, name, MSG_BOOLEAN_VALUES.format(name=name))
     array = as_float_array(values, name)
     if array.shape != (grid.n_states,):
         raise ValueError(MSG_PER_STATE.format(name=name, shape=array.shape, n_states=grid.n_states))
@@ -630,6 +644,7 @@ def plot_cost(
     grid = _check_grid(grid)
     cmap = _check_cmap(cmap)
     label = check_name(label, "label")
+    _refuse_booleans(cost, "cost")  # as check_cost: a mask is not a cost
     array = as_float_array(cost, "cost")
     if array.shape == (grid.n_states, grid.n_actions):
         if not isinstance(reduce, str):
@@ -722,7 +737,8 @@ def plot_visitation(
         Non-negative values per state, e.g. ``expected_visitation(...).states`` or one row
         ``D_t`` of ``forward_visitation(...).states``; an object with a 1-D ``states``
         attribute is read for it.  Cells with a value ``<= 0`` (never visited) are masked
-        and show the background.
+        and show the background.  NaN, ``inf`` and negative values are a ``ValueError``, a
+        boolean array (a mask) a ``TypeError``.
     ax : matplotlib.axes.Axes, optional
     log : bool, default False
         Logarithmic colour scale (:class:`~matplotlib.colors.LogNorm`), which shows the
@@ -1046,13 +1062,23 @@ def plot_trajectories(
 
 # ------------------------------------------------------------------ learning curves
 def _curve(values: Any, name: str) -> np.ndarray:
+    """One curve of :func:`plot_learning_curve`: real numbers or ``+inf``, at least one of
+    them finite; NaN and ``-inf`` raise (``+inf`` entries are drawn by leaving them out)."""
     if isinstance(values, str | bytes):
         raise TypeError(f"{name} must be a sequence of numbers, got a string.")
+    _refuse_booleans(values, name, "a curve is a sequence of numbers")
     array = as_float_array(values, name)
     if array.ndim != 1 or array.size == 0:
         raise ValueError(f"{name} has shape {array.shape}, expected a non-empty 1-D sequence.")
     if np.isnan(array).any():
         raise ValueError(f"{name} contains NaN (first at index {int(np.argmax(np.isnan(array)))}).")
+    if np.isneginf(array).any():
+        raise ValueError(
+            f"{name} contains -inf (first at index {int(np.argmax(np.isneginf(array)))}); a "
+            "curve's values must be finite (or +inf, which is left out of the plot)."
+        )
+    if not np.isfinite(array).any():
+        raise ValueError(f"{name} has no finite value to plot (all {array.size} entries are +inf).")
     _check_magnitude(array, name)
     return array
 
@@ -1071,7 +1097,12 @@ def plot_learning_curve(
     ----------
     history : sequence of float, or mapping of str to sequence of float
         One curve (e.g. the MaxEnt loss per iteration), or named curves (e.g.
-        ``{"loss": [...], "gradient norm": [...]}``), drawn with a legend.
+        ``{"loss": [...], "gradient norm": [...]}``), drawn with a legend.  ``+inf`` entries
+        are left out and the finite points on either side joined: they are legitimate in
+        a loss history, e.g. :func:`~maxent_grid.continuous.fit_laplace`'s
+        ``loss_history`` records ``inf`` at trial weights where the Laplace approximation
+        does not exist.  NaN, ``-inf``, booleans and a curve with no finite value are
+        refused (``ValueError``, ``TypeError`` for booleans).
     ax : matplotlib.axes.Axes, optional
     xlabel, ylabel : str
     log : bool, default False
@@ -1083,7 +1114,8 @@ def plot_learning_curve(
     Returns
     -------
     matplotlib.axes.Axes
-        One line per curve in ``ax.lines``, ``xdata = 0, 1, ..., n - 1``.
+        One line per curve in ``ax.lines``, ``xdata = 0, 1, ..., n - 1`` (the indices of
+        the finite entries where a curve holds ``+inf``).
 
     Examples
     --------
@@ -1112,7 +1144,8 @@ def plot_learning_curve(
     if ax is None:
         ax = new_axes(figsize=(6.0, 4.0))
     for name, values in curves.items():
-        ax.plot(np.arange(values.size), values, label=name, linewidth=1.8)
+        drawn = np.flatnonzero(np.isfinite(values))  # +inf entries are left out
+        ax.plot(drawn, values[drawn], label=name, linewidth=1.8)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     if log:
@@ -1195,6 +1228,7 @@ def plot_small_multiples(
             f"({titles!r})."
         )
     if isinstance(arrays, np.ndarray) or not isinstance(arrays, Sequence):
+        _refuse_booleans(arrays, "arrays", MSG_BOOLEAN_VALUES.format(name="arrays"))
         stack = as_float_array(arrays, "arrays")
         if stack.ndim == 1:
             stack = stack[None]

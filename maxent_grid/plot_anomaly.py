@@ -215,7 +215,8 @@ def plot_step_surprise(
         Per-step surprise ``-log pi_t(a_t|s_t)`` from
         :func:`~maxent_grid.anomaly.step_surprise` (any non-negative per-step values work,
         e.g. ``abs(z)`` of :func:`~maxent_grid.anomaly.axis_deviations`).  ``inf`` is drawn
-        at the top of the colour scale; finite values must be at most ``1e300``.
+        at the top of the colour scale; finite values must be at most ``1e300``.  Booleans
+        are refused (``TypeError``).
     ax : matplotlib.axes.Axes, optional
         Draw on top of what is there; by default a new Figure with the map (terrain faded,
         walls, start and goal).
@@ -259,6 +260,7 @@ def plot_step_surprise(
             f"{grid.n_states} states."
         )
     check_trajectory(grid.mdp, trajectory)  # every step possible on this grid
+    _reject_booleans(surprise, "surprise")  # as scores: True is no surprise of 1 nat
     values = as_float_array(surprise, "surprise")
     if values.shape != (len(trajectory),):
         raise ValueError(

@@ -955,6 +955,27 @@ def test_bad_input_names_the_argument(call, error, match):
         call()
 
 
+@pytest.mark.parametrize("forecast", [an.forecast_goals, an.forecast_visitation])
+@pytest.mark.parametrize("miss_cost", [-1.0, -1e-9, np.float64(-5.0), -3])
+def test_negative_miss_cost_is_refused(forecast, miss_cost):
+    """A negative miss_cost made missing the goal cheaper than reaching it (the goal's
+    terminal cost is 0): a model of avoiding the goal, silently."""
+    with pytest.raises(ValueError, match=r"^miss_cost == -.*, must be >= 0 \(or inf\): it is"):
+        forecast(GRID.mdp, COST, GOOD, [8, 2], horizon=4, miss_cost=miss_cost)
+
+
+def test_miss_cost_zero_and_inf_are_allowed_and_minus_inf_is_not_finite():
+    prefix = mg.Trajectory([0, 1], [1])
+    zero = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=0.0)
+    minus_zero = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=-0.0)
+    np.testing.assert_array_equal(zero, minus_zero)
+    assert np.isfinite(zero).all() and zero.sum() == pytest.approx(1.0)
+    hard = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=math.inf)
+    assert hard.sum() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match=r"^miss_cost == -inf, must be finite"):
+        an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=-math.inf)
+
+
 def test_gradient_diagnostics_accept_an_unused_valid_rng():
     """A valid rng without n_samples is checked, then unused: the exact method's result."""
     exact = an.gradient_diagnostics(GRID.mdp, COST, GRID.features, [GOOD] * 2, horizon=4)

@@ -285,6 +285,64 @@ def test_soft_lqr_rejects_bad_input(kwargs, match):
         soft_lqr(A, B, Q, R, **args)
 
 
+BOOL_MATRIX = r"has dtype bool; it must be a real \(float\) array, not booleans"
+
+
+@pytest.mark.parametrize("name", ["A", "B", "Q", "R", "Qf", "N", "q", "r", "qf"])
+def test_soft_lqr_rejects_boolean_matrices(name):
+    # numpy reads np.eye(2, dtype=bool) as the identity: a mask passed by mistake would
+    # silently solve another problem, as a bool is refused where a number is needed
+    args = dict(A=np.eye(2), B=np.ones((2, 2)), Q=np.eye(2), R=np.eye(2))
+    shapes = dict(N=(2, 2), q=(2,), r=(2,), qf=(2,))
+    args[name] = np.eye(2, dtype=bool) if name not in shapes else np.ones(shapes[name], bool)
+    A, B, Q, R = args.pop("A"), args.pop("B"), args.pop("Q"), args.pop("R")
+    with pytest.raises(TypeError, match=rf"^{name} {BOOL_MATRIX}"):
+        soft_lqr(A, B, Q, R, horizon=3, **args)
+
+
+@pytest.mark.parametrize(
+    "value, what",
+    [
+        ([[True, False], [False, True]], "holds booleans"),
+        ([[1.0, 0.0], [0.0, True]], "holds booleans"),  # one bool among floats
+        (np.ones((3, 2, 2), dtype=bool), "has dtype bool"),  # per-step
+        ([np.eye(2), np.eye(2), np.eye(2, dtype=bool)], "holds booleans"),
+    ],
+)
+def test_soft_lqr_rejects_booleans_in_lists_and_per_step_matrices(value, what):
+    with pytest.raises(TypeError, match=rf"^A {what}; it must be a real \(float\) array"):
+        soft_lqr(value, np.ones((2, 1)), np.eye(2), [[1.0]], horizon=3)
+
+
+def test_linear_models_and_results_reject_boolean_arrays():
+    from maxent_grid.continuous import QuadraticCost, ilqr
+
+    with pytest.raises(TypeError, match=rf"^A {BOOL_MATRIX}"):
+        LinearDynamics(np.eye(2, dtype=bool), np.ones((2, 1)))
+    with pytest.raises(TypeError, match=rf"^B {BOOL_MATRIX}"):
+        LinearDynamics(np.eye(2), np.ones((2, 1), dtype=bool))
+    with pytest.raises(TypeError, match=rf"^Q {BOOL_MATRIX}"):
+        QuadraticCost(np.eye(2, dtype=bool), np.eye(1))
+    with pytest.raises(TypeError, match=r"^R holds booleans"):
+        QuadraticCost(np.eye(2), [[True]])
+    with pytest.raises(TypeError, match=rf"^Qf {BOOL_MATRIX}"):
+        QuadraticCost(np.eye(2), np.eye(1), Qf=np.eye(2, dtype=bool))
+    sol = soft_lqr(np.eye(2), np.ones((2, 1)), np.eye(2), [[1.0]], horizon=3)
+    with pytest.raises(TypeError, match=rf"^x0 {BOOL_MATRIX}"):
+        sol.marginals(np.array([True, False]))
+    with pytest.raises(TypeError, match=rf"^x {BOOL_MATRIX}"):
+        sol.value(np.array([True, False]))
+    with pytest.raises(TypeError, match=rf"^cov0 {BOOL_MATRIX}"):
+        sol.marginals([0.0, 0.0], cov0=np.eye(2, dtype=bool))
+    dyn, cost = LinearDynamics(np.eye(2), np.ones((2, 1))), QuadraticCost(np.eye(2), np.eye(1))
+    with pytest.raises(TypeError, match=rf"^x0 {BOOL_MATRIX}"):
+        ilqr(dyn, cost, np.ones(2, dtype=bool), np.zeros((3, 1)))
+    with pytest.raises(TypeError, match=rf"^u_init {BOOL_MATRIX}"):
+        ilqr(dyn, cost, np.zeros(2), np.zeros((3, 1), dtype=bool))
+    with pytest.raises(TypeError, match=r"^x0 is a bool \(True\)"):
+        sample_laplace(sol.dynamics, sol, rng=0, x0=True)
+
+
 def test_non_symmetric_cost_is_rejected():
     with pytest.raises(ValueError, match="Q is not symmetric"):
         soft_lqr(np.eye(2), np.ones((2, 1)), [[1.0, 2.0], [0.0, 1.0]], [[1.0]], horizon=2)

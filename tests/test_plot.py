@@ -206,6 +206,37 @@ def test_visitation_bad_input(visits, match):
         plot.plot_visitation(CLASSROOM, visits)
 
 
+@pytest.mark.parametrize(
+    "visits",
+    [
+        np.ones(21, dtype=bool),
+        [True] * 21,
+        [1.0] * 20 + [True],  # one bool among numbers
+        np.ma.masked_invalid(np.zeros(21, dtype=bool)),
+    ],
+)
+def test_visitation_refuses_booleans(visits):
+    """A mask was drawn as visits 0 and 1."""
+    match = r"^visits holds booleans; values per state are numbers, not a mask"
+    with pytest.raises(TypeError, match=match):
+        plot.plot_visitation(CLASSROOM, visits)
+
+
+def test_every_per_state_plot_refuses_booleans():
+    mask = np.ones(CLASSROOM.n_states, dtype=bool)
+    visits = visits_of(CLASSROOM)
+    with pytest.raises(TypeError, match=r"^demo_visits holds booleans; values per state"):
+        plot.plot_visitation_difference(CLASSROOM, mask, visits)
+    with pytest.raises(TypeError, match=r"^model_visits holds booleans; values per state"):
+        plot.plot_visitation_difference(CLASSROOM, visits, mask)
+    with pytest.raises(TypeError, match=r"^arrays holds booleans; values per state"):
+        plot.plot_small_multiples(CLASSROOM, np.stack([mask, mask]))
+    with pytest.raises(TypeError, match=r"^arrays\[1\] holds booleans; values per state"):
+        plot.plot_small_multiples(CLASSROOM, [visits, mask])
+    with pytest.raises(TypeError, match=r"^cost holds booleans; a cost is a number"):
+        plot.plot_cost(CLASSROOM, mask)
+
+
 def test_grid_must_be_a_gridworld():
     with pytest.raises(TypeError, match="grid must be a GridWorld"):
         plot.plot_visitation(np.zeros((3, 3)), np.ones(9))
@@ -530,6 +561,35 @@ def test_a_map_one_cell_wide_gets_one_tick_per_cell():
     grid = mg.GridWorld.from_text("S\n.\n.\nG")
     ax = plot.plot_visitation(grid, np.ones(4))
     assert list(ax.get_xticks()) == [0] and list(ax.get_yticks()) == [0, 1, 2, 3]
+
+
+def test_learning_curve_leaves_out_plus_inf_evaluations():
+    """fit_laplace's loss_history records +inf at trial weights outside the Laplace domain:
+    those points are left out and their neighbours joined (drawn as given, the line broke
+    at every inf and a lone finite point between two of them vanished)."""
+    ax = plot.plot_learning_curve({"loss": [5.0, np.inf, 4.0, np.inf, 3.0], "gap": [1.0, 0.5]})
+    np.testing.assert_array_equal(ax.lines[0].get_xdata(), [0, 2, 4])
+    np.testing.assert_array_equal(ax.lines[0].get_ydata(), [5.0, 4.0, 3.0])
+    np.testing.assert_array_equal(ax.lines[1].get_xdata(), [0, 1])
+    ax = plot.plot_learning_curve([2.0, np.inf, 1.0], log=True)
+    assert ax.get_yscale() == "log" and np.isfinite(ax.get_ylim()).all()
+    plot.figure_bytes(ax, ".png")  # renders
+
+
+@pytest.mark.parametrize(
+    ("history", "error", "match"),
+    [
+        ([3.0, -np.inf, 1.0], ValueError, r"^history contains -inf \(first at index 1\); a"),
+        ({"loss": [np.inf, np.inf]}, ValueError, r"^history\['loss'\] has no finite value"),
+        ([np.inf], ValueError, r"^history has no finite value to plot \(all 1 entries"),
+        ([True, False], TypeError, r"^history holds booleans; a curve is a sequence of numbers"),
+        (np.ones(3, dtype=bool), TypeError, r"^history holds booleans"),
+        ({"gap": [1.0, np.nan]}, ValueError, r"^history\['gap'\] contains NaN"),
+    ],
+)
+def test_learning_curve_refuses_minus_inf_nan_booleans_and_all_inf(history, error, match):
+    with pytest.raises(error, match=match):
+        plot.plot_learning_curve(history)
 
 
 def test_log_learning_curve_rejects_values_it_cannot_show():

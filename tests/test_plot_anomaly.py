@@ -309,6 +309,16 @@ def test_forecast_plot_checks_the_grid_matches():
             r"surprise has shape \(3,\), expected \(7,\)",
         ),
         (lambda: pa.plot_step_surprise(GRID, WET, -np.ones(7)), ValueError, "non-negative"),
+        (
+            lambda: pa.plot_step_surprise(GRID, WET, np.ones(7, dtype=bool)),
+            TypeError,
+            "^surprise must hold numbers, got booleans",
+        ),
+        (
+            lambda: pa.plot_step_surprise(GRID, WET, [True] + [0.5] * 6),
+            TypeError,
+            "^surprise must hold numbers, got booleans",
+        ),
         (lambda: pa.plot_axis_deviations("dev"), TypeError, "deviations must be a"),
         (lambda: pa.plot_gradient_diagnostics(None), TypeError, "diagnostics must be a"),
         (lambda: pa.plot_forecast(GRID, None), TypeError, "forecast must be a GoalForecast"),

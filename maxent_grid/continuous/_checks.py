@@ -38,22 +38,39 @@ def check_finite(array: np.ndarray, name: str) -> None:
         raise ValueError(f"{name} contains {what} (first at index {index}); it must be finite.")
 
 
+MSG_BOOLEAN_ARRAY = (
+    "{name} {what}; it must be a real (float) array, not booleans (a mask is not a number): "
+    "give np.asarray({name}, dtype=float) if the 0/1 values are meant."
+)
+
+
 def as_real_array(value: Any, name: str) -> np.ndarray:
-    """:func:`~maxent_grid._validation.as_float_array`, refusing ``None`` too.
+    """:func:`~maxent_grid._validation.as_float_array`, refusing ``None`` and booleans too.
 
     numpy converts ``None`` (also inside a list, ``[None, 1.0]``) to NaN; here it is a
-    ``TypeError`` naming ``name``.  Finiteness is the caller's to check (the solvers pass
-    diverged, non-finite trial states through costs and dynamics on purpose).
+    ``TypeError`` naming ``name``.  So is a boolean: a bool array (``np.eye(2, dtype=bool)``),
+    a list holding ``True``/``False`` or a bare bool, which numpy would read as 0/1, the way
+    :func:`~maxent_grid._validation.check_scalar` refuses a bool where a number is needed.
+    Finiteness is the caller's to check (the solvers pass diverged, non-finite trial states
+    through costs and dynamics on purpose).
     """
     if value is None:
         raise TypeError(f"{name} must be a numeric array, got None.")
+    if isinstance(value, bool | np.bool_):
+        raise TypeError(MSG_BOOLEAN_ARRAY.format(name=name, what=f"is a bool ({value!r})"))
+    if isinstance(value, np.ndarray) and value.dtype == np.bool_:
+        raise TypeError(MSG_BOOLEAN_ARRAY.format(name=name, what="has dtype bool"))
     if isinstance(value, list | tuple):
         try:
             items = np.asarray(value, dtype=object)
         except ValueError:  # ragged: as_float_array names it
             items = None
-        if items is not None and any(item is None for item in items.ravel().tolist()):
-            raise TypeError(f"{name} must be a numeric array, got None entries.")
+        if items is not None:
+            entries = items.ravel().tolist()
+            if any(item is None for item in entries):
+                raise TypeError(f"{name} must be a numeric array, got None entries.")
+            if any(isinstance(item, bool | np.bool_) for item in entries):
+                raise TypeError(MSG_BOOLEAN_ARRAY.format(name=name, what="holds booleans"))
     return as_float_array(value, name)
 
 
@@ -115,8 +132,9 @@ def check_start_time(value: Any, horizon: int) -> int:
 
 
 def check_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
-    """A finite 1-D float vector, of length ``size`` when given."""
-    array = as_float_array(value, name)
+    """A finite 1-D float vector, of length ``size`` when given (booleans refused, as in
+    :func:`as_real_array`)."""
+    array = as_real_array(value, name)
     if array.ndim != 1 or (size is not None and array.shape[0] != size):
         want = f"({size},)" if size is not None else "(n,)"
         raise ValueError(f"{name} has shape {array.shape}, expected {want}.")
@@ -136,8 +154,9 @@ def check_sequence(
     Returns an array of shape ``(horizon,) + tail`` (a broadcast view for the time-invariant
     form).  With ``horizon=None`` the leading length is free (time-varying arrays of any
     length are returned as given, time-invariant ones with a leading axis of length 1).
+    Booleans are refused (:func:`as_real_array`).
     """
-    array = as_float_array(value, name)
+    array = as_real_array(value, name)
     check_finite(array, name)
     if array.shape == tail:
         if horizon is None:
@@ -206,8 +225,8 @@ def check_positive(value: Any, name: str) -> float:
 
 
 def check_states(value: Any, name: str, n_state: int) -> np.ndarray:
-    """Finite states ``(..., n_state)``."""
-    array = as_float_array(value, name)
+    """Finite states ``(..., n_state)`` (booleans refused, as in :func:`as_real_array`)."""
+    array = as_real_array(value, name)
     if array.shape[-1:] != (n_state,):
         raise ValueError(f"{name} has shape {array.shape}, expected (..., {n_state}).")
     check_finite(array, name)

@@ -27,14 +27,13 @@ import numpy as np
 
 from .._validation import (
     FrozenArrays,
-    as_float_array,
     check_flag,
     check_scalar,
     check_temperature,
     readonly,
 )
 from . import _lq
-from ._checks import check_finite, check_int
+from ._checks import as_real_array, check_finite, check_int
 from .ddp import ILQRResult
 from .lqr import SoftLQRResult
 
@@ -115,8 +114,8 @@ def _check_solution(solution: Any) -> None:
 def _demos(solution, states, controls):
     horizon, m = np.shape(solution.u_nominal)
     n = np.shape(solution.x_nominal)[1]
-    x = as_float_array(states, "states")
-    u = as_float_array(controls, "controls")
+    x = as_real_array(states, "states")
+    u = as_real_array(controls, "controls")
     if x.ndim == 2:
         x = x[None]
     if u.ndim == 2:
@@ -136,7 +135,7 @@ def _states(solution, states) -> np.ndarray:
     """Demonstrated states ``(n_demos, horizon + 1, n_state)`` (a single one promoted)."""
     horizon = np.shape(solution.u_nominal)[0]
     n = np.shape(solution.x_nominal)[1]
-    x = as_float_array(states, "states")
+    x = as_real_array(states, "states")
     if x.ndim == 2:
         x = x[None]
     if x.ndim != 3 or x.shape[1:] != (horizon + 1, n):

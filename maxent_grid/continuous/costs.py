@@ -56,7 +56,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._validation import as_float_array, check_flag, check_name
+from .._validation import check_flag, check_name
 from ._checks import (
     ReadOnlyArraysOnLoad,
     as_real_array,
@@ -495,8 +495,8 @@ class QuadraticCost(Cost):
         qf: Any = None,
         name: str | None = None,
     ) -> None:
-        q_arr = as_float_array(Q, "Q")
-        r_arr = as_float_array(R, "R")
+        q_arr = as_real_array(Q, "Q")
+        r_arr = as_real_array(R, "R")
         if q_arr.ndim not in (2, 3) or q_arr.shape[-1] != q_arr.shape[-2]:
             raise ValueError(f"Q has shape {q_arr.shape}, expected (n, n) or (n_steps, n, n).")
         if r_arr.ndim not in (2, 3) or r_arr.shape[-1] != r_arr.shape[-2]:
@@ -660,7 +660,7 @@ class TrackingCost(Cost):
                 )
         m = v.shape[0]
         target = (
-            np.zeros(n) if state_target is None else as_float_array(state_target, "state_target")
+            np.zeros(n) if state_target is None else as_real_array(state_target, "state_target")
         )
         steps = None
         if target.ndim == 2:
@@ -673,7 +673,7 @@ class TrackingCost(Cost):
         utarget = (
             np.zeros(m)
             if control_target is None
-            else as_float_array(control_target, "control_target")
+            else as_real_array(control_target, "control_target")
         )
         if utarget.ndim == 2:
             if steps is not None and utarget.shape[0] != steps:
@@ -961,7 +961,7 @@ class ResidualCost(Cost):
 
 def _offsets(offset: Any, n_rows: int) -> np.ndarray:
     """The offsets ``b`` of ``n_rows`` half-planes: a scalar, or one per row of ``normal``."""
-    b = as_float_array(offset, "offset")
+    b = as_real_array(offset, "offset")
     if b.ndim > 1 or (b.ndim == 1 and b.shape[0] not in (1, n_rows)):
         raise ValueError(
             f"offset has shape {b.shape}, expected () or ({n_rows},) (one per row of normal)."
@@ -994,7 +994,7 @@ class HalfPlaneCost(ResidualCost):
     """
 
     def __init__(self, normal: Any, offset: Any, *, terminal: bool = True, name: str | None = None):
-        a = as_float_array(normal, "normal")
+        a = as_real_array(normal, "normal")
         if a.ndim == 1:
             a = a[None, :]
         if a.ndim != 2:
@@ -1032,7 +1032,7 @@ class ControlHalfPlaneCost(Cost):
     """
 
     def __init__(self, normal: Any, offset: Any, *, name: str | None = None) -> None:
-        a = as_float_array(normal, "normal")
+        a = as_real_array(normal, "normal")
         if a.ndim == 1:
             a = a[None, :]
         if a.ndim != 2:

@@ -45,11 +45,12 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
+from .._validation import FrozenArrays, check_scalar, check_temperature, readonly
 from ..dp import MSG_LOG_PARTITION_AT_ZERO
 from ..exceptions import ConvergenceWarning
 from . import _lq
 from ._checks import (
+    as_real_array,
     check_finite,
     check_int,
     check_positive,
@@ -545,7 +546,7 @@ def _solve_batch(
 def _check_line_search(line_search: Any) -> tuple[float, ...]:
     if line_search is None:
         return DEFAULT_LINE_SEARCH
-    values = as_float_array(line_search, "line_search")
+    values = as_real_array(line_search, "line_search")
     if values.ndim != 1 or values.size == 0:
         raise ValueError(f"line_search has shape {values.shape}, expected a non-empty 1-D list.")
     if not np.all((values > 0) & (values <= 1)):
@@ -554,14 +555,14 @@ def _check_line_search(line_search: Any) -> tuple[float, ...]:
 
 
 def _check_problem(dynamics, cost, x0, u_init, start_time, *, batch: bool = False):
-    x0 = as_float_array(x0, "x0")
+    x0 = as_real_array(x0, "x0")
     if batch:
         if x0.ndim != 2:
             raise ValueError(f"x0 has shape {x0.shape}, expected (n_batch, n_state).")
     else:
         x0 = check_vector(x0, "x0")
     check_finite(x0, "x0")
-    u = as_float_array(u_init, "u_init")
+    u = as_real_array(u_init, "u_init")
     want = 3 if batch else 2
     if u.ndim != want or u.shape[-2] < 1 or u.shape[-1] < 1:
         shape = "(n_batch, horizon, n_control)" if batch else "(horizon, n_control)"
@@ -685,6 +686,9 @@ def ilqr(
         For bad input, ``regularization > max_regularization``, and when the curvature
         ``Quu`` at the solution is not positive definite: no Laplace approximation exists
         (e.g. a zero control cost, or a cost unbounded below in the controls).
+    TypeError
+        For non-numeric ``x0``, ``u_init`` or ``line_search`` (text, ``None``, complex
+        values, booleans).
 
     Warns
     -----

@@ -380,7 +380,7 @@ def spread_exponent(
     >>> round(spread_exponent(x, axis=0), 1)
     0.5
     """
-    x = as_float_array(samples_x, "samples_x")
+    x = as_real_array(samples_x, "samples_x")
     if x.ndim != 3:
         raise ValueError(f"samples_x has shape {x.shape}, expected (n_samples, horizon + 1, n).")
     check_finite(x, "samples_x")

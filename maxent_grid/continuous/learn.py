@@ -46,10 +46,17 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from .._validation import FrozenArrays, as_float_array, check_scalar, check_temperature, readonly
+from .._validation import FrozenArrays, check_scalar, check_temperature, readonly
 from ..exceptions import ConvergenceWarning
 from . import _lq
-from ._checks import check_finite, check_int, check_positive, check_start_time, check_vector
+from ._checks import (
+    as_real_array,
+    check_finite,
+    check_int,
+    check_positive,
+    check_start_time,
+    check_vector,
+)
 from .costs import Cost, WeightedCost
 from .ddp import ILQRResult, _NoLaplaceError, _result, _solve_batch, _solver_options
 from .dynamics import as_dynamics
@@ -186,8 +193,8 @@ def _check_terms(
 
 def _prepare(dynamics, features, states, controls, start_time) -> _Data:
     terms, names = _as_terms(features)
-    x = as_float_array(states, "states")
-    u = as_float_array(controls, "controls")
+    x = as_real_array(states, "states")
+    u = as_real_array(controls, "controls")
     if x.ndim == 2:
         x = x[None]
     if u.ndim == 2:

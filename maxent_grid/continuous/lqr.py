@@ -59,7 +59,6 @@ import numpy as np
 
 from .._validation import (
     FrozenArrays,
-    as_float_array,
     check_horizon,
     check_memory,
     check_temperature,
@@ -69,6 +68,7 @@ from .._validation import (
 from ..dp import MSG_LOG_PARTITION_AT_ZERO
 from . import _lq
 from ._checks import (
+    as_real_array,
     check_positive_definite,
     check_sequence,
     check_states,
@@ -341,6 +341,10 @@ def soft_lqr(
         On shape mismatches, non-finite entries, non-symmetric ``Q``/``R``/``Qf``, a
         non-positive-definite ``R``, a ``Quu_t`` that is not positive definite (the cost is
         unbounded below), ``temperature < 0``.
+    TypeError
+        For non-numeric input: text, ``None``, complex values, or booleans (a boolean
+        matrix such as ``np.eye(2, dtype=bool)`` as ``A``, ``B``, ``Q``, ``R``, ``Qf``,
+        ``N``, or boolean ``q``, ``r``, ``qf``: give real (float) arrays).
 
     Notes
     -----
@@ -367,8 +371,8 @@ def soft_lqr(
     """
     horizon = check_horizon(horizon)
     temperature = check_temperature(temperature)
-    a_arr = as_float_array(A, "A")
-    b_arr = as_float_array(B, "B")
+    a_arr = as_real_array(A, "A")
+    b_arr = as_real_array(B, "B")
     if a_arr.ndim not in (2, 3) or a_arr.shape[-1] != a_arr.shape[-2]:
         raise ValueError(f"A has shape {a_arr.shape}, expected (n, n) or (horizon, n, n).")
     n = a_arr.shape[-1]
