@@ -161,6 +161,16 @@ MIN_BLOCK_SIZE = 256
 SMALL_GROUP = 16
 #: Chunks per thread in the parallel schedule (each a contiguous range of blocks).
 CHUNKS_PER_THREAD = 8
+#: The thread count the layout's blocks and chunks are sized for, whatever the number of
+#: threads numba runs: the chunks fix the order in which the forward pass adds arrivals
+#: into ``D_{t+1}``, so a layout sized by the machine's thread count gave results that
+#: differed in the last bits (about 1e-15) from one thread count to another.  With a fixed
+#: layout the bits are the same on 1, 2 or 16 threads; the threads share the
+#: ``CHUNKS_PER_THREAD * LAYOUT_THREADS`` chunks.
+LAYOUT_THREADS = 2
+#: The most chunks a layout has: large problems get up to this many (two blocks each at
+#: least), so that machines with more threads than ``LAYOUT_THREADS`` share them finely.
+MAX_CHUNKS = 64
 #: First-arrival time of a state the initial distribution never reaches.
 UNREACHED = np.iinfo(np.int64).max
 
@@ -989,11 +999,19 @@ class Layout:
 def auto_block_size(n_states: int, n_threads: int) -> int:
     """``BLOCK_SIZE``, halved (down to ``MIN_BLOCK_SIZE``) until there are at least two
     blocks per chunk (``CHUNKS_PER_THREAD`` chunks per thread): large blocks amortise the
-    per-run set-up of the vector loops, enough blocks keep the threads balanced."""
+    per-run set-up of the vector loops, enough blocks keep the threads balanced.
+    :func:`make_layout` passes ``LAYOUT_THREADS``, not the machine's thread count."""
     size = BLOCK_SIZE
     while size > MIN_BLOCK_SIZE and n_states < size * 2 * CHUNKS_PER_THREAD * n_threads:
         size //= 2
     return size
+
+
+def auto_chunks(n_blocks: int) -> int:
+    """The number of chunks of ``n_blocks`` blocks: ``CHUNKS_PER_THREAD * LAYOUT_THREADS``,
+    or up to :data:`MAX_CHUNKS` of at least two blocks each on large problems.  A function
+    of the problem's size only, never of the thread count (:data:`LAYOUT_THREADS`)."""
+    return max(2, min(MAX_CHUNKS, max(CHUNKS_PER_THREAD * LAYOUT_THREADS, n_blocks // 2)))
 
 
 def make_layout(
@@ -1008,21 +1026,23 @@ def make_layout(
     ``scatter="colored"`` runs even and odd chunks in two phases into one buffer; it is
     valid when no two chunks of one phase share a scatter target (checked: a ValueError if
     forced and invalid).  ``"private"`` gives every chunk its own buffer; ``"auto"`` prefers
-    colored.  ``n_chunks`` defaults to ``CHUNKS_PER_THREAD`` per numba thread and
-    ``block_size`` to :func:`auto_block_size`.
+    colored.  ``n_chunks`` defaults to :func:`auto_chunks` and ``block_size`` to
+    :func:`auto_block_size` for ``LAYOUT_THREADS``: functions of the problem's size only, so
+    that the results are the same bits whatever the number of threads (the thread count
+    decides only which thread computes which chunk, ``chunk_order``).
     """
     if scatter not in ("auto", "colored", "private"):
         raise ValueError(f"scatter == {scatter!r}, must be 'auto', 'colored' or 'private'.")
-    n_threads = numba.get_num_threads()
-    if block_size is None:
-        block_size = auto_block_size(local.n_states, n_threads)
+    n_threads = numba.get_num_threads()  # who runs which chunk; the chunks themselves
+    if block_size is None:  # (and so the bits) follow LAYOUT_THREADS only
+        block_size = auto_block_size(local.n_states, LAYOUT_THREADS)
     if not (isinstance(block_size, int | np.integer) and block_size >= 1):
         raise ValueError(f"block_size == {block_size!r}, must be an integer >= 1.")
     n_states = local.n_states
     block_size = int(block_size)
     n_blocks = -(-n_states // block_size)
     if n_chunks is None:
-        n_chunks = max(2, CHUNKS_PER_THREAD * n_threads)
+        n_chunks = auto_chunks(n_blocks)
     n_chunks = max(1, min(int(n_chunks), n_blocks))
 
     # Renumber inside blocks: states of one pattern become adjacent.

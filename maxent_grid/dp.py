@@ -1627,10 +1627,11 @@ def expected_visitation(
     backend : {"auto", "numpy", "numba"}, default "auto"
         ``"numba"`` runs the finite-horizon pass in compiled, multi-threaded kernels (needs
         the optional ``numba``, ``pip install maxent_grid[fast]``; the results agree with
-        ``"numpy"`` to rounding); a small problem (up to ``2**23`` state-action-steps and
-        ``2**18`` state-action pairs) runs in a single compiled call instead, 2.3-7.7x
-        faster than ``"numpy"`` on 10 x 10 to 80 x 80 grids.  ``"auto"`` uses them only
-        when numba is installed,
+        ``"numpy"`` to rounding, and are the same bits on any number of threads: the
+        kernels' layout depends on the problem's size only); a small problem (up to
+        ``2**23`` state-action-steps and ``2**18`` state-action pairs) runs in a single
+        compiled call instead, 2.3-7.7x faster than ``"numpy"`` on 10 x 10 to 80 x 80
+        grids.  ``"auto"`` uses them only when numba is installed,
         ``n_states * n_actions * horizon >= NUMBA_MIN_WORK`` and the MDP's dynamics are
         regular enough for the kernels' compact encoding
         (:func:`maxent_grid._auto.compiled_pass_suits`: grids are; irregular random

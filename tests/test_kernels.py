@@ -7,6 +7,7 @@ included, runs in seconds (the kernels are cached on disk after the first run).
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -948,3 +949,63 @@ def test_numba_stays_optional():
         """
     )
     assert out.splitlines() == ["4.0", "ImportError True"]
+
+
+# ------------------------------------------------------------ thread-count independence
+def test_layout_depends_on_the_problem_size_only(monkeypatch):
+    """Blocks and chunks follow ``LAYOUT_THREADS``, never numba's thread count: they fix the
+    order of the forward pass's sums, so a layout sized by the thread count gave other last
+    bits on a machine with more cores."""
+    grid = mg.make_random_map((120, 120), rng=0, slip=0.1, connectivity=8)
+    local = _kernels.local_transitions(grid.mdp)
+    layouts = []
+    for n_threads in (1, 7, 64):
+        monkeypatch.setattr(_kernels.numba, "get_num_threads", lambda n=n_threads: n)
+        layouts.append(_kernels.make_layout(local))
+    for other in layouts[1:]:
+        assert other.block_size == layouts[0].block_size
+        np.testing.assert_array_equal(other.chunk_lo, layouts[0].chunk_lo)
+        np.testing.assert_array_equal(other.perm, layouts[0].perm)
+        assert other.colored == layouts[0].colored
+    # the threads share them: a large problem gets more chunks than 2 threads need
+    assert _kernels.auto_chunks(196) == _kernels.MAX_CHUNKS
+    assert _kernels.auto_chunks(40) == 20  # two blocks each
+    assert _kernels.auto_chunks(20) == _kernels.CHUNKS_PER_THREAD * _kernels.LAYOUT_THREADS
+
+
+def test_results_are_the_same_bits_on_any_number_of_threads():
+    """The blocked pass, its sampling and its scores give the same bits on 1, 2 and 3
+    threads (separate processes: numba fixes its thread pool at start-up)."""
+    script = textwrap.dedent(
+        """
+        import hashlib
+        import numpy as np
+        import maxent_grid as mg
+        from maxent_grid import _kernels
+        _kernels.SINGLE_CALL_MAX_WORK = -1  # the blocked, multi-threaded pass
+        grid = mg.make_random_map((90, 90), rng=3, slip=0.1, connectivity=8)
+        cost = grid.cost({name: 1.0 for name in grid.feature_names})
+        terminal_cost = np.where(grid.mdp.terminal, 0.0, 50.0)
+        digest = hashlib.md5()
+        for tau in (1.0, 1e-6, 0.0):
+            ev = mg.expected_visitation(grid.mdp, cost, horizon=120, temperature=tau,
+                                        terminal_cost=terminal_cost, backend="numba")
+            for array in (ev.state_actions, ev.states, ev.values):
+                digest.update(array.tobytes())
+        paths = mg.sample_from_cost(grid.mdp, cost, 4, 0, horizon=120, backend="numba")
+        scores = mg.anomaly_scores(grid.mdp, cost, paths, horizon=120, backend="numba")
+        digest.update(scores.tobytes())
+        print(_kernels.numba.get_num_threads(), digest.hexdigest())
+        """
+    )
+    digests = set()
+    for n_threads in (1, 2, 3):
+        env = {**os.environ, "NUMBA_NUM_THREADS": str(n_threads)}
+        result = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300
+        )
+        assert result.returncode == 0, result.stderr
+        threads, digest = result.stdout.split()
+        assert int(threads) == n_threads
+        digests.add(digest)
+    assert len(digests) == 1, digests
