@@ -35,9 +35,12 @@ Kernels
 optionally ``pi_t`` as float64 or float32).  :func:`forward_step` reads a stored ``pi_t`` or
 recomputes it from ``V_{t+1}``, and scatters ``D_t pi_t P`` into ``D_{t+1}``.  The scatter
 is race-free without atomics: the states are cut into contiguous chunks and, when the
-successors of a chunk stay within its neighbour chunks (true for row-major grids), even and
-odd chunks run in two parallel phases; otherwise each chunk scatters into a private
-buffer, summed afterwards.  Blocks that hold no probability mass are skipped.
+successors of a chunk stay within its neighbour chunks (true for row-major grids whose
+chunks span more than two rows; the automatic layout takes fewer, wider chunks on a wide
+grid to keep it so), even and odd chunks run in two parallel phases; otherwise each chunk
+scatters into a private buffer, summed afterwards in chunk order.  The chunks and blocks
+depend on the problem's size only (:data:`LAYOUT_THREADS`), so the results are the same
+bits on any number of threads.  Blocks that hold no probability mass are skipped.
 Exponentials and logarithms are vectorisable polynomial evaluations accurate to about one
 ulp (libm's calls do not vectorise; :mod:`maxent_grid._kernel_math`), with explicit fused
 multiply-adds, and exponentials below 3.2e-308 flushed to zero (subnormal arithmetic is
@@ -1014,6 +1017,26 @@ def auto_chunks(n_blocks: int) -> int:
     return max(2, min(MAX_CHUNKS, max(CHUNKS_PER_THREAD * LAYOUT_THREADS, n_blocks // 2)))
 
 
+def _colored_scatter_valid(
+    blocks: np.ndarray, block_target_lo: np.ndarray, block_target_hi: np.ndarray
+) -> bool:
+    """Whether chunks ``blocks[i] .. blocks[i + 1]`` can scatter in two phases (even, odd)
+    into one buffer: no two chunks of one phase share a target state.  ``block_target_lo``
+    and ``_hi`` bound each block's scatter targets."""
+    n_chunks = blocks.size - 1
+    if n_chunks < 2:
+        return n_chunks == 1
+    target_lo = np.minimum.reduceat(block_target_lo, blocks[:-1])
+    target_hi = np.maximum.reduceat(block_target_hi, blocks[:-1])
+    return all(
+        target_hi[i] < target_lo[j] or target_hi[j] < target_lo[i]
+        for members in (range(0, n_chunks, 2), range(1, n_chunks, 2))
+        for i in members
+        for j in members
+        if i < j
+    )
+
+
 def make_layout(
     local: LocalTransitions,
     *,
@@ -1041,9 +1064,9 @@ def make_layout(
     n_states = local.n_states
     block_size = int(block_size)
     n_blocks = -(-n_states // block_size)
-    if n_chunks is None:
-        n_chunks = auto_chunks(n_blocks)
-    n_chunks = max(1, min(int(n_chunks), n_blocks))
+    automatic = n_chunks is None
+    if not automatic:
+        n_chunks = max(1, min(int(n_chunks), n_blocks))
 
     # Renumber inside blocks: states of one pattern become adjacent.
     block_of = np.arange(n_states, dtype=np.int64) // block_size
@@ -1061,20 +1084,30 @@ def make_layout(
     np.cumsum(np.bincount(group_block, minlength=n_blocks), out=group_ptr[1:])
 
     # Chunks of whole blocks; the scatter targets of each chunk bound its conflicts.
-    blocks = (np.arange(n_chunks + 1, dtype=np.int64) * n_blocks) // n_chunks
+    # Automatic: the most chunks (up to auto_chunks, halving down to the
+    # CHUNKS_PER_THREAD * LAYOUT_THREADS of a small problem) whose two phases scatter
+    # without conflicts, so that a wide grid (long rows: more targets per chunk) keeps the
+    # one-buffer colored scatter; a function of the problem only, as the bits must be.
+    block_starts = np.arange(n_blocks, dtype=np.int64) * block_size
+    block_target_lo = np.minimum.reduceat(neighbours_t.min(axis=0), block_starts)
+    block_target_hi = np.maximum.reduceat(neighbours_t.max(axis=0), block_starts)
+    candidates = [n_chunks]
+    if automatic and scatter == "private":
+        candidates = [min(auto_chunks(n_blocks), n_blocks)]
+    elif automatic:
+        floor = min(CHUNKS_PER_THREAD * LAYOUT_THREADS, n_blocks)
+        count = min(auto_chunks(n_blocks), n_blocks)
+        candidates = [count]
+        while count > floor:
+            count = max(floor, count // 2)
+            candidates.append(count)
+    for n_chunks in candidates:
+        blocks = (np.arange(n_chunks + 1, dtype=np.int64) * n_blocks) // n_chunks
+        valid = _colored_scatter_valid(blocks, block_target_lo, block_target_hi)
+        if valid:
+            break
     chunk_lo = blocks[:-1] * block_size
     chunk_hi = np.minimum(blocks[1:] * block_size, n_states)
-    bounds = list(zip(chunk_lo.tolist(), chunk_hi.tolist(), strict=True))
-    target_lo = np.array([neighbours_t[:, a:b].min() for a, b in bounds])
-    target_hi = np.array([neighbours_t[:, a:b].max() for a, b in bounds])
-    colors = [np.arange(0, n_chunks, 2), np.arange(1, n_chunks, 2)]
-    valid = all(
-        target_hi[i] < target_lo[j] or target_hi[j] < target_lo[i]
-        for members in colors
-        for i in members
-        for j in members
-        if i < j
-    )
     if scatter == "colored" and not valid:
         raise ValueError("scatter='colored' is invalid for this MDP: chunks' targets overlap.")
     colored = valid and scatter != "private"
@@ -1083,7 +1116,7 @@ def make_layout(
         # neighbouring chunks (similarly loaded by a spreading distribution) to different
         # threads.
         phases = []
-        for members in colors:
+        for members in (np.arange(0, n_chunks, 2), np.arange(1, n_chunks, 2)):
             step = max(1, min(n_threads, members.size))
             phases.append(np.concatenate([members[r::step] for r in range(step)]))
         phase_ptr = np.array([0, phases[0].size, phases[0].size + phases[1].size])
@@ -1215,12 +1248,15 @@ def _check_plan_memory(
     keep_policy: bool,
     itemsize: int,
     checkpoint_every: int | None,
+    scatter_buffers: int = 0,
 ) -> None:
     """Refuse a pass whose kept arrays cannot fit in memory, naming ``horizon``.
 
     The backward pass keeps ``V_t`` at the multiples of ``spacing``, ``V_H`` and ``V_0``,
     and for the first segment its ``spacing`` values or policies; a horizon of ``2**40`` on
-    a small MDP needs millions of them (numpy's own ``MemoryError`` names nothing).
+    a small MDP needs millions of them (numpy's own ``MemoryError`` names nothing).  The
+    forward pass adds ``scatter_buffers`` private arrivals vectors where the layout's
+    scatter is not colored.
     """
     segment = min(spacing, horizon)
     vectors = -(-horizon // spacing) + 2 + (0 if keep_policy else segment)
@@ -1229,6 +1265,7 @@ def _check_plan_memory(
         vectors * (8 * n_states + ARRAY_OVERHEAD_BYTES)
         + n_policies * (n_actions * n_states * itemsize + ARRAY_OVERHEAD_BYTES)
         + 16 * n_states * n_actions  # the cost and the summed visitation
+        + scatter_buffers * 8 * n_states
     )
     what = f"the compiled pass's {vectors} value vectors (checkpoints every {spacing} steps)"
     if n_policies:
@@ -1493,8 +1530,9 @@ def expected_visitation(
     else:
         spacing = max(1, min(int(checkpoint_every), horizon))
     _check_plan_memory(
-        horizon, n_states, n_actions, spacing, keep_policy, itemsize, checkpoint_every
-    )
+        horizon, n_states, n_actions, spacing, keep_policy, itemsize, checkpoint_every,
+        scatter_buffers=0 if lay.colored else lay.n_buffers,
+    )  # fmt: skip
 
     stored_type = policy_dtype if keep_policy else np.float64
     prob = _problem(

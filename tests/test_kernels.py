@@ -1009,3 +1009,24 @@ def test_results_are_the_same_bits_on_any_number_of_threads():
         assert int(threads) == n_threads
         digests.add(digest)
     assert len(digests) == 1, digests
+
+
+def test_wide_grids_keep_the_colored_scatter():
+    """Long rows give each chunk more scatter targets: the automatic layout then takes fewer
+    chunks (halving down to ``CHUNKS_PER_THREAD * LAYOUT_THREADS``) rather than the private
+    buffers that ``auto_chunks``'s count alone would need (one arrivals vector per chunk)."""
+    rows, cols = 40, 6000
+    text = "\n".join(
+        ["S" + "." * (cols - 1)] + ["." * cols] * (rows - 2) + ["." * (cols - 1) + "G"]
+    )
+    grid = mg.GridWorld.from_text(text, connectivity=8)
+    local = _kernels.local_transitions(grid.mdp)
+    automatic = _kernels.make_layout(local)
+    most = _kernels.auto_chunks(automatic.n_blocks)
+    crowded = _kernels.make_layout(local, n_chunks=most)
+    assert not crowded.colored and crowded.n_buffers == most
+    assert automatic.colored and automatic.n_buffers == 1
+    assert _kernels.CHUNKS_PER_THREAD * _kernels.LAYOUT_THREADS <= automatic.chunk_lo.size < most
+    # the chunks still cover every state once, in order
+    np.testing.assert_array_equal(automatic.chunk_lo[1:], automatic.chunk_hi[:-1])
+    assert automatic.chunk_lo[0] == 0 and automatic.chunk_hi[-1] == local.n_states
