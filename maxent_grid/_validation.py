@@ -579,7 +579,7 @@ def store_as(out: np.ndarray, values: np.ndarray, what: str) -> None:
         raise ValueError(
             f"{what} reach {largest:.3g}, beyond the range of float32 "
             f"({float(np.finfo(out.dtype).max):.3g}): dtype={out.dtype.name} would turn them "
-            "into inf (forbidden); ask for dtype=np.float64 (the default)."
+            "into infinities, which mean forbidden; ask for dtype=np.float64 (the default)."
         )
 
 

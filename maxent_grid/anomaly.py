@@ -80,6 +80,7 @@ from ._validation import (
     check_temperature,
     check_terminal_cost,
     readonly,
+    scalar_of,
 )
 from .dp import (
     SoftSolution,
@@ -1762,6 +1763,7 @@ def _check_miss_cost(miss_cost: Any) -> float:
     soft deadline that does not care whether the goal is reached (well defined, and
     continuous with small positive values), so it is allowed.
     """
+    miss_cost = scalar_of(miss_cost)  # a 0-d array, np.array(np.inf), is its scalar
     if isinstance(miss_cost, numbers.Real) and not isinstance(miss_cost, bool):
         if miss_cost == math.inf:
             return math.inf

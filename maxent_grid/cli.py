@@ -31,7 +31,7 @@ written atomically (temporary file, then rename) and reproducibly (the same comm
 same bytes).  A standard output that is closed (``>&-``) or full (``>/dev/full``) is reported
 the same way (one line, status 2; files already written stay complete); a pipe whose reader
 has gone (``| head -1``) ends quietly with status 141.  Ctrl-C stops a command with one line
-``maxent-grid: interrupted`` and status 130, leaving no partial file.  A solve of more than
+``maxent-grid: interrupted`` and status 130, leaving no partial file.  A solve of at least
 :data:`LONG_SOLVE_WORK` state-action-steps says so on stderr when stderr is a terminal.
 
 ``render`` defaults

@@ -171,7 +171,7 @@ class SoftSolution(FrozenArrays):
         """
         if self.temperature == 0.0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
-        return readonly(-self.initial_values / self.temperature)
+        return _log_partition(self.initial_values, self.temperature)
 
     def policy_at(self, t: int) -> np.ndarray:
         """The policy used at time ``t``, shape ``(n_states, n_actions)``.
@@ -197,6 +197,13 @@ class SoftSolution(FrozenArrays):
                 f"horizon is {self.horizon}: its policies are pi_0 .. pi_{self.horizon - 1})."
             )
         return self.policy[t]
+
+
+def _log_partition(values: np.ndarray, temperature: float) -> np.ndarray:
+    """``-V_0 / tau`` in ``values``' dtype, divided in float64: a float32 ``V_0`` of 1e33 at
+    ``tau = 1e-6`` would overflow to ``-inf`` ("infeasible"); a ValueError says so instead."""
+    log_z = -values.astype(np.float64, copy=False) / temperature
+    return readonly(as_dtype(log_z, values.dtype, "the log-partition values -V_0 / temperature"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -260,7 +267,7 @@ class ExpectedVisitation(FrozenArrays, NDArrayOperatorsMixin):
         """``log Z(s) = -V_0(s) / tau``; raises at temperature 0."""
         if self.temperature == 0.0:
             raise ValueError(MSG_LOG_PARTITION_AT_ZERO)
-        return readonly(-self.values / self.temperature)
+        return _log_partition(self.values, self.temperature)
 
     # --- the array protocol: the result stands for state_actions ----------------------
     def __array__(self, dtype: Any = None, copy: bool | None = None) -> np.ndarray:
@@ -551,11 +558,15 @@ def soft_value_iteration(
     dtype : {numpy.float64, numpy.float32}, default numpy.float64
         The precision of the returned arrays.  Every backup is computed in float64 either
         way, so a float32 solution is the float64 one rounded, bit for bit, in half the
-        memory (``12 H S A`` bytes instead of ``24 H S A``, most of it ``q_values`` and
-        ``policy``).  Rounded to float32, values near ``1e6`` keep about 0.06 of a cost
-        unit, and probabilities below about ``1.4e-45`` become 0, so a likelihood computed
-        from such a solution can be ``-inf`` where float64's is finite.  A finite value
-        beyond float32's range (``3.4e38``) is a ValueError, not ``inf``.
+        memory (``8 H S A + 4 (H + 1) S`` bytes instead of ``16 H S A + 8 (H + 1) S``:
+        ``q_values`` and ``policy``, then ``values``).  Rounded to float32, values near
+        ``1e6`` keep about 0.06 of a cost unit, and probabilities below about ``1.2e-38``
+        lose relative precision (below ``1.4e-45`` they become 0).  Functions that read
+        the solution work in float64 from it: :func:`forward_visitation` and the samplers
+        read ``policy`` one step at a time (no float64 copy of the whole array), and
+        :func:`~maxent_grid.trajectory_log_likelihood` reads ``q_values``, so it stays
+        finite where a rounded policy entry is 0.  A finite value beyond float32's range
+        (``3.4e38``) is a ValueError, not ``inf``; so is a ``log_partition`` beyond it.
 
     Returns
     -------
@@ -1175,11 +1186,41 @@ def _stationary_soft_value_iteration(
 
 
 # ------------------------------------------------------------------- forward passes
-def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray:
+class _RenormalisedSteps:
+    """A float32 time-varying policy ``(H, S, A)`` read one step at a time: ``steps[t]`` is
+    ``pi_t`` in float64 with its rows renormalised (the bits of renormalising the whole
+    array at once), so that no float64 copy of the whole array, nor of its row sums, is
+    made: a float32 :class:`SoftSolution` is asked for to halve the memory."""
+
+    ndim = 3
+
+    def __init__(self, policy: np.ndarray) -> None:
+        self.policy, self.shape = policy, policy.shape
+
+    def __getitem__(self, t: int) -> np.ndarray:
+        step = self.policy[t].astype(np.float64)
+        sums = step.sum(axis=-1)[:, None]
+        return np.divide(step, sums, out=np.zeros_like(step), where=sums > 0)
+
+
+def _zero_rows(policy: np.ndarray | _RenormalisedSteps) -> np.ndarray:
+    """Where a checked policy's row is all zeros (no allowed action): ``(H, S)`` or ``(S,)``."""
+    if isinstance(policy, _RenormalisedSteps):
+        return ~policy.policy.any(axis=-1)  # entries are >= 0: sum 0 iff all 0
+    return policy.sum(axis=-1) == 0
+
+
+def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray | _RenormalisedSteps:
+    """``policy`` checked (shape, ``[0, 1]``, rows summing to 1 or 0) as a float64 array,
+    or, for a float32 ``(H, S, A)`` array, as :class:`_RenormalisedSteps` (checked step by
+    step: no float64 copy).  Less precise rows are checked to their precision and
+    renormalised."""
     if isinstance(policy, SoftSolution):
         policy = policy.policy
     tolerance = sum_tolerance(policy)  # 8 eps for float32 rows, else SUM_TOLERANCE
-    array = as_float_array(policy, "policy")
+    stepwise = isinstance(policy, np.ndarray) and policy.dtype == np.float32 and policy.ndim == 3
+    # (a float64 copy of a float32 (H, S, A) policy would double its memory)
+    array = policy if stepwise else as_float_array(policy, "policy")
     shape = (mdp.n_states, mdp.n_actions)
     if array.ndim not in (2, 3) or array.shape[-2:] != shape:
         raise ValueError(
@@ -1190,15 +1231,20 @@ def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray:
     if (array < 0).any() or (array > 1 + tolerance).any():
         index = tuple(int(i) for i in np.argwhere((array < 0) | (array > 1 + tolerance))[0])
         raise ValueError(f"policy{list(index)} == {float(array[index])!r}, must lie in [0, 1].")
-    sums = array.sum(axis=-1)
     live = ~mdp.terminal
-    bad = (np.abs(sums - 1.0) > tolerance) & (sums != 0.0) & live
-    if bad.any():
-        index = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(
-            f"policy row {list(index)} sums to {float(sums[index])!r}; each row must sum to 1 "
-            "(or be all zeros where no action is possible)."
-        )
+    for t in range(array.shape[0]) if stepwise else [None]:
+        rows = array if t is None else array[t]
+        sums = rows.sum(axis=-1, dtype=np.float64)
+        bad = (np.abs(sums - 1.0) > tolerance) & (sums != 0.0) & live
+        if bad.any():
+            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            index = index if t is None else (t, *index)
+            raise ValueError(
+                f"policy row {list(index)} sums to {float(sums[index[-bad.ndim :]])!r}; each "
+                "row must sum to 1 (or be all zeros where no action is possible)."
+            )
+    if stepwise:
+        return _RenormalisedSteps(array)
     if tolerance > SUM_TOLERANCE:  # float32 rows: renormalised in float64
         array = np.divide(
             array, sums[..., None], out=np.zeros_like(array), where=sums[..., None] > 0
@@ -1395,7 +1441,7 @@ def forward_visitation(
 
     # a caller's rows may sum to 1 +- SUM_TOLERANCE, which would hide lost mass from the
     # cheap screen: the zero rows are found once, here
-    dead = pol.sum(axis=-1) == 0
+    dead = _zero_rows(pol)
     dead[..., terminal_index] = False
     dead_at = dead.__getitem__ if pol.ndim == 3 else (lambda t: dead)  # noqa: E731
     states, state_actions = _allocate_steps(

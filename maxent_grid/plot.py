@@ -1145,7 +1145,8 @@ def plot_learning_curve(
         ax = new_axes(figsize=(6.0, 4.0))
     for name, values in curves.items():
         drawn = np.flatnonzero(np.isfinite(values))  # +inf entries are left out
-        ax.plot(drawn, values[drawn], label=name, linewidth=1.8)
+        marker = "o" if drawn.size == 1 else None  # a line of one point would not show
+        ax.plot(drawn, values[drawn], label=name, linewidth=1.8, marker=marker)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     if log:

@@ -350,8 +350,10 @@ def _log_policy(solution: SoftSolution, xi: Trajectory) -> np.ndarray:
         q_rows, policy = solution.q_values[t, s], solution.policy[t, s, a]
     if solution.temperature == 0.0:
         with np.errstate(divide="ignore"):
-            return np.log(policy)
-    return _log_policy_entries(q_rows, a, solution.temperature)
+            return np.log(policy.astype(np.float64))
+    # in float64 whatever the solution's dtype: a float32 Q divided by a small temperature
+    # would overflow (Q = 1e33 at tau = 1e-6)
+    return _log_policy_entries(q_rows.astype(np.float64), a, solution.temperature)
 
 
 def trajectory_log_likelihood(

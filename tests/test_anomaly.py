@@ -974,6 +974,14 @@ def test_miss_cost_zero_and_inf_are_allowed_and_minus_inf_is_not_finite():
     assert hard.sum() == pytest.approx(1.0)
     with pytest.raises(ValueError, match=r"^miss_cost == -inf, must be finite"):
         an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=-math.inf)
+    # numpy spellings of inf and of a number read as the scalar they hold
+    for spelling in (np.array(np.inf), np.float32(np.inf)):
+        same = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=spelling)
+        np.testing.assert_array_equal(same, hard)
+    two = an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=np.array(2.0))
+    np.testing.assert_array_equal(
+        two, an.forecast_goals(GRID.mdp, COST, prefix, [8, 2], horizon=4, miss_cost=2.0)
+    )
 
 
 def test_gradient_diagnostics_accept_an_unused_valid_rng():

@@ -574,6 +574,10 @@ def test_learning_curve_leaves_out_plus_inf_evaluations():
     ax = plot.plot_learning_curve([2.0, np.inf, 1.0], log=True)
     assert ax.get_yscale() == "log" and np.isfinite(ax.get_ylim()).all()
     plot.figure_bytes(ax, ".png")  # renders
+    # a curve left with one point (or of one evaluation) is a marker: a line would not show
+    ax = plot.plot_learning_curve({"loss": [np.inf, 2.0, np.inf], "one": [3.0], "two": [1, 2]})
+    assert [line.get_marker() for line in ax.lines] == ["o", "o", "None"]
+    np.testing.assert_array_equal(ax.lines[0].get_xdata(), [1])
 
 
 @pytest.mark.parametrize(

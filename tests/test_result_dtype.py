@@ -12,6 +12,8 @@ would turn into ``inf``).
 
 from __future__ import annotations
 
+import tracemalloc
+
 import numpy as np
 import pytest
 from reference import (
@@ -156,25 +158,100 @@ def test_float32_expected_visitation_is_the_float64_one_rounded(backend, horizon
     assert np.asarray(ev32).dtype == np.float32
 
 
-def test_float32_halves_the_memory():
-    grid = mg.make_random_map((10, 10), rng=0)
+def peak_bytes(function):
+    """The result of ``function()`` and the peak of memory allocated while it ran
+    (tracemalloc, which sees numpy's arrays)."""
+    tracemalloc.start()
+    try:
+        result = function()
+        return result, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_float32_halves_the_peak_memory():
+    """Of the solve, and of the forward pass that reads the float32 solution: no float64
+    copy of the whole (H, S, A) policy is made."""
+    grid = mg.make_random_map((24, 24), rng=0, slip=0.1)
     cost = grid.cost({name: 1.0 for name in grid.feature_names})
-    sol64 = mg.soft_value_iteration(grid.mdp, cost, horizon=20)
-    sol32 = mg.soft_value_iteration(grid.mdp, cost, horizon=20, dtype=F32)
-    for name in ("values", "q_values", "policy"):
-        assert getattr(sol32, name).nbytes * 2 == getattr(sol64, name).nbytes
+    mdp = grid.mdp
+    mg.forward_visitation(mdp, mg.soft_value_iteration(mdp, cost, horizon=2))  # warm caches
+
+    def solve(dtype):
+        return mg.soft_value_iteration(mdp, cost, horizon=300, dtype=dtype)
+
+    sol64, solve64 = peak_bytes(lambda: solve(np.float64))
+    sol32, solve32 = peak_bytes(lambda: solve(F32))
+    results = 8 * (2 * sol64.q_values.size + sol64.values.size)
+    assert solve64 >= results and solve32 < 0.6 * solve64
+    _, forward64 = peak_bytes(lambda: mg.forward_visitation(mdp, sol64))
+    _, forward32 = peak_bytes(lambda: mg.forward_visitation(mdp, sol32, dtype=F32))
+    assert forward32 < 0.6 * forward64
 
 
-def test_the_memory_check_counts_float32_bytes():
-    """A horizon too large in float64 names half the bytes in float32."""
+def test_a_float32_policy_is_read_step_by_step_with_the_same_bits():
+    """The float32 policy, renormalised one step at a time, gives the visitation and the
+    samples of the same policy renormalised whole in float64."""
+    grid = mg.make_random_map((10, 10), rng=4, slip=0.2)
+    cost = grid.cost({name: 1.0 for name in grid.feature_names})
+    policy = mg.soft_value_iteration(grid.mdp, cost, horizon=15, dtype=F32).policy
+    sums = policy.sum(axis=-1, dtype=np.float64)[..., None]
+    whole = np.divide(policy.astype(np.float64), sums, out=np.zeros(policy.shape), where=sums > 0)
+    stepwise = mg.forward_visitation(grid.mdp, policy)
+    reference = mg.forward_visitation(grid.mdp, whole)
+    np.testing.assert_array_equal(stepwise.states, reference.states)
+    np.testing.assert_array_equal(stepwise.state_actions, reference.state_actions)
+    paths = mg.sample_trajectories(grid.mdp, policy, 6, rng=1)
+    again = mg.sample_trajectories(grid.mdp, whole, 6, rng=1)
+    for a, b in zip(paths, again, strict=True):
+        np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_a_horizon_that_fits_only_in_float32_is_accepted(monkeypatch):
+    """The memory check counts 4 bytes per entry for float32: with room for 0.75 of the
+    float64 solution, float64 is refused (naming horizon) and float32 runs."""
+    from maxent_grid import _validation
+
+    grid = mg.make_random_map((8, 8), rng=0)
+    cost = grid.cost({name: 1.0 for name in grid.feature_names})
+    horizon = 2000
+    n_bytes = 8 * ((horizon + 1) * grid.n_states + 2 * horizon * grid.n_states * grid.n_actions)
+    monkeypatch.setattr(_validation, "memory_limit", lambda: int(0.75 * n_bytes))
+    with pytest.raises(ValueError, match=f"horizon == {horizon} is too large"):
+        mg.soft_value_iteration(grid.mdp, cost, horizon=horizon)
+    sol = mg.soft_value_iteration(grid.mdp, cost, horizon=horizon, dtype=F32)
+    assert sol.policy.dtype == np.float32 and sol.policy.shape[0] == horizon
+
+
+def test_log_partition_beyond_float32_is_an_error_and_likelihoods_stay_finite():
+    """-V_0 / tau is divided in float64: at cost 1e33 and tau 1e-6 float32 would give -inf
+    (infeasible); a likelihood is computed from Q in float64 too."""
     grid = mg.GridWorld.from_text("S..\n..G")
-    cost = grid.cost({"step_length": 1.0})
-    messages = []
-    for dtype in (np.float64, np.float32):
-        with pytest.raises(ValueError, match="horizon == 10000000000000 is too large") as info:
-            mg.soft_value_iteration(grid.mdp, cost, horizon=10**13, dtype=dtype)
-        messages.append(str(info.value))
-    assert messages[0] != messages[1]
+    cost = grid.cost({"step_length": 1e33})
+    sol32 = mg.soft_value_iteration(grid.mdp, cost, horizon=4, temperature=1e-6, dtype=F32)
+    sol64 = mg.soft_value_iteration(grid.mdp, cost, horizon=4, temperature=1e-6)
+    with pytest.raises(ValueError, match="log-partition values .* beyond the range of float32"):
+        _ = sol32.log_partition
+    ev32 = mg.expected_visitation(
+        grid.mdp, cost, horizon=4, temperature=1e-6, backend="numpy", dtype=F32
+    )
+    with pytest.raises(ValueError, match="log-partition values"):
+        _ = ev32.log_partition
+    detour = mg.Trajectory([0, 1, 0, 1], [1, 3, 1])  # right, left, right
+    exact = mg.trajectory_log_likelihood(grid.mdp, sol64, detour)
+    rounded = mg.trajectory_log_likelihood(grid.mdp, sol32, detour)
+    assert np.isfinite(rounded) and rounded == pytest.approx(exact, rel=1e-6)
+    # where float32 holds it, log Z is float64's rounded
+    small = mg.soft_value_iteration(
+        grid.mdp, grid.cost({"step_length": 1.0}), horizon=4, temperature=0.5, dtype=F32
+    )
+    exact_small = (
+        -mg.soft_value_iteration(
+            grid.mdp, grid.cost({"step_length": 1.0}), horizon=4, temperature=0.5
+        ).values[0]
+        / 0.5
+    )
+    assert_rounded(small.log_partition, exact_small)
 
 
 def test_float32_keeps_inf_as_forbidden():
