@@ -1049,10 +1049,13 @@ def make_layout(
     ``scatter="colored"`` runs even and odd chunks in two phases into one buffer; it is
     valid when no two chunks of one phase share a scatter target (checked: a ValueError if
     forced and invalid).  ``"private"`` gives every chunk its own buffer; ``"auto"`` prefers
-    colored.  ``n_chunks`` defaults to :func:`auto_chunks` and ``block_size`` to
-    :func:`auto_block_size` for ``LAYOUT_THREADS``: functions of the problem's size only, so
-    that the results are the same bits whatever the number of threads (the thread count
-    decides only which thread computes which chunk, ``chunk_order``).
+    colored.  ``block_size`` defaults to :func:`auto_block_size` for ``LAYOUT_THREADS``.
+    ``n_chunks`` defaults to the most chunks, from :func:`auto_chunks` halving down to
+    ``CHUNKS_PER_THREAD * LAYOUT_THREADS`` (16), whose scatter is colored; where none is,
+    and for ``scatter="private"``, 16 chunks with a private buffer each (fewer buffers to
+    fill and sum).  Both are functions of the problem's size only, so that the results are
+    the same bits whatever the number of threads (the thread count decides only which
+    thread computes which chunk, ``chunk_order``).
     """
     if scatter not in ("auto", "colored", "private"):
         raise ValueError(f"scatter == {scatter!r}, must be 'auto', 'colored' or 'private'.")
@@ -1092,15 +1095,15 @@ def make_layout(
     block_target_lo = np.minimum.reduceat(neighbours_t.min(axis=0), block_starts)
     block_target_hi = np.maximum.reduceat(neighbours_t.max(axis=0), block_starts)
     candidates = [n_chunks]
-    if automatic and scatter == "private":
-        candidates = [min(auto_chunks(n_blocks), n_blocks)]
-    elif automatic:
+    if automatic:
         floor = min(CHUNKS_PER_THREAD * LAYOUT_THREADS, n_blocks)
         count = min(auto_chunks(n_blocks), n_blocks)
         candidates = [count]
         while count > floor:
             count = max(floor, count // 2)
             candidates.append(count)
+        if scatter == "private":  # as many private buffers as "auto" falls back to
+            candidates = [floor]
     for n_chunks in candidates:
         blocks = (np.arange(n_chunks + 1, dtype=np.int64) * n_blocks) // n_chunks
         valid = _colored_scatter_valid(blocks, block_target_lo, block_target_hi)

@@ -202,7 +202,16 @@ class SoftSolution(FrozenArrays):
 def _log_partition(values: np.ndarray, temperature: float) -> np.ndarray:
     """``-V_0 / tau`` in ``values``' dtype, divided in float64: a float32 ``V_0`` of 1e33 at
     ``tau = 1e-6`` would overflow to ``-inf`` ("infeasible"); a ValueError says so instead."""
-    log_z = -values.astype(np.float64, copy=False) / temperature
+    with np.errstate(over="ignore"):
+        log_z = -values.astype(np.float64, copy=False) / temperature
+    overflow = np.isinf(log_z) & np.isfinite(values)
+    if overflow.any():
+        state = int(np.argmax(overflow))
+        raise ValueError(
+            f"log_partition overflows float64: V_0[{state}] == {float(values[state]):.3g} "
+            f"divided by temperature == {temperature:.3g} is beyond 1.8e308 (it would read "
+            "as -inf, infeasible); work with values / temperature in cost units instead."
+        )
     return readonly(as_dtype(log_z, values.dtype, "the log-partition values -V_0 / temperature"))
 
 
@@ -1218,7 +1227,12 @@ def _check_policy(policy: Any, mdp: TabularMDP) -> np.ndarray | _RenormalisedSte
     if isinstance(policy, SoftSolution):
         policy = policy.policy
     tolerance = sum_tolerance(policy)  # 8 eps for float32 rows, else SUM_TOLERANCE
-    stepwise = isinstance(policy, np.ndarray) and policy.dtype == np.float32 and policy.ndim == 3
+    stepwise = (
+        isinstance(policy, np.ndarray)
+        and not isinstance(policy, np.ma.MaskedArray)  # as_float_array refuses a mask
+        and policy.dtype == np.float32
+        and policy.ndim == 3
+    )
     # (a float64 copy of a float32 (H, S, A) policy would double its memory)
     array = policy if stepwise else as_float_array(policy, "policy")
     shape = (mdp.n_states, mdp.n_actions)

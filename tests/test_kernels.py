@@ -1030,3 +1030,16 @@ def test_wide_grids_keep_the_colored_scatter():
     # the chunks still cover every state once, in order
     np.testing.assert_array_equal(automatic.chunk_lo[1:], automatic.chunk_hi[:-1])
     assert automatic.chunk_lo[0] == 0 and automatic.chunk_hi[-1] == local.n_states
+
+
+def test_private_scatter_takes_the_chunks_auto_falls_back_to():
+    """Where no chunk count gives a colored scatter (a 20 x 3000 grid: chunks of 2048-4096
+    states span about one row), "auto" and "private" give the same 16 chunks."""
+    text = "\n".join(["S" + "." * 2999] + ["." * 3000] * 18 + ["." * 2999 + "G"])
+    local = _kernels.local_transitions(mg.GridWorld.from_text(text, connectivity=8).mdp)
+    automatic = _kernels.make_layout(local)
+    private = _kernels.make_layout(local, scatter="private")
+    assert not automatic.colored and not private.colored
+    floor = _kernels.CHUNKS_PER_THREAD * _kernels.LAYOUT_THREADS
+    assert automatic.chunk_lo.size == private.chunk_lo.size == floor == automatic.n_buffers
+    np.testing.assert_array_equal(automatic.chunk_lo, private.chunk_lo)

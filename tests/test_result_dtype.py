@@ -316,3 +316,26 @@ def test_values_beyond_float32_are_an_error_not_inf():
             terminal_cost=np.full(grid.mdp.n_states, 1e39),
             dtype=F32,
         )
+
+
+def test_a_masked_float32_policy_is_refused_as_a_float64_one_is():
+    grid = mg.GridWorld.from_text("S..\n..G")
+    policy = mg.soft_value_iteration(
+        grid.mdp, grid.cost({"step_length": 1.0}), horizon=3, temperature=0.0, dtype=F32
+    ).policy
+    masked = np.ma.masked_array(policy.copy(), mask=np.zeros(policy.shape, dtype=bool))
+    masked.mask[0, 0, 0] = True
+    for dtype in (F32, np.float64):
+        with pytest.raises(TypeError, match="policy is a masked array; its mask would be dropped"):
+            mg.forward_visitation(grid.mdp, masked.astype(dtype))
+
+
+def test_a_log_partition_beyond_float64_is_an_error_not_minus_inf():
+    grid = mg.GridWorld.from_text("S..G")
+    cost = grid.cost({"step_length": 1e30})
+    for dtype in (np.float64, F32):
+        sol = mg.soft_value_iteration(grid.mdp, cost, horizon=3, temperature=1e-300, dtype=dtype)
+        with pytest.raises(
+            ValueError, match=r"log_partition overflows float64: V_0\[0\] == 3e\+30"
+        ):
+            _ = sol.log_partition
