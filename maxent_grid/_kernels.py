@@ -168,8 +168,11 @@ CHUNKS_PER_THREAD = 8
 #: threads numba runs: the chunks fix the order in which the forward pass adds arrivals
 #: into ``D_{t+1}``, so a layout sized by the machine's thread count gave results that
 #: differed in the last bits (about 1e-15) from one thread count to another.  With a fixed
-#: layout the bits are the same on 1, 2 or 16 threads; the threads share the
-#: ``CHUNKS_PER_THREAD * LAYOUT_THREADS`` chunks.
+#: layout the bits are the same on 1, 2 or 16 threads; the threads share its chunks, from
+#: ``CHUNKS_PER_THREAD * LAYOUT_THREADS`` (16) on small problems up to ``MAX_CHUNKS`` on
+#: large ones (:func:`auto_chunks`).  Machines with many more threads than 2 may balance a
+#: mid-sized problem (16-32 chunks) less well than a layout of their own would; this
+#: 2-core machine cannot measure it.
 LAYOUT_THREADS = 2
 #: The most chunks a layout has: large problems get up to this many (two blocks each at
 #: least), so that machines with more threads than ``LAYOUT_THREADS`` share them finely.
