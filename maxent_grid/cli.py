@@ -1049,11 +1049,16 @@ def note_long_solve(command: str, mdp: Any, horizon: int, stream: Any = None) ->
     will take a while, when its work reaches :data:`LONG_SOLVE_WORK`; return whether it did.
 
     Silent when the stream is not a terminal (piped or redirected), as :class:`Progress` is,
-    so that scripts see only errors on stderr.
+    so that scripts see only errors on stderr, and beyond the work limit
+    (:data:`~maxent_grid._validation.MAX_BACKUP_ENTRIES`), which the solve refuses at once.
     """
+    from ._validation import MAX_BACKUP_ENTRIES
+
     stream = sys.stderr if stream is None else stream
     work = mdp.n_states * mdp.n_actions * horizon
     if work < LONG_SOLVE_WORK or not getattr(stream, "isatty", lambda: False)():
+        return False
+    if work > MAX_BACKUP_ENTRIES:  # the solve refuses it at once, with its own message
         return False
     stream.write(
         f"{PROG} {command}: solving {mdp.n_states:,} states x {mdp.n_actions} actions x "

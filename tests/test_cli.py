@@ -780,6 +780,12 @@ def test_a_long_solve_is_silent_when_stderr_is_not_a_terminal(tmp_path):
     assert (tmp_path / "stderr.txt").read_text() == ""
     assert cli.note_long_solve("render", grid.mdp, 10**9, stream=_FakeTerminal())
     assert not cli.note_long_solve("render", grid.mdp, 10, stream=_FakeTerminal())
+    # beyond the work limit the solve refuses at once: no "takes a while" before the error
+    from maxent_grid._validation import MAX_BACKUP_ENTRIES
+
+    beyond = MAX_BACKUP_ENTRIES // (grid.mdp.n_states * grid.mdp.n_actions) + 1
+    assert cli.note_long_solve("render", grid.mdp, beyond - 1, stream=_FakeTerminal())
+    assert not cli.note_long_solve("render", grid.mdp, beyond, stream=_FakeTerminal())
 
 
 def test_ctrl_c_stops_with_one_line_and_no_file(monkeypatch, tmp_path, capsys):
