@@ -199,6 +199,19 @@ class SoftSolution(FrozenArrays):
         return self.policy[t]
 
 
+def _with_dtype(result: Any, dtype: np.dtype, **fields: str) -> Any:
+    """``result`` (a frozen result) with its array ``fields`` in ``dtype``, each checked by
+    :func:`~maxent_grid._validation.as_dtype` under the name given; ``result`` itself when
+    they already are."""
+    if all(getattr(result, field).dtype == dtype for field in fields):
+        return result
+    converted = {
+        field: readonly(as_dtype(getattr(result, field), dtype, what))
+        for field, what in fields.items()
+    }
+    return dataclasses.replace(result, **converted)
+
+
 def _log_partition(values: np.ndarray, temperature: float) -> np.ndarray:
     """``-V_0 / tau`` in ``values``' dtype, divided in float64: a float32 ``V_0`` of 1e33 at
     ``tau = 1e-6`` would overflow to ``-inf`` ("infeasible"); a ValueError says so instead."""
@@ -637,13 +650,8 @@ def soft_value_iteration(
         sol = _stationary_soft_value_iteration(
             matrix, cost, c_term, tau, gamma, terminal_index, mdp, tol, max_iter, method
         )
-        if dtype == sol.values.dtype:
-            return sol
-        return dataclasses.replace(
-            sol,
-            values=readonly(as_dtype(sol.values, dtype, "the values V")),
-            q_values=readonly(as_dtype(sol.q_values, dtype, "the q_values Q")),
-            policy=readonly(as_dtype(sol.policy, dtype, "the policy")),
+        return _with_dtype(
+            sol, dtype, values="the values V", q_values="the q_values Q", policy="the policy"
         )
 
     values, q_values, policy = _allocate_steps(
@@ -1445,13 +1453,8 @@ def forward_visitation(
         policy_at = lambda t: pol  # noqa: E731
     else:
         occ = _occupancy(mdp, pol, terminal_index, dist0, discount, tol, max_iter)
-        if dtype == occ.states.dtype:
-            return occ
-        return dataclasses.replace(
-            occ,
-            states=readonly(as_dtype(occ.states, dtype, "the occupancy's visits")),
-            state_actions=readonly(as_dtype(occ.state_actions, dtype, "the occupancy's visits")),
-        )
+        visits = "the occupancy's visits"
+        return _with_dtype(occ, dtype, states=visits, state_actions=visits)
 
     # a caller's rows may sum to 1 +- SUM_TOLERANCE, which would hide lost mass from the
     # cheap screen: the zero rows are found once, here

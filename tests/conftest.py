@@ -119,3 +119,20 @@ def zero_cost_cycle_problem() -> Problem:
         1.0,
         1.0,
     )
+
+
+class FakeTerminal:
+    """A stream that says it is a terminal (``isatty``) and keeps what is written to it, for
+    the CLI's terminal-only output (progress bar, long-solve note)."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass

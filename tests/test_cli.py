@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FakeTerminal
 
 import maxent_grid as mg
 from maxent_grid import cli
@@ -732,29 +733,13 @@ def test_the_dash_hint_only_follows_a_value(capsys):
         assert line == f"{ERROR_PREFIX}argument --figsize: expected one argument"
 
 
-class _FakeTerminal:
-    """A stderr that says it is a terminal and keeps what is written."""
-
-    def __init__(self):
-        self.text = ""
-
-    def isatty(self):
-        return True
-
-    def write(self, text):
-        self.text += text
-
-    def flush(self):
-        pass
-
-
 def test_a_long_solve_says_so_on_a_terminal(monkeypatch, tmp_path):
     """render, score and sample announce a solve of LONG_SOLVE_WORK state-action-steps or
     more on a terminal's stderr (here the threshold is lowered to the classroom map's)."""
     grid = mg.load_map("classroom")
     work = grid.mdp.n_states * grid.mdp.n_actions * 24
     monkeypatch.setattr(cli, "LONG_SOLVE_WORK", work)
-    terminal = _FakeTerminal()
+    terminal = FakeTerminal()
     monkeypatch.setattr(sys, "stderr", terminal)
     out = tmp_path / "long.png"
     argv = ["render", "classroom", "--horizon", "24", *SMALL, "-o", str(out)]
@@ -778,14 +763,14 @@ def test_a_long_solve_is_silent_when_stderr_is_not_a_terminal(tmp_path):
     with open(tmp_path / "stderr.txt", "w") as handle:
         assert not cli.note_long_solve("render", grid.mdp, 10**9, stream=handle)
     assert (tmp_path / "stderr.txt").read_text() == ""
-    assert cli.note_long_solve("render", grid.mdp, 10**9, stream=_FakeTerminal())
-    assert not cli.note_long_solve("render", grid.mdp, 10, stream=_FakeTerminal())
+    assert cli.note_long_solve("render", grid.mdp, 10**9, stream=FakeTerminal())
+    assert not cli.note_long_solve("render", grid.mdp, 10, stream=FakeTerminal())
     # beyond the work limit the solve refuses at once: no "takes a while" before the error
     from maxent_grid._validation import MAX_BACKUP_ENTRIES
 
     beyond = MAX_BACKUP_ENTRIES // (grid.mdp.n_states * grid.mdp.n_actions) + 1
-    assert cli.note_long_solve("render", grid.mdp, beyond - 1, stream=_FakeTerminal())
-    assert not cli.note_long_solve("render", grid.mdp, beyond, stream=_FakeTerminal())
+    assert cli.note_long_solve("render", grid.mdp, beyond - 1, stream=FakeTerminal())
+    assert not cli.note_long_solve("render", grid.mdp, beyond, stream=FakeTerminal())
 
 
 def test_ctrl_c_stops_with_one_line_and_no_file(monkeypatch, tmp_path, capsys):

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import FakeTerminal
 from PIL import Image
 
 import maxent_grid as mg
@@ -243,20 +244,7 @@ def test_fit_and_score_with_slip_do_not_enforce_the_goal(tmp_path):
 
 
 def test_progress_bar_on_a_terminal():
-    class FakeTTY:
-        def __init__(self):
-            self.text = ""
-
-        def isatty(self):
-            return True
-
-        def write(self, text):
-            self.text += text
-
-        def flush(self):
-            pass
-
-    stream = FakeTTY()
+    stream = FakeTerminal()
     bar = cli.Progress(10, "fit", stream=stream)
     bar(5, 1.25)
     bar.close()
