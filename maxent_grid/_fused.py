@@ -23,6 +23,8 @@ from ._kernel_math import (
 STRIDE = 4096
 #: The shapes ``(n_actions, n_neighbours)`` that have a fused kernel.
 SHAPES = ((8, 8), (4, 5))
+#: Non-zero weights per action of the sparse kernels.
+SPARSE = 3
 
 
 @njit(**EXACT_JIT)
@@ -386,6 +388,291 @@ def backup_8x8_policy(
         q7 = q7 + w5_7 * v5
         q7 = q7 + w6_7 * v6
         q7 = q7 + w7_7 * v7
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+        store_output(p4, pol_lo + j, e4 * inverse)
+        store_output(p5, pol_lo + j, e5 * inverse)
+        store_output(p6, pol_lo + j, e6 * inverse)
+        store_output(p7, pol_lo + j, e7 * inverse)
+
+
+@njit(**EXACT_JIT)
+def backup_8x8_sparse(
+    slot_p,
+    weight_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+):
+    """V_t of a run, 3 weights per action (8 actions, 8 neighbours)."""
+    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    u0_0 = weight_p[0, 0]
+    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    u0_1 = weight_p[0, 1]
+    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    u0_2 = weight_p[0, 2]
+    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    u1_0 = weight_p[1, 0]
+    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    u1_1 = weight_p[1, 1]
+    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    u1_2 = weight_p[1, 2]
+    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    u2_0 = weight_p[2, 0]
+    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    u2_1 = weight_p[2, 1]
+    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    u2_2 = weight_p[2, 2]
+    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    u3_0 = weight_p[3, 0]
+    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    u3_1 = weight_p[3, 1]
+    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    u3_2 = weight_p[3, 2]
+    o4_0 = slot_p[4, 0] * 4096 + j_lo
+    u4_0 = weight_p[4, 0]
+    o4_1 = slot_p[4, 1] * 4096 + j_lo
+    u4_1 = weight_p[4, 1]
+    o4_2 = slot_p[4, 2] * 4096 + j_lo
+    u4_2 = weight_p[4, 2]
+    o5_0 = slot_p[5, 0] * 4096 + j_lo
+    u5_0 = weight_p[5, 0]
+    o5_1 = slot_p[5, 1] * 4096 + j_lo
+    u5_1 = weight_p[5, 1]
+    o5_2 = slot_p[5, 2] * 4096 + j_lo
+    u5_2 = weight_p[5, 2]
+    o6_0 = slot_p[6, 0] * 4096 + j_lo
+    u6_0 = weight_p[6, 0]
+    o6_1 = slot_p[6, 1] * 4096 + j_lo
+    u6_1 = weight_p[6, 1]
+    o6_2 = slot_p[6, 2] * 4096 + j_lo
+    u6_2 = weight_p[6, 2]
+    o7_0 = slot_p[7, 0] * 4096 + j_lo
+    u7_0 = weight_p[7, 0]
+    o7_1 = slot_p[7, 1] * 4096 + j_lo
+    u7_1 = weight_p[7, 1]
+    o7_2 = slot_p[7, 2] * 4096 + j_lo
+    u7_2 = weight_p[7, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    for j in range(width):
+        q0 = 0.0 + u0_0 * load_input(vl, o0_0 + j)
+        q0 = q0 + u0_1 * load_input(vl, o0_1 + j)
+        q0 = q0 + u0_2 * load_input(vl, o0_2 + j)
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * load_input(vl, o1_0 + j)
+        q1 = q1 + u1_1 * load_input(vl, o1_1 + j)
+        q1 = q1 + u1_2 * load_input(vl, o1_2 + j)
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * load_input(vl, o2_0 + j)
+        q2 = q2 + u2_1 * load_input(vl, o2_1 + j)
+        q2 = q2 + u2_2 * load_input(vl, o2_2 + j)
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * load_input(vl, o3_0 + j)
+        q3 = q3 + u3_1 * load_input(vl, o3_1 + j)
+        q3 = q3 + u3_2 * load_input(vl, o3_2 + j)
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + u4_0 * load_input(vl, o4_0 + j)
+        q4 = q4 + u4_1 * load_input(vl, o4_1 + j)
+        q4 = q4 + u4_2 * load_input(vl, o4_2 + j)
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + u5_0 * load_input(vl, o5_0 + j)
+        q5 = q5 + u5_1 * load_input(vl, o5_1 + j)
+        q5 = q5 + u5_2 * load_input(vl, o5_2 + j)
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + u6_0 * load_input(vl, o6_0 + j)
+        q6 = q6 + u6_1 * load_input(vl, o6_1 + j)
+        q6 = q6 + u6_2 * load_input(vl, o6_2 + j)
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + u7_0 * load_input(vl, o7_0 + j)
+        q7 = q7 + u7_1 * load_input(vl, o7_1 + j)
+        q7 = q7 + u7_2 * load_input(vl, o7_2 + j)
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_8x8_sparse_policy(
+    slot_p,
+    weight_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of a run, 3 weights per action (8 actions, 8 neighbours)."""
+    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    u0_0 = weight_p[0, 0]
+    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    u0_1 = weight_p[0, 1]
+    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    u0_2 = weight_p[0, 2]
+    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    u1_0 = weight_p[1, 0]
+    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    u1_1 = weight_p[1, 1]
+    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    u1_2 = weight_p[1, 2]
+    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    u2_0 = weight_p[2, 0]
+    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    u2_1 = weight_p[2, 1]
+    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    u2_2 = weight_p[2, 2]
+    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    u3_0 = weight_p[3, 0]
+    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    u3_1 = weight_p[3, 1]
+    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    u3_2 = weight_p[3, 2]
+    o4_0 = slot_p[4, 0] * 4096 + j_lo
+    u4_0 = weight_p[4, 0]
+    o4_1 = slot_p[4, 1] * 4096 + j_lo
+    u4_1 = weight_p[4, 1]
+    o4_2 = slot_p[4, 2] * 4096 + j_lo
+    u4_2 = weight_p[4, 2]
+    o5_0 = slot_p[5, 0] * 4096 + j_lo
+    u5_0 = weight_p[5, 0]
+    o5_1 = slot_p[5, 1] * 4096 + j_lo
+    u5_1 = weight_p[5, 1]
+    o5_2 = slot_p[5, 2] * 4096 + j_lo
+    u5_2 = weight_p[5, 2]
+    o6_0 = slot_p[6, 0] * 4096 + j_lo
+    u6_0 = weight_p[6, 0]
+    o6_1 = slot_p[6, 1] * 4096 + j_lo
+    u6_1 = weight_p[6, 1]
+    o6_2 = slot_p[6, 2] * 4096 + j_lo
+    u6_2 = weight_p[6, 2]
+    o7_0 = slot_p[7, 0] * 4096 + j_lo
+    u7_0 = weight_p[7, 0]
+    o7_1 = slot_p[7, 1] * 4096 + j_lo
+    u7_1 = weight_p[7, 1]
+    o7_2 = slot_p[7, 2] * 4096 + j_lo
+    u7_2 = weight_p[7, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    p4 = policy[4]
+    p5 = policy[5]
+    p6 = policy[6]
+    p7 = policy[7]
+    for j in range(width):
+        q0 = 0.0 + u0_0 * load_input(vl, o0_0 + j)
+        q0 = q0 + u0_1 * load_input(vl, o0_1 + j)
+        q0 = q0 + u0_2 * load_input(vl, o0_2 + j)
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * load_input(vl, o1_0 + j)
+        q1 = q1 + u1_1 * load_input(vl, o1_1 + j)
+        q1 = q1 + u1_2 * load_input(vl, o1_2 + j)
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * load_input(vl, o2_0 + j)
+        q2 = q2 + u2_1 * load_input(vl, o2_1 + j)
+        q2 = q2 + u2_2 * load_input(vl, o2_2 + j)
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * load_input(vl, o3_0 + j)
+        q3 = q3 + u3_1 * load_input(vl, o3_1 + j)
+        q3 = q3 + u3_2 * load_input(vl, o3_2 + j)
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + u4_0 * load_input(vl, o4_0 + j)
+        q4 = q4 + u4_1 * load_input(vl, o4_1 + j)
+        q4 = q4 + u4_2 * load_input(vl, o4_2 + j)
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + u5_0 * load_input(vl, o5_0 + j)
+        q5 = q5 + u5_1 * load_input(vl, o5_1 + j)
+        q5 = q5 + u5_2 * load_input(vl, o5_2 + j)
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + u6_0 * load_input(vl, o6_0 + j)
+        q6 = q6 + u6_1 * load_input(vl, o6_1 + j)
+        q6 = q6 + u6_2 * load_input(vl, o6_2 + j)
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + u7_0 * load_input(vl, o7_0 + j)
+        q7 = q7 + u7_1 * load_input(vl, o7_1 + j)
+        q7 = q7 + u7_2 * load_input(vl, o7_2 + j)
         q7 = q7 * discount + load_input(c7, c_lo + j)
         low = q0
         low = q1 if q1 < low else low
@@ -799,6 +1086,171 @@ def backup_4x5_policy(
 
 
 @njit(**EXACT_JIT)
+def backup_4x5_sparse(
+    slot_p,
+    weight_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+):
+    """V_t of a run, 3 weights per action (4 actions, 5 neighbours)."""
+    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    u0_0 = weight_p[0, 0]
+    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    u0_1 = weight_p[0, 1]
+    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    u0_2 = weight_p[0, 2]
+    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    u1_0 = weight_p[1, 0]
+    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    u1_1 = weight_p[1, 1]
+    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    u1_2 = weight_p[1, 2]
+    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    u2_0 = weight_p[2, 0]
+    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    u2_1 = weight_p[2, 1]
+    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    u2_2 = weight_p[2, 2]
+    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    u3_0 = weight_p[3, 0]
+    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    u3_1 = weight_p[3, 1]
+    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    u3_2 = weight_p[3, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    for j in range(width):
+        q0 = 0.0 + u0_0 * load_input(vl, o0_0 + j)
+        q0 = q0 + u0_1 * load_input(vl, o0_1 + j)
+        q0 = q0 + u0_2 * load_input(vl, o0_2 + j)
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * load_input(vl, o1_0 + j)
+        q1 = q1 + u1_1 * load_input(vl, o1_1 + j)
+        q1 = q1 + u1_2 * load_input(vl, o1_2 + j)
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * load_input(vl, o2_0 + j)
+        q2 = q2 + u2_1 * load_input(vl, o2_1 + j)
+        q2 = q2 + u2_2 * load_input(vl, o2_2 + j)
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * load_input(vl, o3_0 + j)
+        q3 = q3 + u3_1 * load_input(vl, o3_1 + j)
+        q3 = q3 + u3_2 * load_input(vl, o3_2 + j)
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_4x5_sparse_policy(
+    slot_p,
+    weight_p,
+    cost_t,
+    vl,
+    c_lo,
+    j_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of a run, 3 weights per action (4 actions, 5 neighbours)."""
+    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    u0_0 = weight_p[0, 0]
+    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    u0_1 = weight_p[0, 1]
+    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    u0_2 = weight_p[0, 2]
+    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    u1_0 = weight_p[1, 0]
+    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    u1_1 = weight_p[1, 1]
+    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    u1_2 = weight_p[1, 2]
+    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    u2_0 = weight_p[2, 0]
+    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    u2_1 = weight_p[2, 1]
+    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    u2_2 = weight_p[2, 2]
+    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    u3_0 = weight_p[3, 0]
+    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    u3_1 = weight_p[3, 1]
+    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    u3_2 = weight_p[3, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    for j in range(width):
+        q0 = 0.0 + u0_0 * load_input(vl, o0_0 + j)
+        q0 = q0 + u0_1 * load_input(vl, o0_1 + j)
+        q0 = q0 + u0_2 * load_input(vl, o0_2 + j)
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * load_input(vl, o1_0 + j)
+        q1 = q1 + u1_1 * load_input(vl, o1_1 + j)
+        q1 = q1 + u1_2 * load_input(vl, o1_2 + j)
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * load_input(vl, o2_0 + j)
+        q2 = q2 + u2_1 * load_input(vl, o2_1 + j)
+        q2 = q2 + u2_2 * load_input(vl, o2_2 + j)
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * load_input(vl, o3_0 + j)
+        q3 = q3 + u3_1 * load_input(vl, o3_1 + j)
+        q3 = q3 + u3_2 * load_input(vl, o3_2 + j)
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+
+
+@njit(**EXACT_JIT)
 def forward_4x5(
     dense_p,
     policy,
@@ -890,22 +1342,30 @@ def forward_4x5(
 
 @njit(**EXACT_JIT)
 def run(
-    kind, want_policy, dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale,
-    temperature, v_out, out_lo, policy, pol_lo,
+    kind, want_policy, dense_p, slot_p, weight_p, cost_t, vl, c_lo, j_lo, width,
+    discount, scale, temperature, v_out, out_lo, policy, pol_lo,
 ):  # fmt: skip
-    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy."""
-    args = (
-        dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out,
-        out_lo,
-    )  # fmt: skip
-    if kind == 1 and want_policy:
-        backup_8x8_policy(*args, policy, pol_lo)
+    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy: the
+    sparse one when the pattern has one (``slot_p[0, 0] >= 0``), else the dense one.
+    """
+    args = (cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo)
+    sparse = slot_p[0, 0] >= 0
+    if kind == 1 and sparse and want_policy:
+        backup_8x8_sparse_policy(slot_p, weight_p, *args, policy, pol_lo)
+    elif kind == 1 and sparse:
+        backup_8x8_sparse(slot_p, weight_p, *args)
+    elif kind == 1 and want_policy:
+        backup_8x8_policy(dense_p, *args, policy, pol_lo)
     elif kind == 1:
-        backup_8x8(*args)
+        backup_8x8(dense_p, *args)
+    elif kind == 2 and sparse and want_policy:
+        backup_4x5_sparse_policy(slot_p, weight_p, *args, policy, pol_lo)
+    elif kind == 2 and sparse:
+        backup_4x5_sparse(slot_p, weight_p, *args)
     elif kind == 2 and want_policy:
-        backup_4x5_policy(*args, policy, pol_lo)
+        backup_4x5_policy(dense_p, *args, policy, pol_lo)
     elif kind == 2:
-        backup_4x5(*args)
+        backup_4x5(dense_p, *args)
 
 
 @njit(**EXACT_JIT)

@@ -29,6 +29,13 @@ so the caller uses these functions only on blocks whose neighbour values are all
 The neighbour values come from a workspace with rows ``STRIDE`` apart (one row per
 neighbour); a shape with fewer neighbours pads the table with zero weights.
 
+Each shape also has a *sparse* variant (``backup_AxM_sparse``), for patterns whose actions
+each have at most ``SPARSE`` non-zero weights: ``Q[a]`` sums only those, by increasing
+neighbour (slots ``slot_p[a, k]``, weights ``weight_p[a, k]``), padded with weight 0 on
+the workspace's zero row ``M``.  Dropping a zero term changes no bit (``x + 0 w = x``),
+so it is the dense kernel's ``Q`` (and the general path's) with fewer operations, and as
+no value is multiplied by a zero weight, ``+inf`` neighbour values are allowed.
+
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the
 row sum of ``pi`` (which finds rows with no allowed action) and the flow to each neighbour
@@ -47,6 +54,9 @@ from pathlib import Path
 #: ``(n_actions, n_neighbours)`` of the generated kernels: 8-connected grids (8 moves, up
 #: to 8 distinct successors) and 4-connected grids (4 moves, up to 5 with staying put).
 SHAPES = ((8, 8), (4, 5))
+#: Non-zero transition weights per action of the sparse kernels (a grid's slip model: the
+#: intended move and the two next to it).
+SPARSE = 3
 #: Distance between workspace rows (the largest block of the kernels' layout).
 STRIDE = 4096
 
@@ -76,6 +86,8 @@ from ._kernel_math import (
 STRIDE = {stride}
 #: The shapes ``(n_actions, n_neighbours)`` that have a fused kernel.
 SHAPES = {shapes}
+#: Non-zero weights per action of the sparse kernels.
+SPARSE = {sparse}
 '''
 
 
@@ -87,8 +99,11 @@ def _signature(name: str, args: str) -> str:
     return "\n".join([f"def {name}("] + [f"    {a}," for a in args.split(", ")] + ["):"])
 
 
-def _prologue(name: str, args: str, doc: str, n_actions: int, n_neighbours: int) -> list[str]:
-    """Decorator, signature, docstring and the weight table as scalars ``w{m}_{a}``."""
+def _prologue(
+    name: str, args: str, doc: str, n_actions: int, n_neighbours: int, dense: bool = True
+) -> list[str]:
+    """Decorator, signature, docstring and (``dense``) the weight table as scalars
+    ``w{m}_{a}``."""
     lines = [
         "",
         "",
@@ -96,31 +111,46 @@ def _prologue(name: str, args: str, doc: str, n_actions: int, n_neighbours: int)
         _signature(name, args),
         f'    """{doc} ({n_actions} actions, {n_neighbours} neighbours)."""',
     ]
-    for m in range(n_neighbours):
+    for m in range(n_neighbours if dense else 0):
         for a in range(n_actions):
             lines.append(f"    w{m}_{a} = dense_p[{m}, {a}]")
     return lines
 
 
-def _function(n_actions: int, n_neighbours: int, policy: bool) -> list[str]:
-    name = f"backup_{n_actions}x{n_neighbours}" + ("_policy" if policy else "")
-    args = "dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
+def _function(n_actions: int, n_neighbours: int, policy: bool, sparse: bool) -> list[str]:
+    name = f"backup_{n_actions}x{n_neighbours}" + ("_sparse" if sparse else "")
+    name += "_policy" if policy else ""
+    table = "slot_p, weight_p" if sparse else "dense_p"
+    args = f"{table}, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
     if policy:
         args += ", policy, pol_lo"
     doc = ("V_t and pi_t" if policy else "V_t") + " of the ``width`` states of one run"
-    lines = _prologue(name, args, doc, n_actions, n_neighbours)
+    if sparse:
+        doc = ("V_t and pi_t" if policy else "V_t") + f" of a run, {SPARSE} weights per action"
+    lines = _prologue(name, args, doc, n_actions, n_neighbours, dense=not sparse)
+    if sparse:
+        for a in range(n_actions):
+            for k in range(SPARSE):
+                lines.append(f"    o{a}_{k} = slot_p[{a}, {k}] * {STRIDE} + j_lo")
+                lines.append(f"    u{a}_{k} = weight_p[{a}, {k}]")
     for a in range(n_actions):
         lines.append(f"    c{a} = cost_t[{a}]")
     if policy:
         for a in range(n_actions):
             lines.append(f"    p{a} = policy[{a}]")
     lines.append("    for j in range(width):")
-    for m in range(n_neighbours):
-        lines.append(f"        v{m} = load_input(vl, {m * STRIDE} + j_lo + j)")
+    if not sparse:
+        for m in range(n_neighbours):
+            lines.append(f"        v{m} = load_input(vl, {m * STRIDE} + j_lo + j)")
     for a in range(n_actions):
-        lines.append(f"        q{a} = 0.0 + w0_{a} * v0")
-        for m in range(1, n_neighbours):
-            lines.append(f"        q{a} = q{a} + w{m}_{a} * v{m}")
+        if sparse:
+            lines.append(f"        q{a} = 0.0 + u{a}_0 * load_input(vl, o{a}_0 + j)")
+            for k in range(1, SPARSE):
+                lines.append(f"        q{a} = q{a} + u{a}_{k} * load_input(vl, o{a}_{k} + j)")
+        else:
+            lines.append(f"        q{a} = 0.0 + w0_{a} * v0")
+            for m in range(1, n_neighbours):
+                lines.append(f"        q{a} = q{a} + w{m}_{a} * v{m}")
         lines.append(f"        q{a} = q{a} * discount + load_input(c{a}, c_lo + j)")
     lines.append("        low = q0")
     for a in range(1, n_actions):
@@ -179,22 +209,26 @@ def _dispatcher() -> list[str]:
         "",
         "@njit(**EXACT_JIT)",
         "def run(",
-        "    kind, want_policy, dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale,",
-        "    temperature, v_out, out_lo, policy, pol_lo,",
+        "    kind, want_policy, dense_p, slot_p, weight_p, cost_t, vl, c_lo, j_lo, width,",
+        "    discount, scale, temperature, v_out, out_lo, policy, pol_lo,",
         "):  # fmt: skip",
-        '    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy."""',
-        "    args = (",
-        "        dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out,",
-        "        out_lo,",
-        "    )  # fmt: skip",
+        '    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy: the',
+        "    sparse one when the pattern has one (``slot_p[0, 0] >= 0``), else the dense one.",
+        '    """',
+        "    args = (cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo)",
+        "    sparse = slot_p[0, 0] >= 0",
     ]
     for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):
         name = f"backup_{n_actions}x{n_neighbours}"
         lines += [
-            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and want_policy:",
-            f"        {name}_policy(*args, policy, pol_lo)",
+            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and sparse and want_policy:",
+            f"        {name}_sparse_policy(slot_p, weight_p, *args, policy, pol_lo)",
+            f"    elif kind == {kind} and sparse:",
+            f"        {name}_sparse(slot_p, weight_p, *args)",
+            f"    elif kind == {kind} and want_policy:",
+            f"        {name}_policy(dense_p, *args, policy, pol_lo)",
             f"    elif kind == {kind}:",
-            f"        {name}(*args)",
+            f"        {name}(dense_p, *args)",
         ]
     lines += [
         "",
@@ -220,10 +254,11 @@ def _dispatcher() -> list[str]:
 
 def render() -> str:
     """The source text of :mod:`maxent_grid._fused`."""
-    lines = [HEADER.format(stride=STRIDE, shapes=repr(SHAPES)).rstrip("\n")]
+    lines = [HEADER.format(stride=STRIDE, shapes=repr(SHAPES), sparse=SPARSE).rstrip("\n")]
     for n_actions, n_neighbours in SHAPES:
-        for policy in (False, True):
-            lines.extend(_function(n_actions, n_neighbours, policy))
+        for sparse in (False, True):
+            for policy in (False, True):
+                lines.extend(_function(n_actions, n_neighbours, policy, sparse))
         lines.extend(_forward_function(n_actions, n_neighbours))
     lines.extend(_dispatcher())
     return "\n".join(lines) + "\n"

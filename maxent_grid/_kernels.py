@@ -54,14 +54,21 @@ the numpy path, 7e-6 in a policy at temperature 1e-6).  Every fused multiply-add
 explicit :func:`fma`.
 
 For the common shapes (8 actions and up to 8 neighbours, 4 actions and up to 5:
-:func:`fused_kind`), a block whose neighbour values are all finite is computed by a
-generated kernel of :mod:`maxent_grid._fused` instead: the whole backup of a state in one
-loop, with ``Q`` in registers, which gives the same bits as the general path in about
-three quarters of its time (N = 640 and 1000, 8-connected, two threads: 18-27% less per
-backup).  Blocks with an infinite neighbour value (where a zero weight times ``+inf``
-would be NaN) and ``tau = 0`` stay on the general path.  The forward step from a stored
-float64 policy likewise computes ``rho``, ``total_sa`` and the flow of a state in one
-generated loop (17-21% less per step), before the same scatter.
+:func:`fused_kind`), blocks are computed by generated kernels of :mod:`maxent_grid._fused`
+instead: the whole backup of a state in one loop, with ``Q`` in registers, which gives the
+same bits as the general path in about three quarters of its time (N = 640 and 1000,
+8-connected, two threads: 18-27% less per backup).  A pattern whose actions each have at
+most ``_fused.SPARSE = 3`` non-zero weights (a grid's slip model: the intended move and
+its two neighbours) has a *sparse* kernel, which sums only those (:func:`sparse_weights`;
+the dense kernel sums all ``M`` weights per action, most of them zeros that add exact
+zeros, so both give the same bits): 8-12% less per backup again at N = 1000, 8-connected
+with slip (24 instead of 64 products per state).  The sparse kernels never multiply a
+neighbour's value by a zero weight, so they also compute blocks with an infinite
+neighbour value; blocks that need the dense kernel there (a zero weight times ``+inf``
+would be NaN, :func:`_fused_fits`) and ``tau = 0`` stay on the general path.  The forward
+step from a stored float64 policy likewise computes ``rho``, ``total_sa`` and the flow of
+a state in one generated loop (17-21% less per step), before the same scatter; its dense
+flow is kept (a sparse one, reading ``rho`` back from a buffer, was 10% slower).
 
 Small problems: one call
 ------------------------
@@ -322,24 +329,43 @@ def _workspace_stride(block_size):
 def _workspace(n_neighbours, n_rows, stride):
     """The flat neighbour-value workspace of a block: ``max(n_neighbours, n_rows)`` rows
     ``stride`` apart; the rows past ``n_neighbours`` (a fused kernel's padding, read with
-    zero weights) are zeros, the others are written by :func:`_gather` before use."""
+    zero weights, and the zero row of the sparse kernels' padding) are zeros, the others
+    are written by :func:`_gather` before use."""
     workspace = np.empty(max(n_neighbours, n_rows) * stride)
     workspace[n_neighbours * stride :] = 0.0
     return workspace
 
 
+@njit(**_JIT)
+def _fused_fits(tables, group_ptr, group_pattern, b, infinite):
+    """Whether the generated kernels may compute block ``b``: always when its neighbour
+    values are finite, otherwise only when every run of it has a sparse kernel (the dense
+    ones multiply every neighbour's value, some by zero weights)."""
+    if not infinite:
+        return True
+    slot = tables[1]
+    for g in range(group_ptr[b], group_ptr[b + 1]):
+        p = group_pattern[g]
+        if p != 0 and slot[p, 0, 0] < 0:  # (terminal states, pattern 0, compute nothing)
+            return False
+    return True
+
+
 @njit(**EXACT_JIT)
 def _fused_block(
-    kind, dense, cost_t, group_ptr, group_pattern, group_start, group_stop, terminal_cost,
+    kind, tables, cost_t, group_ptr, group_pattern, group_start, group_stop, terminal_cost,
     discount, temperature, b, s0, workspace, v_out, out_lo, policy, pol_lo, want_policy,
 ):  # fmt: skip
-    """``V_t`` (and with ``want_policy`` ``pi_t``) of block ``b`` by the generated kernel
-    ``kind``, run by run, from the neighbour values in ``workspace`` (all finite).
+    """``V_t`` (and with ``want_policy`` ``pi_t``) of block ``b`` by the generated kernels
+    of shape ``kind``, run by run, from the neighbour values in ``workspace``: each run by
+    the sparse kernel of its pattern if it has one, else by the dense one (which needs
+    finite values: :func:`_fused_fits`).  ``tables`` is :func:`fused_tables`.
 
     Entry ``j`` of the block goes to ``v_out[out_lo + j]`` and ``policy[:, pol_lo + j]``;
     terminal states (pattern 0) get their terminal cost and a zero policy row.
     """
     scale = -1.0 / temperature
+    dense, slot, weight = tables
     for g in range(group_ptr[b], group_ptr[b + 1]):
         p = group_pattern[g]
         j0 = group_start[g]
@@ -352,14 +378,14 @@ def _fused_block(
                         policy[a, pol_lo + j] = 0.0
             continue
         _fused.run(
-            kind, want_policy, dense[p], cost_t, workspace, s0 + j0, j0, width, discount,
-            scale, temperature, v_out, out_lo + j0, policy, pol_lo + j0,
+            kind, want_policy, dense[p], slot[p], weight[p], cost_t, workspace, s0 + j0, j0,
+            width, discount, scale, temperature, v_out, out_lo + j0, policy, pol_lo + j0,
         )  # fmt: skip
 
 
 @njit(**EXACT_JIT)
 def _fused_flow(
-    kind, dense, group_ptr, group_pattern, group_start, group_stop, b, s0, policy, p_base,
+    kind, tables, group_ptr, group_pattern, group_start, group_stop, b, s0, policy, p_base,
     mass, total_sa_t, step_weight, workspace, total,
 ):  # fmt: skip
     """``rho = mass * pi``, ``total_sa += step_weight * rho``, the row sums of ``pi`` (into
@@ -367,6 +393,7 @@ def _fused_flow(
     run by run, by the generated forward kernel ``kind``.  ``pi`` of entry ``j`` of the
     block is ``policy[:, p_base + j]`` (``p_base = s0`` for a stored policy, 0 for the
     block's own buffer)."""
+    dense = tables[0]
     for g in range(group_ptr[b], group_ptr[b + 1]):
         j0 = group_start[g]
         _fused.run_forward(
@@ -381,7 +408,7 @@ def soft_backup(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, terminal_cost, discount, temperature,
     v_next, v_out, chunk_lo, chunk_hi, chunk_order, block_size, first_arrival, last_live,
-    t_now, policy_out, want_policy, fused_kind, dense,
+    t_now, policy_out, want_policy, fused_kind, tables,
 ):  # fmt: skip
     """One soft Bellman backup ``V_t = softmin(c + discount P V_{t+1})`` into ``v_out``.
 
@@ -395,10 +422,10 @@ def soft_backup(
     with no allowed action); otherwise it is not touched (pass any array of that type).
     The chunks are visited in ``chunk_order`` (the static split of the parallel loop gives
     each thread a contiguous part of it).  A ``fused_kind`` other than 0 (see
-    :func:`fused_kind`) names the generated kernel of :mod:`maxent_grid._fused` that
-    computes the blocks whose neighbour values are all finite, from ``dense`` (the
-    layout's transition weights by neighbour, padded to that kernel's neighbours); it
-    gives the same bits as the general path.
+    :func:`fused_kind`) names the generated kernels of :mod:`maxent_grid._fused` that
+    compute the blocks they fit (:func:`_fused_fits`), from ``tables`` (the layout's
+    transition weights, :func:`fused_tables`); they give the same bits as the general
+    path.
     Returns the number of states computed.
     """
     n_actions = cost_t.shape[0]
@@ -408,7 +435,7 @@ def soft_backup(
     for i in prange(chunk_order.size):
         c = chunk_order[i]
         q = np.empty((n_actions, block_size))
-        workspace = _workspace(n_nb, dense.shape[1], stride)
+        workspace = _workspace(n_nb, tables[0].shape[1] + 1, stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
         row_min = np.empty(block_size)
         shift = np.empty(block_size)
@@ -426,8 +453,8 @@ def soft_backup(
                 continue
             done[c] += n
             infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
-            if fused_kind != 0 and not infinite:
-                _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern, group_start,
+            if fused_kind != 0 and _fused_fits(tables, group_ptr, group_pattern, b, infinite):
+                _fused_block(fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
                              group_stop, terminal_cost, discount, temperature, b, s0, workspace,
                              v_out, s0, policy_out, s0, want_policy)  # fmt: skip
                 continue
@@ -550,7 +577,7 @@ def forward_step(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
     nz_ptr, nz_neighbour, nz_action, nz_weight, discount, temperature, v_next, policy,
     stored, renormalise, arrive_prev, scatter_out, zero_next, total_sa_t, total_s, step_weight,
-    chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size, fused_kind, dense,
+    chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size, fused_kind, tables,
 ):  # fmt: skip
     """One forward step ``t``: ``rho_t = D_t pi_t`` and the arrivals ``P^T rho_t``.
 
@@ -565,7 +592,7 @@ def forward_step(
     Chunks run phase by phase (``phase_ptr`` into ``phase_chunks``); chunks of one phase
     must not scatter into the same entries.
 
-    ``fused_kind`` and ``dense`` choose the generated kernel that recomputes the policy,
+    ``fused_kind`` and ``tables`` choose the generated kernels that recompute the policy,
     as in :func:`soft_backup`.
 
     Returns the mass that sat on non-terminal states with no allowed action, and the
@@ -581,7 +608,7 @@ def forward_step(
             c = phase_chunks[i]
             out = scatter_out[chunk_buffer[c]]
             q = np.empty((n_actions, block_size))
-            workspace = _workspace(n_nb, dense.shape[1], stride)
+            workspace = _workspace(n_nb, tables[0].shape[1] + 1, stride)
             vl = workspace[: n_nb * stride].reshape((n_nb, stride))
             row_min = np.empty(block_size)
             shift = np.empty(block_size)
@@ -601,7 +628,7 @@ def forward_step(
                     _load_policy(policy, s0, n, q, total)
                     _rho_block(mass, s0, n, q, total_sa_t, step_weight)
                 elif stored and fused_kind != 0:  # rho, total_sa and the flow in one loop
-                    _fused_flow(fused_kind, dense, group_ptr, group_pattern, group_start,
+                    _fused_flow(fused_kind, tables, group_ptr, group_pattern, group_start,
                                 group_stop, b, s0, policy, s0, mass, total_sa_t, step_weight,
                                 workspace, total)  # fmt: skip
                 elif stored:
@@ -612,9 +639,10 @@ def forward_step(
                             lost_c += mass[j]
                 else:
                     infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
-                    if fused_kind != 0 and not infinite:
+                    fits = _fused_fits(tables, group_ptr, group_pattern, b, infinite)
+                    if fused_kind != 0 and fits:
                         # (V_{t+1} at a terminal state is its terminal cost)
-                        _fused_block(fused_kind, dense, cost_t, group_ptr, group_pattern,
+                        _fused_block(fused_kind, tables, cost_t, group_ptr, group_pattern,
                                      group_start, group_stop, v_next, discount, temperature, b,
                                      s0, workspace, values, 0, q, 0, True)  # fmt: skip
                     else:
@@ -626,7 +654,7 @@ def forward_step(
                         if mass[j] != 0.0 and not values[j] < np.inf:  # a zero policy row
                             lost_c += mass[j]
                     if fused_kind != 0:  # the policy is in q; the flow goes to the workspace
-                        _fused_flow(fused_kind, dense, group_ptr, group_pattern, group_start,
+                        _fused_flow(fused_kind, tables, group_ptr, group_pattern, group_start,
                                     group_stop, b, s0, q, 0, mass, total_sa_t, step_weight,
                                     workspace, total)  # fmt: skip
                     else:
@@ -1339,6 +1367,44 @@ def fused_weights(local: LocalTransitions, kind: int) -> np.ndarray:
     return dense
 
 
+def sparse_weights(local: LocalTransitions, kind: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(slot, weight)``, each ``(n_patterns, A, SPARSE)``: the non-zero weights of each
+    action by increasing neighbour, which the sparse kernels of shape ``kind`` read.
+
+    An action with fewer non-zeros is padded with weight 0 at slot ``M`` (the kernel's
+    neighbour count), a workspace row of zeros (:func:`_workspace`), so no padded term
+    ever multiplies a neighbour's value (a zero weight times ``+inf`` would be NaN).  A
+    pattern with more than ``SPARSE`` non-zeros in some action has ``slot[p, 0, 0] = -1``
+    and is computed by the dense kernel; with ``kind == 0`` every pattern is so marked.
+    """
+    n_patterns, _, n_actions = local.dense.shape
+    k = _fused.SPARSE
+    slot = np.full((n_patterns, n_actions, k), -1, dtype=np.int64)
+    weight = np.zeros((n_patterns, n_actions, k))
+    if kind == 0:
+        return slot, weight
+    width = _fused.SHAPES[kind - 1][1]
+    p_nz = np.repeat(np.arange(n_patterns), np.diff(local.nz_ptr))
+    row = p_nz * n_actions + local.nz_action  # the non-zeros are sorted by (pattern, action)
+    first = np.searchsorted(row, np.arange(n_patterns * n_actions))
+    rank = np.arange(row.size) - first[row]
+    too_many = np.zeros(n_patterns, dtype=bool)
+    too_many[p_nz[rank >= k]] = True
+    keep = (rank < k) & ~too_many[p_nz]
+    slot[~too_many] = width
+    slot[p_nz[keep], local.nz_action[keep], rank[keep]] = local.nz_neighbour[keep]
+    weight[p_nz[keep], local.nz_action[keep], rank[keep]] = local.nz_weight[keep]
+    return slot, weight
+
+
+def fused_tables(local: LocalTransitions, kind: int) -> tuple[np.ndarray, ...]:
+    """``(dense, slot, weight)`` of the generated kernels of shape ``kind``
+    (:func:`fused_weights`, :func:`sparse_weights`), read-only."""
+    dense = fused_weights(local, kind)
+    slot, weight = sparse_weights(local, kind)
+    return tuple(_readonly(np.ascontiguousarray(a)) for a in (dense, slot, weight))
+
+
 def _readonly(array: np.ndarray) -> np.ndarray:
     view = array.view()
     view.flags.writeable = False
@@ -1368,7 +1434,7 @@ class _Problem:
 
     ``cost_t`` is ``(A, S)``; ``groups`` and ``nz`` are the layout's runs of one pattern and
     the patterns' non-zero weights; ``last_live`` the backward-reach bound of each block
-    (see :func:`soft_backup`); ``fused_kind`` and ``dense`` the generated kernel, if any.
+    (see :func:`soft_backup`); ``fused_kind`` and ``tables`` the generated kernels, if any.
     """
 
     layout: Layout
@@ -1384,7 +1450,7 @@ class _Problem:
     everywhere: np.ndarray
     last_live: np.ndarray
     fused_kind: int
-    dense: np.ndarray
+    tables: tuple
     no_policy: np.ndarray
 
     def backup(self, v_next, v_out, first, t_now, policy_out=None) -> int:
@@ -1398,7 +1464,7 @@ class _Problem:
             self.nz_weight, self.terminal_cost, self.discount, self.temperature,
             _readonly(v_next), v_out, lay.chunk_lo, lay.chunk_hi, lay.chunk_order,
             lay.block_size, first, self.last_live, t_now,
-            policy_out if want else self.no_policy, want, self.fused_kind, self.dense,
+            policy_out if want else self.no_policy, want, self.fused_kind, self.tables,
         )  # fmt: skip
 
 
@@ -1458,7 +1524,7 @@ def _problem(
         everywhere=_readonly(np.zeros(n_blocks, dtype=np.int64)),
         last_live=_readonly(last_live.astype(np.int64)),
         fused_kind=kind,
-        dense=_readonly(fused_weights(local, kind)),
+        tables=fused_tables(local, kind),
         no_policy=np.zeros((1, 1), dtype=policy_dtype),
     )
 
@@ -1548,7 +1614,7 @@ def expected_visitation(
     plain, nb_t, pat, groups = prob.nz_weight, prob.neighbours_t, prob.pattern, prob.groups
     nz = prob.nz
     bs, n_blocks, everywhere = lay.block_size, lay.n_blocks, prob.everywhere
-    kind, dense = prob.fused_kind, prob.dense
+    kind, tables = prob.fused_kind, prob.tables
     inv = lay.inv
     dist0 = np.ascontiguousarray(initial[lay.perm], dtype=np.float64)
 
@@ -1627,7 +1693,7 @@ def expected_visitation(
                 v_next, pol = _readonly(values[t + 1]), _readonly(no_policy)
             lost, done = forward_step(
                 cost_t, nb_t, pat, *groups, *nz, plain, gamma, tau, v_next, pol, keep_policy,
-                renormalise, *flow, *steps, kind, dense,
+                renormalise, *flow, *steps, kind, tables,
             )  # fmt: skip
             counts["forward_stored" if keep_policy else "forward"] += done
             counts["steps"] += 1

@@ -417,37 +417,83 @@ def test_fused_kind_rules():
     assert kind(8, 8, 1.0, 4096, 4) == 0  # float32 policies
 
 
-@pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (8, 0.0), (4, 0.2)])
+def ring_mdp(n_states=600, split=300, seed=0):
+    """8 actions over the 8 neighbours ``s - 3 .. s + 4`` of a ring: states below ``split``
+    spread each action over 5 of them (the dense kernel's patterns), the others over 3
+    (the sparse kernels'), and every 50th state is terminal."""
+    rng = np.random.default_rng(seed)
+    offsets = np.arange(-3, 5)
+    succ = (np.arange(n_states)[:, None, None] + offsets[None, None, :]) % n_states
+    succ = np.broadcast_to(succ, (n_states, 8, 8)).copy()
+    tables = []
+    for n_nonzero in (5, 3):
+        table = np.zeros((8, 8))
+        for a in range(8):
+            table[a, rng.choice(8, n_nonzero, replace=False)] = rng.dirichlet(np.ones(n_nonzero))
+        tables.append(table)
+    probs = np.where((np.arange(n_states) < split)[:, None, None], tables[0], tables[1])
+    terminal = np.arange(n_states) % 50 == 7
+    return mg.TabularMDP(succ, probs, np.full(n_states, 1.0 / n_states), terminal)
+
+
+MAPS = {
+    "8-connected, slip": lambda: mg.make_random_map((40, 50), rng=3, connectivity=8, slip=0.1).mdp,
+    "8-connected": lambda: mg.make_random_map((40, 50), rng=3, connectivity=8, slip=0.0).mdp,
+    "4-connected, slip": lambda: mg.make_random_map((40, 50), rng=3, connectivity=4, slip=0.2).mdp,
+    "ring, dense and sparse": ring_mdp,
+}
+
+
+@pytest.mark.parametrize("source", MAPS)
+@pytest.mark.parametrize("infinite", [False, True])
 @pytest.mark.parametrize("want_policy", [False, True])
-def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_policy):
-    """One block by the generated kernel and by the general path (``_q_block`` then
+def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_policy):
+    """One block by the generated kernels and by the general path (``_q_block`` then
     ``_softmin_block``): values and policy bit-identical, terminal states and forbidden
-    actions (``+inf`` costs, some rows entirely) included."""
-    grid = mg.make_random_map((40, 50), rng=3, connectivity=connectivity, slip=slip)
-    mdp = grid.mdp
+    actions (``+inf`` costs, some rows entirely) included.
+
+    Grids have the sparse kernels' patterns only (at most 3 non-zero weights per action);
+    the ring MDP has dense ones too, some blocks both.  With ``infinite`` some neighbour
+    values are ``+inf``: the sparse kernels compute those blocks (they never multiply a
+    value by a zero weight), the dense ones must leave them to the general path."""
+    mdp = MAPS[source]()
     local = _kernels.local_transitions(mdp)
-    layout = _kernels.make_layout(local, block_size=512, n_chunks=2)
+    layout = _kernels.make_layout(local, block_size=128, n_chunks=2)
     n_nb = layout.neighbours_t.shape[0]
     kind = _kernels.fused_kind(mdp.n_actions, n_nb, 0.3, layout.block_size, 8)
     assert kind != 0
-    dense = _kernels.fused_weights(local, kind)
+    tables = _kernels.fused_tables(local, kind)
+    sparse = tables[1][:, 0, 0] >= 0
+    assert sparse[1:].all() if source != "ring, dense and sparse" else 0 < sparse[1:].sum()
     rng = np.random.default_rng(5)
     cost = rng.random((mdp.n_states, mdp.n_actions)) * 4.0 - 1.0
     cost[rng.random(cost.shape) < 0.1] = np.inf
     cost[rng.random(mdp.n_states) < 0.02] = np.inf  # no allowed action at all
     cost_t = np.ascontiguousarray(cost[layout.perm].T)
     v_next = rng.standard_normal(mdp.n_states) * 30.0
+    if infinite:
+        v_next[rng.random(mdp.n_states) < 0.03] = np.inf
     terminal_cost = rng.random(mdp.n_states)
     stride = _kernels._workspace_stride(layout.block_size)
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
     scratch = [np.empty(layout.block_size) for _ in range(4)]
-    n_terminal = 0
+    counts = {"terminal": 0, "sparse": 0, "dense": 0, "left": 0}
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
         n = min(layout.block_size, mdp.n_states - s0)
-        workspace = np.zeros(dense.shape[1] * stride)
+        workspace = _kernels._workspace(n_nb, tables[0].shape[1] + 1, stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
-        assert not _kernels._gather(layout.neighbours_t, v_next, s0, n, workspace, stride)
+        seen = _kernels._gather(layout.neighbours_t, v_next, s0, n, workspace, stride)
+        assert seen == np.isinf(v_next[layout.inv][layout.neighbours_t[:, s0 : s0 + n]]).any()
+        pattern_b = layout.pattern[s0 : s0 + n]
+        dense_b = (pattern_b != 0) & ~sparse[pattern_b]
+        fits = _kernels._fused_fits(tables, layout.group_ptr, layout.group_pattern, b, seen)
+        assert fits == (not seen or not dense_b.any())
+        if not fits:
+            counts["left"] += n
+            continue
+        counts["dense"] += dense_b.sum()
+        counts["sparse"] += ((pattern_b != 0) & sparse[pattern_b]).sum() * (1 + 10 * seen)
         q = np.empty((mdp.n_actions, layout.block_size))
         _kernels._q_block(
             cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
@@ -455,13 +501,13 @@ def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_
         )  # fmt: skip
         values = scratch[3]
         _kernels._softmin_block(q, n, 0.3, *scratch[:3], values, want_policy)
-        live = layout.pattern[s0 : s0 + n] != 0
-        n_terminal += (~live).sum()
+        live = pattern_b != 0
+        counts["terminal"] += (~live).sum()
         want_v = np.where(live, values[:n], terminal_cost[s0 : s0 + n])
         got_v = np.full(n, np.nan)
         got_pi = np.full((mdp.n_actions, n), np.nan)
         _kernels._fused_block(
-            kind, dense, cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
+            kind, tables, cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
             layout.group_stop, terminal_cost, 0.9, 0.3, b, s0, workspace, got_v, 0, got_pi, 0,
             want_policy,
         )  # fmt: skip
@@ -471,7 +517,32 @@ def test_fused_block_is_the_general_backup_bit_for_bit(connectivity, slip, want_
             assert np.array_equal(got_pi.view(np.uint64), want_pi.view(np.uint64))
         else:
             assert np.isnan(got_pi).all()  # not touched
-    assert n_terminal > 0
+    assert counts["terminal"] > 0 and counts["sparse"] > 0
+    if source == "ring, dense and sparse":  # dense blocks: by their kernel, or left alone
+        assert counts["left"] > 0 if infinite else counts["dense"] > 0 and counts["left"] == 0
+    if infinite:  # sparse blocks with infinite neighbour values were computed
+        assert counts["sparse"] > 10 * mdp.n_states // 20
+
+
+def test_sparse_weights_list_each_actions_non_zeros_in_order():
+    """``sparse_weights``: the non-zeros of each action by increasing neighbour, padded
+    with weight 0 at the zero row ``M``; patterns with a fourth non-zero marked -1."""
+    mdp = ring_mdp()
+    local = _kernels.local_transitions(mdp)
+    slot, weight = _kernels.sparse_weights(local, 1)
+    assert slot.shape == weight.shape == (local.dense.shape[0], 8, _kernels._fused.SPARSE)
+    for p in range(1, local.dense.shape[0]):
+        by_neighbour = local.dense[p].T  # (A, M)
+        if ((by_neighbour != 0).sum(axis=1) > 3).any():
+            assert (slot[p] == -1).all() and (weight[p] == 0).all()
+            continue
+        for a in range(8):
+            nonzero = np.flatnonzero(by_neighbour[a])
+            k = nonzero.size
+            assert slot[p, a, :k].tolist() == nonzero.tolist()
+            assert weight[p, a, :k].tolist() == by_neighbour[a, nonzero].tolist()
+            assert (slot[p, a, k:] == 8).all() and (weight[p, a, k:] == 0).all()
+    assert (_kernels.sparse_weights(local, 0)[0] == -1).all()  # no generated kernel
 
 
 @pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
@@ -499,7 +570,7 @@ def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip):
             np.zeros((n_actions, n_states)), lay.neighbours_t, lay.pattern, *groups, *nz,
             local.nz_weight, 1.0, 1.0, np.zeros(1), policy, True, False, arrive, out,
             np.zeros(n_states), total_sa, visits, 0.9, *steps, lay.block_size, kind,
-            _kernels.fused_weights(local, kind),
+            _kernels.fused_tables(local, kind),
         )  # fmt: skip
         results.append((out, total_sa, visits, lost, done, kind))
     (out0, sa0, v0, lost0, done0, _), (out1, sa1, v1, lost1, done1, kind) = results
