@@ -25,16 +25,18 @@ For the states ``j`` of one run of a pattern, with ``W = dense[pattern]`` ``(M, 
 The sum over the neighbours runs in the order of the numpy path's sparse product (the
 neighbours are sorted by state); the zero weights of the dense table add exact zeros, so
 ``Q`` is the numpy path's ``Q`` bit for bit.  A zero weight times ``+inf`` would be NaN,
-so the caller uses these functions only on blocks whose neighbour values are all finite.
+so the caller uses these dense functions only on blocks whose neighbour values are all
+finite.
 The neighbour values come from a workspace with rows ``STRIDE`` apart (one row per
 neighbour); a shape with fewer neighbours pads the table with zero weights.
 
 Each shape also has a *sparse* variant (``backup_AxM_sparse``), for patterns whose actions
 each have at most ``SPARSE`` non-zero weights: ``Q[a]`` sums only those, by increasing
 neighbour (slots ``slot_p[a, k]``, weights ``weight_p[a, k]``), padded with weight 0 on
-the workspace's zero row ``M``.  Dropping a zero term changes no bit (``x + 0 w = x``),
-so it is the dense kernel's ``Q`` (and the general path's) with fewer operations, and as
-no value is multiplied by a zero weight, ``+inf`` neighbour values are allowed.
+the workspace's zero row ``M``.  Dropping a zero term changes no bit (``x + 0 v = x``, as
+the partial sums start from ``0.0 + ...`` and are never ``-0.0``), so it is the dense
+kernel's ``Q`` (and the general path's) with fewer operations, and as no value is
+multiplied by a zero weight, ``+inf`` neighbour values are allowed.
 
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the

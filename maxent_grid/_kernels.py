@@ -326,12 +326,17 @@ def _workspace_stride(block_size):
 
 
 @njit(inline="always", **_JIT)
-def _workspace(n_neighbours, n_rows, stride):
-    """The flat neighbour-value workspace of a block: ``max(n_neighbours, n_rows)`` rows
-    ``stride`` apart; the rows past ``n_neighbours`` (a fused kernel's padding, read with
-    zero weights, and the zero row of the sparse kernels' padding) are zeros, the others
-    are written by :func:`_gather` before use."""
-    workspace = np.empty(max(n_neighbours, n_rows) * stride)
+def _workspace(n_neighbours, fused_kind, tables, stride):
+    """The flat neighbour-value workspace of a block, rows ``stride`` apart.
+
+    Rows ``0 .. n_neighbours - 1`` are written by :func:`_gather` before use.  With a
+    generated kernel (``fused_kind != 0``) there are ``M + 1`` rows at least, ``M`` the
+    kernel's neighbours (``tables[0].shape[1]``): the rows from ``n_neighbours`` to ``M``
+    are zeros, those a dense kernel reads with zero weights and the row ``M`` on which the
+    sparse kernels' padding sits (:func:`sparse_weights`).
+    """
+    n_rows = n_neighbours if fused_kind == 0 else max(n_neighbours, tables[0].shape[1] + 1)
+    workspace = np.empty(n_rows * stride)
     workspace[n_neighbours * stride :] = 0.0
     return workspace
 
@@ -435,7 +440,7 @@ def soft_backup(
     for i in prange(chunk_order.size):
         c = chunk_order[i]
         q = np.empty((n_actions, block_size))
-        workspace = _workspace(n_nb, tables[0].shape[1] + 1, stride)
+        workspace = _workspace(n_nb, fused_kind, tables, stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
         row_min = np.empty(block_size)
         shift = np.empty(block_size)
@@ -608,7 +613,7 @@ def forward_step(
             c = phase_chunks[i]
             out = scatter_out[chunk_buffer[c]]
             q = np.empty((n_actions, block_size))
-            workspace = _workspace(n_nb, tables[0].shape[1] + 1, stride)
+            workspace = _workspace(n_nb, fused_kind, tables, stride)
             vl = workspace[: n_nb * stride].reshape((n_nb, stride))
             row_min = np.empty(block_size)
             shift = np.empty(block_size)

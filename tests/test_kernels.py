@@ -417,23 +417,27 @@ def test_fused_kind_rules():
     assert kind(8, 8, 1.0, 4096, 4) == 0  # float32 policies
 
 
-def ring_mdp(n_states=600, split=300, seed=0):
-    """8 actions over the 8 neighbours ``s - 3 .. s + 4`` of a ring: states below ``split``
-    spread each action over 5 of them (the dense kernel's patterns), the others over 3
-    (the sparse kernels'), and every 50th state is terminal."""
+#: Non-zero weights of each of the 8 actions in the ring MDP's three tables: a dense
+#: kernel's table (5 each), one just past the sparse kernels' 3 (an action with 4), and a
+#: sparse one whose actions have 1, 2 or 3 (padded).
+RING_NON_ZEROS = ((5,) * 8, (3, 3, 4, 3, 2, 3, 1, 3), (1, 2, 3, 3, 2, 1, 3, 2))
+
+
+def ring_mdp(n_states=600, seed=0):
+    """8 actions over the 8 neighbours ``s - 3 .. s + 4`` of a ring, in three arcs of
+    states, one per table of ``RING_NON_ZEROS`` (the arcs' borders fall inside blocks of
+    128), with every 50th state terminal."""
     rng = np.random.default_rng(seed)
     offsets = np.arange(-3, 5)
     succ = (np.arange(n_states)[:, None, None] + offsets[None, None, :]) % n_states
     succ = np.broadcast_to(succ, (n_states, 8, 8)).copy()
-    tables = []
-    for n_nonzero in (5, 3):
-        table = np.zeros((8, 8))
-        for a in range(8):
-            table[a, rng.choice(8, n_nonzero, replace=False)] = rng.dirichlet(np.ones(n_nonzero))
-        tables.append(table)
-    probs = np.where((np.arange(n_states) < split)[:, None, None], tables[0], tables[1])
+    tables = np.zeros((3, 8, 8))
+    for table, counts in zip(tables, RING_NON_ZEROS, strict=True):
+        for a, k in enumerate(counts):
+            table[a, rng.choice(8, k, replace=False)] = rng.dirichlet(np.ones(k))
+    arc = np.arange(n_states) * 3 // n_states
     terminal = np.arange(n_states) % 50 == 7
-    return mg.TabularMDP(succ, probs, np.full(n_states, 1.0 / n_states), terminal)
+    return mg.TabularMDP(succ, tables[arc], np.full(n_states, 1.0 / n_states), terminal)
 
 
 MAPS = {
@@ -453,9 +457,10 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     actions (``+inf`` costs, some rows entirely) included.
 
     Grids have the sparse kernels' patterns only (at most 3 non-zero weights per action);
-    the ring MDP has dense ones too, some blocks both.  With ``infinite`` some neighbour
-    values are ``+inf``: the sparse kernels compute those blocks (they never multiply a
-    value by a zero weight), the dense ones must leave them to the general path."""
+    the ring MDP has dense ones too, some blocks both.  With ``infinite`` two neighbour
+    values are ``+inf`` (some blocks see one, others none): the sparse kernels compute
+    those blocks (they never multiply a value by a zero weight), the dense ones must leave
+    them to the general path."""
     mdp = MAPS[source]()
     local = _kernels.local_transitions(mdp)
     layout = _kernels.make_layout(local, block_size=128, n_chunks=2)
@@ -464,36 +469,39 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     assert kind != 0
     tables = _kernels.fused_tables(local, kind)
     sparse = tables[1][:, 0, 0] >= 0
-    assert sparse[1:].all() if source != "ring, dense and sparse" else 0 < sparse[1:].sum()
     rng = np.random.default_rng(5)
     cost = rng.random((mdp.n_states, mdp.n_actions)) * 4.0 - 1.0
     cost[rng.random(cost.shape) < 0.1] = np.inf
     cost[rng.random(mdp.n_states) < 0.02] = np.inf  # no allowed action at all
     cost_t = np.ascontiguousarray(cost[layout.perm].T)
-    v_next = rng.standard_normal(mdp.n_states) * 30.0
-    if infinite:
-        v_next[rng.random(mdp.n_states) < 0.03] = np.inf
+    v_next = rng.standard_normal(mdp.n_states) * 30.0  # in the layout's numbering
+    if infinite:  # in the first block and the last (on the ring: dense, then sparse)
+        v_next[[5, mdp.n_states - 40]] = np.inf
     terminal_cost = rng.random(mdp.n_states)
     stride = _kernels._workspace_stride(layout.block_size)
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
     scratch = [np.empty(layout.block_size) for _ in range(4)]
-    counts = {"terminal": 0, "sparse": 0, "dense": 0, "left": 0}
+    counts = dict.fromkeys(["terminal", "sparse", "sparse, infinite", "dense", "left"], 0)
+    blocks_seeing = set()
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
         n = min(layout.block_size, mdp.n_states - s0)
-        workspace = _kernels._workspace(n_nb, tables[0].shape[1] + 1, stride)
+        workspace = _kernels._workspace(n_nb, kind, tables, stride)
         vl = workspace[: n_nb * stride].reshape((n_nb, stride))
         seen = _kernels._gather(layout.neighbours_t, v_next, s0, n, workspace, stride)
-        assert seen == np.isinf(v_next[layout.inv][layout.neighbours_t[:, s0 : s0 + n]]).any()
+        assert seen == np.isinf(v_next[layout.neighbours_t[:, s0 : s0 + n]]).any()
+        if seen:
+            blocks_seeing.add(b)
         pattern_b = layout.pattern[s0 : s0 + n]
-        dense_b = (pattern_b != 0) & ~sparse[pattern_b]
+        live = pattern_b != 0
+        dense_b = live & ~sparse[pattern_b]
         fits = _kernels._fused_fits(tables, layout.group_ptr, layout.group_pattern, b, seen)
         assert fits == (not seen or not dense_b.any())
         if not fits:
             counts["left"] += n
             continue
         counts["dense"] += dense_b.sum()
-        counts["sparse"] += ((pattern_b != 0) & sparse[pattern_b]).sum() * (1 + 10 * seen)
+        counts["sparse, infinite" if seen else "sparse"] += (live & sparse[pattern_b]).sum()
         q = np.empty((mdp.n_actions, layout.block_size))
         _kernels._q_block(
             cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
@@ -501,7 +509,6 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         )  # fmt: skip
         values = scratch[3]
         _kernels._softmin_block(q, n, 0.3, *scratch[:3], values, want_policy)
-        live = pattern_b != 0
         counts["terminal"] += (~live).sum()
         want_v = np.where(live, values[:n], terminal_cost[s0 : s0 + n])
         got_v = np.full(n, np.nan)
@@ -518,31 +525,69 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         else:
             assert np.isnan(got_pi).all()  # not touched
     assert counts["terminal"] > 0 and counts["sparse"] > 0
+    assert 0 < len(blocks_seeing) < layout.n_blocks if infinite else not blocks_seeing
+    if infinite:  # blocks of sparse patterns with infinite neighbour values: computed
+        assert counts["sparse, infinite"] > 0
     if source == "ring, dense and sparse":  # dense blocks: by their kernel, or left alone
-        assert counts["left"] > 0 if infinite else counts["dense"] > 0 and counts["left"] == 0
-    if infinite:  # sparse blocks with infinite neighbour values were computed
-        assert counts["sparse"] > 10 * mdp.n_states // 20
+        assert counts["dense"] > 0
+        assert counts["left"] > 0 if infinite else counts["left"] == 0
+    else:
+        assert sparse[1:].all() and counts["dense"] == counts["left"] == 0
 
 
-def test_sparse_weights_list_each_actions_non_zeros_in_order():
+@pytest.mark.parametrize("source", ["ring, dense and sparse", "4-connected, slip"])
+def test_sparse_weights_list_each_actions_non_zeros_in_order(source):
     """``sparse_weights``: the non-zeros of each action by increasing neighbour, padded
-    with weight 0 at the zero row ``M``; patterns with a fourth non-zero marked -1."""
-    mdp = ring_mdp()
+    with weight 0 at the zero row ``M``; a pattern with a fourth non-zero in some action
+    is marked -1 (the ring's second table has exactly one such action)."""
+    mdp = MAPS[source]()
     local = _kernels.local_transitions(mdp)
-    slot, weight = _kernels.sparse_weights(local, 1)
-    assert slot.shape == weight.shape == (local.dense.shape[0], 8, _kernels._fused.SPARSE)
-    for p in range(1, local.dense.shape[0]):
+    kind = 1 if mdp.n_actions == 8 else 2
+    width = _kernels._fused.SHAPES[kind - 1][1]
+    slot, weight = _kernels.sparse_weights(local, kind)
+    assert slot.shape == weight.shape == (local.dense.shape[0], mdp.n_actions, 3)
+    used = np.unique(local.pattern[~mdp.terminal])
+    checked = {"dense": 0, "padded": 0, "full": 0}
+    for p in used:
         by_neighbour = local.dense[p].T  # (A, M)
         if ((by_neighbour != 0).sum(axis=1) > 3).any():
             assert (slot[p] == -1).all() and (weight[p] == 0).all()
+            checked["dense"] += 1
             continue
-        for a in range(8):
+        for a in range(mdp.n_actions):
             nonzero = np.flatnonzero(by_neighbour[a])
             k = nonzero.size
             assert slot[p, a, :k].tolist() == nonzero.tolist()
             assert weight[p, a, :k].tolist() == by_neighbour[a, nonzero].tolist()
-            assert (slot[p, a, k:] == 8).all() and (weight[p, a, k:] == 0).all()
+            assert (slot[p, a, k:] == width).all() and (weight[p, a, k:] == 0).all()
+            checked["padded" if k < 3 else "full"] += 1
+    assert checked["padded"] > 0 and checked["full"] > 0
+    if source == "ring, dense and sparse":
+        # the first two tables (5 per action; one action with 4) are dense, the third not
+        counts = (local.dense[used] != 0).sum(axis=1).max(axis=1)  # (pattern,) max per action
+        assert set(counts.tolist()) == {5, 4, 3}
+        assert all((slot[p] == -1).all() == (counts[i] > 3) for i, p in enumerate(used))
     assert (_kernels.sparse_weights(local, 0)[0] == -1).all()  # no generated kernel
+
+
+def test_workspace_has_the_zero_rows_the_fused_kernels_read():
+    """Rows ``n_neighbours .. M`` of a block's workspace are zeros, row ``M`` included
+    (the sparse kernels' padding), however dirty the memory it was made from; without a
+    generated kernel it has only the gathered rows."""
+    for connectivity, slip, kind, width in ((8, 0.1, 1, 8), (4, 0.0, 2, 5)):
+        grid = mg.make_random_map((20, 24), rng=1, connectivity=connectivity, slip=slip)
+        local = _kernels.local_transitions(grid.mdp)
+        n_nb = local.neighbours.shape[1]
+        tables = _kernels.fused_tables(local, kind)
+        for _ in range(3):  # freed buffers of garbage, which np.empty may hand back
+            garbage = np.full((width + 1) * 4096, np.nan)
+            del garbage
+            workspace = _kernels._workspace(n_nb, kind, tables, 4096)
+            assert workspace.size == (width + 1) * 4096
+            assert (workspace[n_nb * 4096 :] == 0.0).all()
+        none = _kernels._workspace(n_nb, 0, _kernels.fused_tables(local, 0), 4096)
+        assert none.size == n_nb * 4096
+    assert n_nb < width  # a 4-connected grid without slip: fewer neighbours than the kernel
 
 
 @pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
@@ -584,7 +629,8 @@ def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip):
 def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     """The whole pass with and without the generated kernels: identical arrays, with
     ``+inf`` costs and a band of states forbidden at the horizon (``+inf`` terminal
-    costs), so that some blocks see infinite neighbour values and take the general path."""
+    costs), so that some blocks see infinite neighbour values (on grids, the sparse
+    kernels compute them: :func:`test_fused_block_is_the_general_backup_bit_for_bit`)."""
     grid = mg.make_random_map((30, 36), rng=8, connectivity=connectivity, slip=slip)
     mdp = grid.mdp
     rng = np.random.default_rng(1)
@@ -607,6 +653,34 @@ def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     ref = mg.expected_visitation(
         mdp, cost, horizon=horizon, temperature=0.7, discount=0.97,
         terminal_cost=terminal_cost, initial=initial, backend="numpy",
+    )  # fmt: skip
+    assert_close(fused[0], ref.state_actions)
+
+
+@pytest.mark.parametrize("store", ["values", "policy"])
+def test_fused_kernels_change_no_bit_on_dense_and_sparse_patterns(store):
+    """The same on the ring MDP, whose blocks mix dense and sparse kernels' patterns, with
+    an arc of states forbidden at the horizon: blocks of dense patterns that see ``+inf``
+    take the general path, the others the generated kernels."""
+    mdp = ring_mdp()
+    rng = np.random.default_rng(2)
+    cost = rng.uniform(0.5, 3.0, (mdp.n_states, mdp.n_actions))
+    cost[rng.random(cost.shape) < 0.05] = np.inf
+    terminal_cost = np.where(np.arange(mdp.n_states) % 200 < 30, np.inf, 0.0)
+    values = mg.soft_value_iteration(
+        mdp, cost, horizon=60, temperature=0.7, terminal_cost=terminal_cost
+    ).values
+    assert np.isinf(values[30]).any() and np.isfinite(values[0]).mean() > 0.5
+    initial = np.isfinite(values[0]) / np.isfinite(values[0]).sum()
+    args = (mdp, cost, terminal_cost, initial, 60, 0.7, 0.97)
+    kwargs = dict(store=store, checkpoint_every=7, block_size=128)
+    fused = _kernels.expected_visitation(*args, **kwargs)
+    general = _kernels.expected_visitation(*args, fused=False, **kwargs)
+    for a, b in zip(fused, general, strict=True):
+        assert np.array_equal(a, b)
+    ref = mg.expected_visitation(
+        mdp, cost, horizon=60, temperature=0.7, discount=0.97, terminal_cost=terminal_cost,
+        initial=initial, backend="numpy",
     )  # fmt: skip
     assert_close(fused[0], ref.state_actions)
 
