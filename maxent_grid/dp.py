@@ -532,7 +532,10 @@ def soft_value_iteration(
         them exits for sure; :func:`first_exit_support`) and a zero policy row.
     temperature : float, default 1.0
         ``tau >= 0`` in ``p(xi) ∝ exp(-cost(xi)/tau)``; ``0`` is exact hard-min value
-        iteration (ties split evenly among minimising actions).  Where optimal paths
+        iteration (ties split evenly among minimising actions; actions whose ``Q`` is
+        within ``TIE_RTOL * max(1, |min Q|)`` of the minimum count as tied, with
+        ``maxent_grid.softmin.TIE_RTOL = 1e-10``, so that sums of the same costs taken in
+        different orders still tie).  Where optimal paths
         branch, that even split is not the limit ``tau -> 0`` of the soft policy, which
         weights each tied action by its number of optimal continuations (the path
         distribution tends to the uniform one over optimal paths): on an open 3 x 4 grid,

@@ -431,6 +431,20 @@ def test_temperature_zero_splits_ties_that_differ_only_by_rounding():
     np.testing.assert_array_equal(sol.policy[1, 1], [0.5, 0.5])
 
 
+@pytest.mark.parametrize("scale", [1.0, 1e6])
+def test_the_tie_tolerance_is_the_documented_one(scale):
+    """At temperature 0, ``Q`` within ``TIE_RTOL * max(1, |min Q|)`` of the minimum ties
+    (the docstring of ``soft_value_iteration`` and the README say so); twice that does not."""
+    from maxent_grid.softmin import TIE_RTOL
+
+    assert TIE_RTOL == 1e-10 and "TIE_RTOL = 1e-10" in mg.soft_value_iteration.__doc__
+    width = TIE_RTOL * scale
+    _, tied = mg.softmin_policy(np.array([scale, scale + 0.5 * width]), temperature=0.0)
+    _, apart = mg.softmin_policy(np.array([scale, scale + 2.0 * width]), temperature=0.0)
+    np.testing.assert_array_equal(tied, [0.5, 0.5])
+    np.testing.assert_array_equal(apart, [1.0, 0.0])
+
+
 @pytest.mark.parametrize("n_tied", [1, 2, 3, 4])
 def test_softmin_policy_at_temperature_zero_shares_mass_among_all_minimisers(n_tied):
     q = np.array([3.0] * n_tied + [3.5] * (5 - n_tied))
