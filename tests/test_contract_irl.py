@@ -117,6 +117,20 @@ def test_kernel_bandwidth_is_still_checked():
         irl.KernelStep(np.nan).fit([[0.0]], [1.0])
 
 
+def test_fit_maxent_kernel_names_itself_for_an_unknown_keyword():
+    """It forwarded every keyword to fit_maxent_learch, whose name the TypeError gave."""
+    grid = grid3()
+    call = (grid.mdp, grid.features, demos3())
+    with pytest.raises(
+        TypeError, match=r"^fit_maxent_kernel\(\) got an unexpected keyword .*'foo'"
+    ):
+        mg.fit_maxent_kernel(*call, horizon=HORIZON, foo=1)
+    with pytest.raises(TypeError, match=r"^fit_maxent_kernel\(\) takes no regressor"):
+        mg.fit_maxent_kernel(*call, horizon=HORIZON, regressor="tree")
+    fit = mg.fit_maxent_kernel(*call, horizon=HORIZON, n_rounds=2, rng=0, l2=0.1, tol=1e-9)
+    assert fit.n_rounds == 2 and fit.history.loss.size == 2  # the options still pass on
+
+
 # ------------------------------------------------------- 3: the argument named
 def test_huge_samples_name_samples():
     grid = grid3()

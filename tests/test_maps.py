@@ -163,3 +163,19 @@ def test_load_map_terrain_names_add_to_the_built_in_ones():
     grid = mg.load_map("campus", terrain_names={"w": "lake"})
     assert {"terrain:road", "terrain:grass", "terrain:lake"} <= set(grid.feature_names)
     assert "terrain:water" not in grid.feature_names
+
+
+def test_an_unknown_map_option_names_the_function_called():
+    """``load_map`` and ``with_options`` passed every keyword on, so the TypeError named
+    ``GridWorld.from_text`` or ``from_cells``; now it names them and lists the options
+    (``palette`` only for a PNG map, built-in or not)."""
+    listed = "the map options are connectivity, slip, cut_corners, terrain_names, name"
+    with pytest.raises(TypeError, match=rf"^load_map\(\) got an unexpected .* 'foo'; {listed}\.$"):
+        mg.load_map("classroom", foo=1)
+    with pytest.raises(TypeError, match=r"^load_map\(\) got an unexpected .* 'palette'"):
+        mg.load_map("classroom", palette={})
+    with pytest.raises(TypeError, match=r"^with_options\(\) got an unexpected .* 'sleep'"):
+        mg.load_map("classroom").with_options(sleep=0.1)
+    with pytest.raises(TypeError, match=r"name, palette\.$"):
+        mg.load_map("missing-file.png", colours={})
+    assert mg.load_map("classroom", slip=0.2).with_options(connectivity=8).slip == 0.2

@@ -24,6 +24,7 @@ whatever its size.
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from collections import deque
 from collections.abc import Callable
@@ -982,6 +983,12 @@ def fit_maxent_learch(
     )
 
 
+#: The keywords that :func:`fit_maxent_kernel` passes on to :func:`fit_maxent_learch`.
+_LEARCH_OPTIONS = frozenset(inspect.signature(fit_maxent_learch).parameters) - {
+    "mdp", "features", "demonstrations", "horizon", "regressor", "stationary_method",
+}  # fmt: skip
+
+
 def fit_maxent_kernel(
     mdp: Any,
     features: Any = None,
@@ -1015,6 +1022,14 @@ def fit_maxent_kernel(
     -------
     FunctionalFit
     """
+    if "regressor" in options:
+        raise TypeError(
+            "fit_maxent_kernel() takes no regressor: its step is the RBF kernel's (choose "
+            "its bandwidth=); use fit_maxent_learch(regressor=...) for another."
+        )
+    unknown = sorted(set(options) - _LEARCH_OPTIONS)
+    if unknown:
+        raise TypeError(f"fit_maxent_kernel() got an unexpected keyword argument {unknown[0]!r}")
     bandwidth = float(check_scalar(bandwidth, "bandwidth", min_value=0.0, include_min=False))
     return fit_maxent_learch(
         mdp,
