@@ -727,9 +727,9 @@ class GridWorld(FrozenArrays):
 
     def with_options(self, **options: Any) -> GridWorld:
         """Rebuild the same map with other options (``connectivity``, ``slip``, ...)."""
-        from .maps import check_map_options
+        from .maps import _check_map_options
 
-        check_map_options("with_options", options)
+        _check_map_options("with_options", options)
         kwargs = dict(
             connectivity=self.connectivity,
             slip=self.slip,

@@ -46,13 +46,13 @@ def list_maps() -> list[MapInfo]:
 
 
 #: The keywords of :meth:`GridWorld.from_text` (and of ``from_cells``) after the map.
-MAP_OPTIONS = ("connectivity", "slip", "cut_corners", "terrain_names", "name")
+_MAP_OPTIONS = ("connectivity", "slip", "cut_corners", "terrain_names", "name")
 
 
-def check_map_options(caller: str, options: Mapping[str, Any], *, image: bool = False) -> None:
+def _check_map_options(caller: str, options: Mapping[str, Any], *, image: bool = False) -> None:
     """A TypeError naming ``caller`` for a keyword that the map builders do not take
-    (:data:`MAP_OPTIONS`, and ``palette`` for a PNG map), before anything is read."""
-    allowed = MAP_OPTIONS + (("palette",) if image else ())
+    (``_MAP_OPTIONS``, and ``palette`` for a PNG map), before anything is read."""
+    allowed = _MAP_OPTIONS + (("palette",) if image else ())
     unknown = [key for key in options if key not in allowed]
     if unknown:
         raise TypeError(
@@ -87,7 +87,7 @@ def load_map(spec: str | Path = DEFAULT_MAP, **options: Any) -> GridWorld:
     infos = {info.name: info for info in list_maps()}
     built_in = infos.get(spec) if isinstance(spec, str) else None
     image = (built_in.file if built_in else str(spec)).lower().endswith(".png")
-    check_map_options("load_map", options, image=image)
+    _check_map_options("load_map", options, image=image)
     if isinstance(spec, str) and spec in infos:
         info = infos[spec]
         extra = options.pop("terrain_names", None)
