@@ -644,8 +644,9 @@ def forward_step(
                             lost_c += mass[j]
                 else:
                     infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
-                    fits = _fused_fits(tables, group_ptr, group_pattern, b, infinite)
-                    if fused_kind != 0 and fits:
+                    if fused_kind != 0 and _fused_fits(
+                        tables, group_ptr, group_pattern, b, infinite
+                    ):
                         # (V_{t+1} at a terminal state is its terminal cost)
                         _fused_block(fused_kind, tables, cost_t, group_ptr, group_pattern,
                                      group_start, group_stop, v_next, discount, temperature, b,

@@ -88,8 +88,8 @@ def load_map(spec: str | Path = DEFAULT_MAP, **options: Any) -> GridWorld:
     built_in = infos.get(spec) if isinstance(spec, str) else None
     image = (built_in.file if built_in else str(spec)).lower().endswith(".png")
     _check_map_options("load_map", options, image=image)
-    if isinstance(spec, str) and spec in infos:
-        info = infos[spec]
+    if built_in is not None:
+        info = built_in
         extra = options.pop("terrain_names", None)
         if extra is None:
             names = dict(info.terrain_names)

@@ -638,14 +638,20 @@ def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     cost[rng.random(cost.shape) < 0.05] = np.inf
     cols = grid.cell_of(np.arange(grid.n_states))[:, 1]
     terminal_cost = np.where((cols >= 12) & (cols < 16), np.inf, 0.0)
-    horizon = 120
+    assert_fused_changes_no_bit(mdp, cost, terminal_cost, 120, store, checkpoint_every=9)
+
+
+def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkpoint_every):
+    """The pass with and without the generated kernels (temperature 0.7, discount 0.97),
+    from the states whose ``V_0`` is finite, when ``+inf`` values reach the middle of the
+    horizon: the same arrays to the bit, and the numpy backend's visitation."""
     values = mg.soft_value_iteration(
         mdp, cost, horizon=horizon, temperature=0.7, terminal_cost=terminal_cost
     ).values
     assert np.isinf(values[horizon // 2]).any() and np.isfinite(values[0]).mean() > 0.5
     initial = np.isfinite(values[0]) / np.isfinite(values[0]).sum()
     args = (mdp, cost, terminal_cost, initial, horizon, 0.7, 0.97)
-    kwargs = dict(store=store, checkpoint_every=9, block_size=128)
+    kwargs = dict(store=store, checkpoint_every=checkpoint_every, block_size=128)
     fused = _kernels.expected_visitation(*args, **kwargs)
     general = _kernels.expected_visitation(*args, fused=False, **kwargs)
     for a, b in zip(fused, general, strict=True):
@@ -667,22 +673,7 @@ def test_fused_kernels_change_no_bit_on_dense_and_sparse_patterns(store):
     cost = rng.uniform(0.5, 3.0, (mdp.n_states, mdp.n_actions))
     cost[rng.random(cost.shape) < 0.05] = np.inf
     terminal_cost = np.where(np.arange(mdp.n_states) % 200 < 30, np.inf, 0.0)
-    values = mg.soft_value_iteration(
-        mdp, cost, horizon=60, temperature=0.7, terminal_cost=terminal_cost
-    ).values
-    assert np.isinf(values[30]).any() and np.isfinite(values[0]).mean() > 0.5
-    initial = np.isfinite(values[0]) / np.isfinite(values[0]).sum()
-    args = (mdp, cost, terminal_cost, initial, 60, 0.7, 0.97)
-    kwargs = dict(store=store, checkpoint_every=7, block_size=128)
-    fused = _kernels.expected_visitation(*args, **kwargs)
-    general = _kernels.expected_visitation(*args, fused=False, **kwargs)
-    for a, b in zip(fused, general, strict=True):
-        assert np.array_equal(a, b)
-    ref = mg.expected_visitation(
-        mdp, cost, horizon=60, temperature=0.7, discount=0.97, terminal_cost=terminal_cost,
-        initial=initial, backend="numpy",
-    )  # fmt: skip
-    assert_close(fused[0], ref.state_actions)
+    assert_fused_changes_no_bit(mdp, cost, terminal_cost, 60, store, checkpoint_every=7)
 
 
 # ---------------------------------------------------------- the single-call pass
