@@ -12,7 +12,6 @@ of ``_fused`` give the same bits, and their ``Q`` is the numpy path's.
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
@@ -163,44 +162,77 @@ def tagged_access(tag: str):
     return _tagged_load(tag), _tagged_store(tag)
 
 
-#: Smallest exponent ``n`` of ``exp(x) = p 2**n`` (``p`` in ``[0.707, 1.415]``) for which
-#: the result is computed: ``p 2**-1021`` is a normal number.  Smaller ones give 0.
-_MIN_NORMAL_EXPONENT = -1021.0
+#: ``1.5 * 2**52``: adding it to a float of magnitude below ``2**51`` rounds the sum to an
+#: integer, held in the low bits of the sum's mantissa (the "shifter" of table methods).
+_SHIFTER = 6755399441055744.0
+_SHIFTER_BITS = 0x4338000000000000
+#: ``2**(j/4)`` for ``j = 0 .. 3``, as the bits of the nearest float64.
+_QUARTER_POWERS = (
+    0x3FF0000000000000,
+    0x3FF306FE0A31B715,
+    0x3FF6A09E667F3BCD,
+    0x3FFAE89F995AD3AD,
+)
+#: Smallest ``n = round(4 x log2(e))`` for which ``exp(x) = 2**(n/4) exp(r)`` is computed:
+#: ``n = -4087`` is ``2**-1022 * 2**(1/4) * exp(r)``, ``|r| <= ln(2)/8``, a normal number.
+_MIN_QUARTER_EXPONENT = -4087.0
+#: Coefficients of ``x**8 .. x**2`` of a degree-8 polynomial for ``exp`` on
+#: ``[-ln(2)/8, ln(2)/8]`` (``1 + x + x**2 q(x)``, ``q`` the Chebyshev fit of
+#: ``(exp(x) - 1 - x) / x**2`` by mpmath.chebyfit): relative error below 1.2e-17.
+_EXP_COEFFICIENTS = (
+    2.480520787066671e-05,
+    0.00019844890461827338,
+    0.0013888888752986513,
+    0.008333333197428445,
+    0.04166666666667942,
+    0.1666666666667942,
+    0.5,
+)
+_C8, _C7, _C6, _C5, _C4, _C3, _C2 = _EXP_COEFFICIENTS
+_Q0, _Q1, _Q2, _Q3 = _QUARTER_POWERS
 
 
 @njit(inline="always", **EXACT_JIT)
 def exp_nonpositive(x):
-    """``exp(x)`` for ``x <= 0`` within about 1 ulp; 0 where ``exp(x) < 2**-1021.5``
-    (about 3.2e-308, ``x < -708.05``) and for ``x = -inf``.
+    """``exp(x)`` for ``x <= 0`` within 2 ulp; 0 where ``exp(x) < 2**-1021.875`` (about
+    2.4e-308, ``x < -708.31``) and for ``x = -inf``.
 
-    Cody-Waite reduction ``x = n ln 2 + r``, ``|r| <= ln(2)/2``, a degree-12 Taylor
-    polynomial (truncation < 2e-17) in Horner form, times ``2**n``.  Results that would be
-    subnormal are flushed to zero instead of computed: a floating-point operation with a
-    subnormal result takes a slow microcode path on x86 cores, and at small temperatures
-    most actions' exponentials underflow (a backup at temperature 1e-6 took 1.45 times as
-    long with subnormal exponentials).  In a softmin these terms sit beside the minimum's
-    ``exp(0) = 1``, so the values do not change; policy entries below 3.2e-308 become 0.
+    Reduction ``x = (n/4) ln 2 + r``, ``n = round(4 x log2(e))`` by the shifter,
+    ``|r| <= ln(2)/8`` (Cody-Waite, in two parts); ``exp(r)`` by a degree-8 polynomial in
+    Horner form; ``2**(n/4) = 2**floor(n/4) * 2**(j/4)``, ``j = n mod 4``, assembled exactly
+    from the bits of a four-entry table (chosen by selects, which vectorise: a table in
+    memory would be a gather).  Each step was chosen for the vectorised kernels' throughput:
+    it takes 12 multiply-class operations, against 16 of a Taylor polynomial of degree 12
+    on ``|r| <= ln(2)/2``: 0.54 against 0.65 ns per exponential on one Zen 4 core, and
+    3-4% off a whole backup at N = 1000.  Measured worst error: 1.82 ulp (against 2.0).
+
+    Results that would be subnormal are flushed to zero instead of computed: a
+    floating-point operation with a subnormal result takes a slow microcode path on x86
+    cores, and at small temperatures most actions' exponentials underflow (a backup at
+    temperature 1e-6 took 1.45 times as long with subnormal exponentials).  In a softmin
+    these terms sit beside the minimum's ``exp(0) = 1``, so the values do not change;
+    policy entries below 2.4e-308 become 0.  ``exp(0) = 1`` exactly.
     """
-    x = max(x, -745.5)
-    n = math.floor(fma(x, _LOG2E, 0.5))
-    r = fma(-n, _LN2_HI, x)
-    r = fma(-n, _LN2_LO, r)
-    p = 2.08767569878680989792e-09
-    p = fma(p, r, 2.50521083854417187751e-08)
-    p = fma(p, r, 2.75573192239858906526e-07)
-    p = fma(p, r, 2.75573192239858906526e-06)
-    p = fma(p, r, 2.48015873015873015873e-05)
-    p = fma(p, r, 1.98412698412698412698e-04)
-    p = fma(p, r, 1.38888888888888888889e-03)
-    p = fma(p, r, 8.33333333333333333333e-03)
-    p = fma(p, r, 4.16666666666666666667e-02)
-    p = fma(p, r, 1.66666666666666666667e-01)
-    p = fma(p, r, 0.5)
+    t = fma(x, 4.0 * _LOG2E, _SHIFTER)
+    n = t - _SHIFTER
+    r = fma(-n, 0.25 * _LN2_HI, x)  # exact (Sterbenz): n ln(2)/4 is within 2x of x
+    r = fma(-n, 0.25 * _LN2_LO, r)
+    p = fma(_C8, r, _C7)
+    p = fma(p, r, _C6)
+    p = fma(p, r, _C5)
+    p = fma(p, r, _C4)
+    p = fma(p, r, _C3)
+    p = fma(p, r, _C2)
     p = fma(p, r, 1.0)
     p = fma(p, r, 1.0)
-    normal = n >= _MIN_NORMAL_EXPONENT
-    k = np.int64(n if normal else _MIN_NORMAL_EXPONENT)  # keeps the product normal
-    result = p * int_as_float((k + 1023) << 52)
+    quarters = float_as_int(t) - _SHIFTER_BITS  # n as an integer
+    j = quarters & 3
+    low = _Q1 if (j & 1) != 0 else _Q0
+    high = _Q3 if (j & 1) != 0 else _Q2
+    table = high if (j & 2) != 0 else low
+    normal = n >= _MIN_QUARTER_EXPONENT  # false for -inf (and NaN)
+    whole = (quarters >> 2) if normal else np.int64(0)  # keeps the product normal
+    result = p * int_as_float(table + (whole << 52))
     return result if normal else 0.0
 
 

@@ -826,13 +826,13 @@ def test_exp_and_log_primitives_are_accurate():
     )
     ref = np.exp(x)
     got = exps(x)
-    computed = x >= -708.04  # exp(x) > 2**-1021.5 (x > -708.0497): to a few ulp
-    flushed = x < -708.06  # below: 0, never a (slow) subnormal number
+    computed = x >= -708.30  # exp(x) > 2**-1021.875 (x > -708.3098): to 2 ulp
+    flushed = x < -708.32  # below: 0, never a (slow) subnormal number
     assert computed.sum() > 20000 and flushed.sum() > 3000
-    assert np.all(np.abs(got[computed] - ref[computed]) <= 4 * np.spacing(ref[computed]))
+    assert np.all(np.abs(got[computed] - ref[computed]) <= 2 * np.spacing(ref[computed]))
     assert np.all(got[flushed] == 0.0)
     edge = ~computed & ~flushed
-    assert np.all((got[edge] == 0.0) | (np.abs(got[edge] - ref[edge]) <= 4 * np.spacing(ref[edge])))
+    assert np.all((got[edge] == 0.0) | (np.abs(got[edge] - ref[edge]) <= 2 * np.spacing(ref[edge])))
     assert np.all((got == 0.0) | (got >= np.finfo(np.float64).tiny))
     assert got[-2] == 0.0 and got[-1] == 0.0 and got[-4] == 1.0
     y = np.concatenate([np.geomspace(1e-300, 1e300, 20001), np.linspace(1, 8, 10001)])
