@@ -824,15 +824,21 @@ def test_exp_and_log_primitives_are_accurate():
         [-np.geomspace(1e-300, 745.0, 20001), np.linspace(-745.0, -700.0, 4501)]
         + [[0.0, -0.0, -np.inf, -800.0]]
     )
-    ref = np.exp(x)
     got = exps(x)
+    # The reference: exp in extended precision where numpy has it (x86: 64-bit mantissa),
+    # so that its own rounding (numpy's float64 exp is off by up to 0.7 ulp) does not count.
+    wide = np.finfo(np.longdouble).precision > np.finfo(np.float64).precision
+    ref = np.exp(x.astype(np.longdouble)) if wide else np.exp(x)
+    ulp = np.spacing(ref.astype(np.float64)).astype(ref.dtype)
+    error = np.abs(got.astype(ref.dtype) - ref) / np.where(ulp > 0, ulp, 1)
+    allowed = 2.0 if wide else 3.0
     computed = x >= -708.30  # exp(x) > 2**-1021.875 (x > -708.3098): to 2 ulp
     flushed = x < -708.32  # below: 0, never a (slow) subnormal number
     assert computed.sum() > 20000 and flushed.sum() > 3000
-    assert np.all(np.abs(got[computed] - ref[computed]) <= 2 * np.spacing(ref[computed]))
+    assert error[computed].max() <= allowed
     assert np.all(got[flushed] == 0.0)
     edge = ~computed & ~flushed
-    assert np.all((got[edge] == 0.0) | (np.abs(got[edge] - ref[edge]) <= 2 * np.spacing(ref[edge])))
+    assert np.all((got[edge] == 0.0) | (error[edge] <= allowed))
     assert np.all((got == 0.0) | (got >= np.finfo(np.float64).tiny))
     assert got[-2] == 0.0 and got[-1] == 0.0 and got[-4] == 1.0
     y = np.concatenate([np.geomspace(1e-300, 1e300, 20001), np.linspace(1, 8, 10001)])
