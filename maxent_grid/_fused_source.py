@@ -38,6 +38,15 @@ the partial sums start from ``0.0 + ...`` and are never ``-0.0``), so it is the 
 kernel's ``Q`` (and the general path's) with fewer operations, and as no value is
 multiplied by a zero weight, ``+inf`` neighbour values are allowed.
 
+Each shape also has a *fixed* variant (``backup_AxM_sparse_fixed``) for the one slot table
+``FIXED_SLOTS[(A, M)]`` that most states of a grid with slip share: an interior cell, whose
+neighbours sorted by state are always in the same directions (``NW, N, NE, W, E, SW, S,
+SE`` for 8 moves, ``N, W, E, S`` for 4).  Its slots are literals, so each state loads its
+``M`` neighbour values once instead of ``A x SPARSE`` times, and LLVM keeps the loop's
+addresses in registers (the variant with run-time slots spills them); same terms, same
+order, same bits.  On the benchmark's 1000 x 1000 map 78% of the states take it: a backup
+is 5% faster (2.4% when it stores the policy).
+
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the
 row sum of ``pi`` (which finds rows with no allowed action) and the flow to each neighbour
@@ -61,6 +70,23 @@ SHAPES = ((8, 8), (4, 5))
 SPARSE = 3
 #: Distance between workspace rows (the largest block of the kernels' layout).
 STRIDE = 4096
+#: The slot table ``[a][k]`` of the fixed kernels of each shape: that of an interior cell of
+#: a grid with slip, action ``a`` reaching its intended neighbour and the two beside it.
+#: 8 moves (N, NE, E, SE, S, SW, W, NW) over the neighbours NW, N, NE, W, E, SW, S, SE;
+#: 4 moves (N, E, S, W) over N, W, E, S.
+FIXED_SLOTS = {
+    (8, 8): (
+        (0, 1, 2),
+        (1, 2, 4),
+        (2, 4, 7),
+        (4, 6, 7),
+        (5, 6, 7),
+        (3, 5, 6),
+        (0, 3, 5),
+        (0, 1, 3),
+    ),
+    (4, 5): ((0, 1, 2), (0, 2, 3), (1, 2, 3), (0, 1, 3)),
+}
 
 HEADER = '''\
 """The soft Bellman backup fused per state, one function per shape (GENERATED FILE).
@@ -90,6 +116,8 @@ STRIDE = {stride}
 SHAPES = {shapes}
 #: Non-zero weights per action of the sparse kernels.
 SPARSE = {sparse}
+#: The slot tables of the fixed kernels, by shape.
+FIXED_SLOTS = {fixed}
 '''
 
 
@@ -119,21 +147,28 @@ def _prologue(
     return lines
 
 
-def _function(n_actions: int, n_neighbours: int, policy: bool, sparse: bool) -> list[str]:
+def _function(
+    n_actions: int, n_neighbours: int, policy: bool, sparse: bool, fixed: bool = False
+) -> list[str]:
+    """The backup kernel of one shape: dense, sparse or (``fixed``) sparse with the literal
+    slots ``FIXED_SLOTS``."""
     name = f"backup_{n_actions}x{n_neighbours}" + ("_sparse" if sparse else "")
-    name += "_policy" if policy else ""
-    table = "slot_p, weight_p" if sparse else "dense_p"
+    name += ("_fixed" if fixed else "") + ("_policy" if policy else "")
+    table = "weight_p" if fixed else "slot_p, weight_p" if sparse else "dense_p"
     args = f"{table}, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
     if policy:
         args += ", policy, pol_lo"
     doc = ("V_t and pi_t" if policy else "V_t") + " of the ``width`` states of one run"
     if sparse:
         doc = ("V_t and pi_t" if policy else "V_t") + f" of a run, {SPARSE} weights per action"
+    if fixed:
+        doc = ("V_t and pi_t" if policy else "V_t") + " of a run in the slots FIXED_SLOTS"
     lines = _prologue(name, args, doc, n_actions, n_neighbours, dense=not sparse)
     if sparse:
         for a in range(n_actions):
             for k in range(SPARSE):
-                lines.append(f"    o{a}_{k} = slot_p[{a}, {k}] * {STRIDE} + j_lo")
+                if not fixed:
+                    lines.append(f"    o{a}_{k} = slot_p[{a}, {k}] * {STRIDE} + j_lo")
                 lines.append(f"    u{a}_{k} = weight_p[{a}, {k}]")
     for a in range(n_actions):
         lines.append(f"    c{a} = cost_t[{a}]")
@@ -141,11 +176,17 @@ def _function(n_actions: int, n_neighbours: int, policy: bool, sparse: bool) -> 
         for a in range(n_actions):
             lines.append(f"    p{a} = policy[{a}]")
     lines.append("    for j in range(width):")
-    if not sparse:
-        for m in range(n_neighbours):
+    slots = FIXED_SLOTS[(n_actions, n_neighbours)] if fixed else ()
+    used = sorted({m for row in slots for m in row}) if fixed else range(n_neighbours)
+    if fixed or not sparse:
+        for m in used:
             lines.append(f"        v{m} = load_input(vl, {m * STRIDE} + j_lo + j)")
     for a in range(n_actions):
-        if sparse:
+        if fixed:
+            lines.append(f"        q{a} = 0.0 + u{a}_0 * v{slots[a][0]}")
+            for k in range(1, SPARSE):
+                lines.append(f"        q{a} = q{a} + u{a}_{k} * v{slots[a][k]}")
+        elif sparse:
             lines.append(f"        q{a} = 0.0 + u{a}_0 * load_input(vl, o{a}_0 + j)")
             for k in range(1, SPARSE):
                 lines.append(f"        q{a} = q{a} + u{a}_{k} * load_input(vl, o{a}_{k} + j)")
@@ -211,11 +252,12 @@ def _dispatcher() -> list[str]:
         "",
         "@njit(**EXACT_JIT)",
         "def run(",
-        "    kind, want_policy, dense_p, slot_p, weight_p, cost_t, vl, c_lo, j_lo, width,",
-        "    discount, scale, temperature, v_out, out_lo, policy, pol_lo,",
+        "    kind, want_policy, dense_p, slot_p, weight_p, fixed_p, cost_t, vl, c_lo, j_lo,",
+        "    width, discount, scale, temperature, v_out, out_lo, policy, pol_lo,",
         "):  # fmt: skip",
         '    """The kernel of shape ``SHAPES[kind - 1]``, with or without the policy: the',
-        "    sparse one when the pattern has one (``slot_p[0, 0] >= 0``), else the dense one.",
+        "    fixed one when the pattern's slots are ``FIXED_SLOTS`` (``fixed_p``), else the",
+        "    sparse one when it has one (``slot_p[0, 0] >= 0``), else the dense one.",
         '    """',
         "    args = (cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo)",
         "    sparse = slot_p[0, 0] >= 0",
@@ -223,7 +265,11 @@ def _dispatcher() -> list[str]:
     for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):
         name = f"backup_{n_actions}x{n_neighbours}"
         lines += [
-            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and sparse and want_policy:",
+            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and fixed_p and want_policy:",
+            f"        {name}_sparse_fixed_policy(weight_p, *args, policy, pol_lo)",
+            f"    elif kind == {kind} and fixed_p:",
+            f"        {name}_sparse_fixed(weight_p, *args)",
+            f"    elif kind == {kind} and sparse and want_policy:",
             f"        {name}_sparse_policy(slot_p, weight_p, *args, policy, pol_lo)",
             f"    elif kind == {kind} and sparse:",
             f"        {name}_sparse(slot_p, weight_p, *args)",
@@ -254,13 +300,28 @@ def _dispatcher() -> list[str]:
     return lines
 
 
+def _fixed_literal() -> str:
+    """``FIXED_SLOTS`` as ruff formats it."""
+    rows = []
+    for shape, table in FIXED_SLOTS.items():
+        one = f"    {shape!r}: {table!r},"
+        if len(one) <= 100:
+            rows.append(one)
+        else:
+            rows += [f"    {shape!r}: ("] + [f"        {row!r}," for row in table] + ["    ),"]
+    return "\n".join(["{"] + rows + ["}"])
+
+
 def render() -> str:
     """The source text of :mod:`maxent_grid._fused`."""
-    lines = [HEADER.format(stride=STRIDE, shapes=repr(SHAPES), sparse=SPARSE).rstrip("\n")]
+    header = HEADER.format(
+        stride=STRIDE, shapes=repr(SHAPES), sparse=SPARSE, fixed=_fixed_literal()
+    )
+    lines = [header.rstrip("\n")]
     for n_actions, n_neighbours in SHAPES:
-        for sparse in (False, True):
+        for sparse, fixed in ((False, False), (True, False), (True, True)):
             for policy in (False, True):
-                lines.extend(_function(n_actions, n_neighbours, policy, sparse))
+                lines.extend(_function(n_actions, n_neighbours, policy, sparse, fixed))
         lines.extend(_forward_function(n_actions, n_neighbours))
     lines.extend(_dispatcher())
     return "\n".join(lines) + "\n"

@@ -370,7 +370,7 @@ def _fused_block(
     terminal states (pattern 0) get their terminal cost and a zero policy row.
     """
     scale = -1.0 / temperature
-    dense, slot, weight = tables
+    dense, slot, weight, fixed = tables
     for g in range(group_ptr[b], group_ptr[b + 1]):
         p = group_pattern[g]
         j0 = group_start[g]
@@ -383,8 +383,9 @@ def _fused_block(
                         policy[a, pol_lo + j] = 0.0
             continue
         _fused.run(
-            kind, want_policy, dense[p], slot[p], weight[p], cost_t, workspace, s0 + j0, j0,
-            width, discount, scale, temperature, v_out, out_lo + j0, policy, pol_lo + j0,
+            kind, want_policy, dense[p], slot[p], weight[p], fixed[p], cost_t, workspace,
+            s0 + j0, j0, width, discount, scale, temperature, v_out, out_lo + j0, policy,
+            pol_lo + j0,
         )  # fmt: skip
 
 
@@ -1404,11 +1405,18 @@ def sparse_weights(local: LocalTransitions, kind: int) -> tuple[np.ndarray, np.n
 
 
 def fused_tables(local: LocalTransitions, kind: int) -> tuple[np.ndarray, ...]:
-    """``(dense, slot, weight)`` of the generated kernels of shape ``kind``
-    (:func:`fused_weights`, :func:`sparse_weights`), read-only."""
+    """``(dense, slot, weight, fixed)`` of the generated kernels of shape ``kind``
+    (:func:`fused_weights`, :func:`sparse_weights`), read-only; ``fixed[p]`` is whether
+    pattern ``p``'s slots are the shape's ``FIXED_SLOTS`` (the interior cells of a grid with
+    slip), which have kernels of their own."""
     dense = fused_weights(local, kind)
     slot, weight = sparse_weights(local, kind)
-    return tuple(_readonly(np.ascontiguousarray(a)) for a in (dense, slot, weight))
+    fixed = np.zeros(slot.shape[0], dtype=np.bool_)
+    if kind != 0:
+        table = _fused.FIXED_SLOTS.get(_fused.SHAPES[kind - 1])
+        if table is not None and slot.shape[1:] == np.shape(table):
+            fixed = (slot == np.asarray(table)).all(axis=(1, 2))
+    return tuple(_readonly(np.ascontiguousarray(a)) for a in (dense, slot, weight, fixed))
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:

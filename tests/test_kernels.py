@@ -468,7 +468,7 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     kind = _kernels.fused_kind(mdp.n_actions, n_nb, 0.3, layout.block_size, 8)
     assert kind != 0
     tables = _kernels.fused_tables(local, kind)
-    sparse = tables[1][:, 0, 0] >= 0
+    sparse, fixed = tables[1][:, 0, 0] >= 0, tables[3]
     rng = np.random.default_rng(5)
     cost = rng.random((mdp.n_states, mdp.n_actions)) * 4.0 - 1.0
     cost[rng.random(cost.shape) < 0.1] = np.inf
@@ -481,7 +481,7 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     stride = _kernels._workspace_stride(layout.block_size)
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
     scratch = [np.empty(layout.block_size) for _ in range(4)]
-    counts = dict.fromkeys(["terminal", "sparse", "sparse, infinite", "dense", "left"], 0)
+    counts = dict.fromkeys(["terminal", "sparse", "sparse, infinite", "fixed", "dense", "left"], 0)
     blocks_seeing = set()
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
@@ -502,6 +502,7 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
             continue
         counts["dense"] += dense_b.sum()
         counts["sparse, infinite" if seen else "sparse"] += (live & sparse[pattern_b]).sum()
+        counts["fixed"] += (live & fixed[pattern_b]).sum()
         q = np.empty((mdp.n_actions, layout.block_size))
         _kernels._q_block(
             cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
@@ -533,6 +534,33 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         assert counts["left"] > 0 if infinite else counts["left"] == 0
     else:
         assert sparse[1:].all() and counts["dense"] == counts["left"] == 0
+    # the fixed kernels (interior cells of grids with slip) and the sparse ones both ran
+    if source.endswith("slip"):
+        assert 0 < counts["fixed"] < counts["sparse"] + counts["sparse, infinite"]
+    else:
+        assert counts["fixed"] == 0
+
+
+def test_fixed_kernels_take_the_interior_cells_of_grids_with_slip():
+    """``fused_tables(...)[3]`` flags exactly the patterns whose slots are the shape's
+    ``FIXED_SLOTS``: on a grid with slip, those of the cells with all their neighbours free;
+    not the cells beside a wall or the edge, and none without slip."""
+    text = "\n".join(["." * 14] * 5 + ["......##......"] * 2 + ["." * 14] * 5)
+    for connectivity, slip in ((8, 0.1), (4, 0.2), (8, 0.0), (4, 0.0)):
+        grid = mg.GridWorld.from_text(text, connectivity=connectivity, slip=slip)
+        local = _kernels.local_transitions(grid.mdp)
+        kind = 1 if connectivity == 8 else 2
+        _, slot, _, fixed = _kernels.fused_tables(local, kind)
+        table = np.asarray(_kernels._fused.FIXED_SLOTS[_kernels._fused.SHAPES[kind - 1]])
+        assert fixed.dtype == np.bool_ and fixed.shape == (slot.shape[0],)
+        assert np.array_equal(fixed, (slot == table).all(axis=(1, 2)))
+        pattern = local.pattern[[grid.state_of(r, c) for r, c in ((2, 2), (0, 0), (4, 6))]]
+        if slip > 0:  # interior; a corner; above the wall (a wall to the east only would
+            # do on a 4-connected grid: staying put is then the neighbour east, by number)
+            assert fixed[pattern].tolist() == [True, False, False]
+        else:
+            assert not fixed.any()
+    assert not _kernels.fused_tables(local, 0)[3].any()  # no generated kernel: none
 
 
 @pytest.mark.parametrize("source", ["ring, dense and sparse", "4-connected, slip"])
