@@ -38,12 +38,12 @@ def _cache_available() -> bool:
 
 
 #: Whether the kernels are cached on disk; without a cache each process compiles them
-#: again (about 30 s on first use), which a warning says once.
+#: again (about a minute on first use), which a warning says once.
 CACHE = _cache_available()
 if not CACHE:
     warnings.warn(
         "numba finds no writable cache directory for maxent_grid's kernels, so each process "
-        "compiles them again (about 30 s); set NUMBA_CACHE_DIR to a writable directory.",
+        "compiles them again (about a minute); set NUMBA_CACHE_DIR to a writable directory.",
         RuntimeWarning,
         stacklevel=2,
     )
