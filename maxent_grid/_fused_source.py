@@ -45,7 +45,7 @@ SE`` for 8 moves, ``N, W, E, S`` for 4).  Its slots are literals, so each state 
 ``M`` neighbour values once instead of ``A x SPARSE`` times, and LLVM keeps the loop's
 addresses in registers (the variant with run-time slots spills them); same terms, same
 order, same bits.  On the benchmark's 1000 x 1000 map 78% of the states take it: a backup
-is 5% faster (2.4% when it stores the policy).
+is 5% faster (0-8% when it stores the policy, which varies most from run to run).
 
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the
