@@ -541,6 +541,40 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         assert counts["fixed"] == 0
 
 
+@pytest.mark.parametrize("kind", [1, 2])
+@pytest.mark.parametrize("want_policy", [False, True])
+def test_the_dispatcher_sends_flagged_patterns_to_the_fixed_kernels(kind, want_policy):
+    """``_fused.run`` with ``fixed_p`` computes with the literal ``FIXED_SLOTS`` whatever
+    ``slot_p`` says (so a flagged pattern does take the fixed kernel), bit for bit what the
+    generic sparse kernel gives on those slots; without the flag it reads ``slot_p``."""
+    fused = _kernels._fused
+    n_actions, width_m = fused.SHAPES[kind - 1]
+    table = np.array(fused.FIXED_SLOTS[(n_actions, width_m)], dtype=np.int64)
+    other = np.ascontiguousarray(np.roll(table, 1, axis=0))  # action a gets a - 1's slots
+    rng = np.random.default_rng(kind)
+    n = 37  # four vectors of 8 and a remainder
+    workspace = rng.uniform(-5.0, 5.0, (width_m + 1) * fused.STRIDE)
+    workspace[width_m * fused.STRIDE :] = 0.0
+    cost_t = rng.uniform(0.0, 2.0, (n_actions, n))
+    weight = rng.uniform(0.1, 1.0, (n_actions, 3))
+    weight /= weight.sum(axis=1, keepdims=True)
+    dense = np.zeros((width_m, n_actions))
+    results = {}
+    for name, slot, fixed_p in (("flagged", other, True), ("generic", table, False),
+                                ("unflagged", other, False)):  # fmt: skip
+        values, policy = np.full(n, np.nan), np.full((n_actions, n), np.nan)
+        fused.run(
+            kind, want_policy, dense, slot, weight, np.bool_(fixed_p), cost_t, workspace,
+            0, 0, n, 1.0, -1.0 / 0.7, 0.7, values, 0, policy, 0,
+        )  # fmt: skip
+        results[name] = (values, policy)
+    flagged, generic, unflagged = results["flagged"], results["generic"], results["unflagged"]
+    assert np.array_equal(flagged[0].view(np.uint64), generic[0].view(np.uint64))
+    assert np.array_equal(flagged[1].view(np.uint64), generic[1].view(np.uint64))
+    assert np.isfinite(flagged[0]).all() and not np.array_equal(flagged[0], unflagged[0])
+    assert np.isfinite(flagged[1]).all() == want_policy  # untouched without the policy
+
+
 def test_fixed_kernels_take_the_interior_cells_of_grids_with_slip():
     """``fused_tables(...)[3]`` flags exactly the patterns whose slots are the shape's
     ``FIXED_SLOTS``: on a grid with slip, those of the cells with all their neighbours free;
