@@ -40,12 +40,14 @@ multiplied by a zero weight, ``+inf`` neighbour values are allowed.
 
 Each shape also has a *fixed* variant (``backup_AxM_sparse_fixed``) for the one slot table
 ``FIXED_SLOTS[(A, M)]`` that most states of a grid with slip share: an interior cell, whose
-neighbours sorted by state are always in the same directions (``NW, N, NE, W, E, SW, S,
-SE`` for 8 moves, ``N, W, E, S`` for 4).  Its slots are literals, so each state loads its
-``M`` neighbour values once instead of ``A x SPARSE`` times, and LLVM keeps the loop's
-addresses in registers (the variant with run-time slots spills them); same terms, same
-order, same bits.  On the benchmark's 1000 x 1000 map 78% of the states take it: a backup
-is 5% faster (0-8% when it stores the policy, which varies most from run to run).
+neighbours sorted by state are always in the same directions (``NW, N, NE, W, E, SW, S, SE``
+for 8 moves, ``N, W, E, S`` for 4; on a 4-connected grid a cell blocked only east or west
+has the same table, staying put taking the blocked neighbour's place by number). Its slots
+are literals, so each state loads its ``M`` neighbour values once instead of ``A x SPARSE``
+times, and LLVM keeps the loop's addresses in registers (the variant with run-time slots
+spills them); same terms, same order, same bits. On the benchmark's 1000 x 1000 map 78% of
+the states take it: a backup is 5% faster (0-8% when it stores the policy, which varies most
+from run to run).
 
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the

@@ -178,7 +178,7 @@ _QUARTER_POWERS = (
 _MIN_QUARTER_EXPONENT = -4087.0
 #: Coefficients of ``x**8 .. x**2`` of a degree-8 polynomial for ``exp`` on
 #: ``[-ln(2)/8, ln(2)/8]`` (``1 + x + x**2 q(x)``, ``q`` the Chebyshev fit of
-#: ``(exp(x) - 1 - x) / x**2`` by mpmath.chebyfit): relative error below 1.2e-17.
+#: ``(exp(x) - 1 - x) / x**2`` by mpmath.chebyfit): relative error below 1.3e-17.
 _EXP_COEFFICIENTS = (
     2.480520787066671e-05,
     0.00019844890461827338,
@@ -204,7 +204,7 @@ def exp_nonpositive(x):
     memory would be a gather).  Each step was chosen for the vectorised kernels' throughput:
     it takes 12 multiply-class operations, against 16 of a Taylor polynomial of degree 12
     on ``|r| <= ln(2)/2``: 0.54 against 0.65 ns per exponential on one Zen 4 core, and
-    3-4% off a whole backup at N = 1000.  Measured worst error: 1.82 ulp (against 2.0).
+    3-4% off a whole backup at N = 1000.  Measured worst error: 1.91 ulp (against 2.0).
 
     Results that would be subnormal are flushed to zero instead of computed: a
     floating-point operation with a subnormal result takes a slow microcode path on x86

@@ -1408,7 +1408,8 @@ def fused_tables(local: LocalTransitions, kind: int) -> tuple[np.ndarray, ...]:
     """``(dense, slot, weight, fixed)`` of the generated kernels of shape ``kind``
     (:func:`fused_weights`, :func:`sparse_weights`), read-only; ``fixed[p]`` is whether
     pattern ``p``'s slots are the shape's ``FIXED_SLOTS`` (the interior cells of a grid with
-    slip), which have kernels of their own."""
+    slip, and on a 4-connected one also cells blocked only east or west, whose staying put
+    takes the blocked neighbour's place by number), which have kernels of their own."""
     dense = fused_weights(local, kind)
     slot, weight = sparse_weights(local, kind)
     fixed = np.zeros(slot.shape[0], dtype=np.bool_)
@@ -1581,8 +1582,8 @@ def expected_visitation(
     bytes they stream (:func:`streamed_bytes`), the segment length and the storage mode.
 
     Small problems (:func:`single_call_fits`) run in one compiled call instead
-    (:func:`single_call_pass`), unless a layout or storage option is given or
-    ``single_call=False``.  ``single_call=True`` (for tests) insists on it whatever the
+    (:func:`single_call_pass`), unless a layout or storage option is given, ``fused=False``
+    or ``single_call=False``. ``single_call=True`` (for tests) insists on it whatever the
     size, ignoring the layout and storage options and ``stats``.
     """
     LAST_RUN.clear()  # describes this call once it returns (and nothing if it raises)

@@ -577,8 +577,9 @@ def test_the_dispatcher_sends_flagged_patterns_to_the_fixed_kernels(kind, want_p
 
 def test_fixed_kernels_take_the_interior_cells_of_grids_with_slip():
     """``fused_tables(...)[3]`` flags exactly the patterns whose slots are the shape's
-    ``FIXED_SLOTS``: on a grid with slip, those of the cells with all their neighbours free;
-    not the cells beside a wall or the edge, and none without slip."""
+    ``FIXED_SLOTS``: on a grid with slip, those of the cells with all their neighbours free
+    (and, 4-connected, those blocked only east or west); not corners or cells above a wall,
+    and none without slip."""
     text = "\n".join(["." * 14] * 5 + ["......##......"] * 2 + ["." * 14] * 5)
     for connectivity, slip in ((8, 0.1), (4, 0.2), (8, 0.0), (4, 0.0)):
         grid = mg.GridWorld.from_text(text, connectivity=connectivity, slip=slip)
@@ -717,7 +718,7 @@ def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkp
     fused = _kernels.expected_visitation(*args, **kwargs)
     general = _kernels.expected_visitation(*args, fused=False, **kwargs)
     for a, b in zip(fused, general, strict=True):
-        assert np.array_equal(a, b)
+        assert np.array_equal(a.view(np.uint64), b.view(np.uint64))  # -0.0 is not 0.0
     ref = mg.expected_visitation(
         mdp, cost, horizon=horizon, temperature=0.7, discount=0.97,
         terminal_cost=terminal_cost, initial=initial, backend="numpy",
@@ -882,8 +883,11 @@ def test_exp_and_log_primitives_are_accurate():
             out[i] = _kernel_math.log_normal(x[i])
         return out
 
+    # dense enough to see a one-ulp error in a table entry (the worst case, 1.91 ulp at
+    # x = -544.2071801371444, comes from the entry 2**(3/4)), and the points near the flush
     x = np.concatenate(
         [-np.geomspace(1e-300, 745.0, 20001), np.linspace(-745.0, -700.0, 4501)]
+        + [-np.random.default_rng(0).uniform(0.0, 708.3, 1_000_000), [-544.2071801371444]]
         + [[0.0, -0.0, -np.inf, -800.0]]
     )
     got = exps(x)
@@ -896,7 +900,7 @@ def test_exp_and_log_primitives_are_accurate():
     allowed = 2.0 if wide else 3.0
     computed = x >= -708.30  # exp(x) > 2**-1021.875 (x > -708.3098): to 2 ulp
     flushed = x < -708.32  # below: 0, never a (slow) subnormal number
-    assert computed.sum() > 20000 and flushed.sum() > 3000
+    assert computed.sum() > 1_000_000 and flushed.sum() > 3000
     assert error[computed].max() <= allowed
     assert np.all(got[flushed] == 0.0)
     edge = ~computed & ~flushed
