@@ -160,11 +160,14 @@ def _function(
     args = f"{table}, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
     if policy:
         args += ", policy, pol_lo"
-    doc = ("V_t and pi_t" if policy else "V_t") + " of the ``width`` states of one run"
+    what = " of the ``width`` states of one run"
     if sparse:
-        doc = ("V_t and pi_t" if policy else "V_t") + f" of a run, {SPARSE} weights per action"
-    if fixed:
-        doc = ("V_t and pi_t" if policy else "V_t") + " of a run in the slots FIXED_SLOTS"
+        what = (
+            " of a run in the slots FIXED_SLOTS"
+            if fixed
+            else f" of a run, {SPARSE} weights per action"
+        )
+    doc = ("V_t and pi_t" if policy else "V_t") + what
     lines = _prologue(name, args, doc, n_actions, n_neighbours, dense=not sparse)
     if sparse:
         for a in range(n_actions):
