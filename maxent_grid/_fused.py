@@ -977,6 +977,273 @@ def backup_8x8_sparse_fixed_policy(
 
 
 @njit(**EXACT_JIT)
+def backup_8x8_sparse_fixed_direct(
+    weight_p,
+    cost_t,
+    v_next,
+    neighbours_t,
+    c_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+):
+    """V_t of a run in FIXED_SLOTS with runs of neighbours (8 actions, 8 neighbours)."""
+    o0 = np.int64(neighbours_t[0, c_lo])
+    o1 = np.int64(neighbours_t[1, c_lo])
+    o2 = np.int64(neighbours_t[2, c_lo])
+    o3 = np.int64(neighbours_t[3, c_lo])
+    o4 = np.int64(neighbours_t[4, c_lo])
+    o5 = np.int64(neighbours_t[5, c_lo])
+    o6 = np.int64(neighbours_t[6, c_lo])
+    o7 = np.int64(neighbours_t[7, c_lo])
+    u0_0 = weight_p[0, 0]
+    u0_1 = weight_p[0, 1]
+    u0_2 = weight_p[0, 2]
+    u1_0 = weight_p[1, 0]
+    u1_1 = weight_p[1, 1]
+    u1_2 = weight_p[1, 2]
+    u2_0 = weight_p[2, 0]
+    u2_1 = weight_p[2, 1]
+    u2_2 = weight_p[2, 2]
+    u3_0 = weight_p[3, 0]
+    u3_1 = weight_p[3, 1]
+    u3_2 = weight_p[3, 2]
+    u4_0 = weight_p[4, 0]
+    u4_1 = weight_p[4, 1]
+    u4_2 = weight_p[4, 2]
+    u5_0 = weight_p[5, 0]
+    u5_1 = weight_p[5, 1]
+    u5_2 = weight_p[5, 2]
+    u6_0 = weight_p[6, 0]
+    u6_1 = weight_p[6, 1]
+    u6_2 = weight_p[6, 2]
+    u7_0 = weight_p[7, 0]
+    u7_1 = weight_p[7, 1]
+    u7_2 = weight_p[7, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    for j in range(width):
+        v0 = load_input(v_next, o0 + j)
+        v1 = load_input(v_next, o1 + j)
+        v2 = load_input(v_next, o2 + j)
+        v3 = load_input(v_next, o3 + j)
+        v4 = load_input(v_next, o4 + j)
+        v5 = load_input(v_next, o5 + j)
+        v6 = load_input(v_next, o6 + j)
+        v7 = load_input(v_next, o7 + j)
+        q0 = 0.0 + u0_0 * v0
+        q0 = q0 + u0_1 * v1
+        q0 = q0 + u0_2 * v2
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * v1
+        q1 = q1 + u1_1 * v2
+        q1 = q1 + u1_2 * v4
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * v2
+        q2 = q2 + u2_1 * v4
+        q2 = q2 + u2_2 * v7
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * v4
+        q3 = q3 + u3_1 * v6
+        q3 = q3 + u3_2 * v7
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + u4_0 * v5
+        q4 = q4 + u4_1 * v6
+        q4 = q4 + u4_2 * v7
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + u5_0 * v3
+        q5 = q5 + u5_1 * v5
+        q5 = q5 + u5_2 * v6
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + u6_0 * v0
+        q6 = q6 + u6_1 * v3
+        q6 = q6 + u6_2 * v5
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + u7_0 * v0
+        q7 = q7 + u7_1 * v1
+        q7 = q7 + u7_2 * v3
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_8x8_sparse_fixed_direct_policy(
+    weight_p,
+    cost_t,
+    v_next,
+    neighbours_t,
+    c_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of a run in FIXED_SLOTS with runs of neighbours (8 actions, 8 neighbours)."""
+    o0 = np.int64(neighbours_t[0, c_lo])
+    o1 = np.int64(neighbours_t[1, c_lo])
+    o2 = np.int64(neighbours_t[2, c_lo])
+    o3 = np.int64(neighbours_t[3, c_lo])
+    o4 = np.int64(neighbours_t[4, c_lo])
+    o5 = np.int64(neighbours_t[5, c_lo])
+    o6 = np.int64(neighbours_t[6, c_lo])
+    o7 = np.int64(neighbours_t[7, c_lo])
+    u0_0 = weight_p[0, 0]
+    u0_1 = weight_p[0, 1]
+    u0_2 = weight_p[0, 2]
+    u1_0 = weight_p[1, 0]
+    u1_1 = weight_p[1, 1]
+    u1_2 = weight_p[1, 2]
+    u2_0 = weight_p[2, 0]
+    u2_1 = weight_p[2, 1]
+    u2_2 = weight_p[2, 2]
+    u3_0 = weight_p[3, 0]
+    u3_1 = weight_p[3, 1]
+    u3_2 = weight_p[3, 2]
+    u4_0 = weight_p[4, 0]
+    u4_1 = weight_p[4, 1]
+    u4_2 = weight_p[4, 2]
+    u5_0 = weight_p[5, 0]
+    u5_1 = weight_p[5, 1]
+    u5_2 = weight_p[5, 2]
+    u6_0 = weight_p[6, 0]
+    u6_1 = weight_p[6, 1]
+    u6_2 = weight_p[6, 2]
+    u7_0 = weight_p[7, 0]
+    u7_1 = weight_p[7, 1]
+    u7_2 = weight_p[7, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    c4 = cost_t[4]
+    c5 = cost_t[5]
+    c6 = cost_t[6]
+    c7 = cost_t[7]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    p4 = policy[4]
+    p5 = policy[5]
+    p6 = policy[6]
+    p7 = policy[7]
+    for j in range(width):
+        v0 = load_input(v_next, o0 + j)
+        v1 = load_input(v_next, o1 + j)
+        v2 = load_input(v_next, o2 + j)
+        v3 = load_input(v_next, o3 + j)
+        v4 = load_input(v_next, o4 + j)
+        v5 = load_input(v_next, o5 + j)
+        v6 = load_input(v_next, o6 + j)
+        v7 = load_input(v_next, o7 + j)
+        q0 = 0.0 + u0_0 * v0
+        q0 = q0 + u0_1 * v1
+        q0 = q0 + u0_2 * v2
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * v1
+        q1 = q1 + u1_1 * v2
+        q1 = q1 + u1_2 * v4
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * v2
+        q2 = q2 + u2_1 * v4
+        q2 = q2 + u2_2 * v7
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * v4
+        q3 = q3 + u3_1 * v6
+        q3 = q3 + u3_2 * v7
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        q4 = 0.0 + u4_0 * v5
+        q4 = q4 + u4_1 * v6
+        q4 = q4 + u4_2 * v7
+        q4 = q4 * discount + load_input(c4, c_lo + j)
+        q5 = 0.0 + u5_0 * v3
+        q5 = q5 + u5_1 * v5
+        q5 = q5 + u5_2 * v6
+        q5 = q5 * discount + load_input(c5, c_lo + j)
+        q6 = 0.0 + u6_0 * v0
+        q6 = q6 + u6_1 * v3
+        q6 = q6 + u6_2 * v5
+        q6 = q6 * discount + load_input(c6, c_lo + j)
+        q7 = 0.0 + u7_0 * v0
+        q7 = q7 + u7_1 * v1
+        q7 = q7 + u7_2 * v3
+        q7 = q7 * discount + load_input(c7, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        low = q4 if q4 < low else low
+        low = q5 if q5 < low else low
+        low = q6 if q6 < low else low
+        low = q7 if q7 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        e4 = exp_nonpositive((q4 - shift) * scale)
+        e5 = exp_nonpositive((q5 - shift) * scale)
+        e6 = exp_nonpositive((q6 - shift) * scale)
+        e7 = exp_nonpositive((q7 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        total = total + e4
+        total = total + e5
+        total = total + e6
+        total = total + e7
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+        store_output(p4, pol_lo + j, e4 * inverse)
+        store_output(p5, pol_lo + j, e5 * inverse)
+        store_output(p6, pol_lo + j, e6 * inverse)
+        store_output(p7, pol_lo + j, e7 * inverse)
+
+
+@njit(**EXACT_JIT)
 def forward_8x8(
     dense_p,
     policy,
@@ -1663,6 +1930,161 @@ def backup_4x5_sparse_fixed_policy(
 
 
 @njit(**EXACT_JIT)
+def backup_4x5_sparse_fixed_direct(
+    weight_p,
+    cost_t,
+    v_next,
+    neighbours_t,
+    c_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+):
+    """V_t of a run in FIXED_SLOTS with runs of neighbours (4 actions, 5 neighbours)."""
+    o0 = np.int64(neighbours_t[0, c_lo])
+    o1 = np.int64(neighbours_t[1, c_lo])
+    o2 = np.int64(neighbours_t[2, c_lo])
+    o3 = np.int64(neighbours_t[3, c_lo])
+    u0_0 = weight_p[0, 0]
+    u0_1 = weight_p[0, 1]
+    u0_2 = weight_p[0, 2]
+    u1_0 = weight_p[1, 0]
+    u1_1 = weight_p[1, 1]
+    u1_2 = weight_p[1, 2]
+    u2_0 = weight_p[2, 0]
+    u2_1 = weight_p[2, 1]
+    u2_2 = weight_p[2, 2]
+    u3_0 = weight_p[3, 0]
+    u3_1 = weight_p[3, 1]
+    u3_2 = weight_p[3, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    for j in range(width):
+        v0 = load_input(v_next, o0 + j)
+        v1 = load_input(v_next, o1 + j)
+        v2 = load_input(v_next, o2 + j)
+        v3 = load_input(v_next, o3 + j)
+        q0 = 0.0 + u0_0 * v0
+        q0 = q0 + u0_1 * v1
+        q0 = q0 + u0_2 * v2
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * v0
+        q1 = q1 + u1_1 * v2
+        q1 = q1 + u1_2 * v3
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * v1
+        q2 = q2 + u2_1 * v2
+        q2 = q2 + u2_2 * v3
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * v0
+        q3 = q3 + u3_1 * v1
+        q3 = q3 + u3_2 * v3
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+
+
+@njit(**EXACT_JIT)
+def backup_4x5_sparse_fixed_direct_policy(
+    weight_p,
+    cost_t,
+    v_next,
+    neighbours_t,
+    c_lo,
+    width,
+    discount,
+    scale,
+    temperature,
+    v_out,
+    out_lo,
+    policy,
+    pol_lo,
+):
+    """V_t and pi_t of a run in FIXED_SLOTS with runs of neighbours (4 actions, 5 neighbours)."""
+    o0 = np.int64(neighbours_t[0, c_lo])
+    o1 = np.int64(neighbours_t[1, c_lo])
+    o2 = np.int64(neighbours_t[2, c_lo])
+    o3 = np.int64(neighbours_t[3, c_lo])
+    u0_0 = weight_p[0, 0]
+    u0_1 = weight_p[0, 1]
+    u0_2 = weight_p[0, 2]
+    u1_0 = weight_p[1, 0]
+    u1_1 = weight_p[1, 1]
+    u1_2 = weight_p[1, 2]
+    u2_0 = weight_p[2, 0]
+    u2_1 = weight_p[2, 1]
+    u2_2 = weight_p[2, 2]
+    u3_0 = weight_p[3, 0]
+    u3_1 = weight_p[3, 1]
+    u3_2 = weight_p[3, 2]
+    c0 = cost_t[0]
+    c1 = cost_t[1]
+    c2 = cost_t[2]
+    c3 = cost_t[3]
+    p0 = policy[0]
+    p1 = policy[1]
+    p2 = policy[2]
+    p3 = policy[3]
+    for j in range(width):
+        v0 = load_input(v_next, o0 + j)
+        v1 = load_input(v_next, o1 + j)
+        v2 = load_input(v_next, o2 + j)
+        v3 = load_input(v_next, o3 + j)
+        q0 = 0.0 + u0_0 * v0
+        q0 = q0 + u0_1 * v1
+        q0 = q0 + u0_2 * v2
+        q0 = q0 * discount + load_input(c0, c_lo + j)
+        q1 = 0.0 + u1_0 * v0
+        q1 = q1 + u1_1 * v2
+        q1 = q1 + u1_2 * v3
+        q1 = q1 * discount + load_input(c1, c_lo + j)
+        q2 = 0.0 + u2_0 * v1
+        q2 = q2 + u2_1 * v2
+        q2 = q2 + u2_2 * v3
+        q2 = q2 * discount + load_input(c2, c_lo + j)
+        q3 = 0.0 + u3_0 * v0
+        q3 = q3 + u3_1 * v1
+        q3 = q3 + u3_2 * v3
+        q3 = q3 * discount + load_input(c3, c_lo + j)
+        low = q0
+        low = q1 if q1 < low else low
+        low = q2 if q2 < low else low
+        low = q3 if q3 < low else low
+        shift = low if low < np.inf else 0.0
+        e0 = exp_nonpositive((q0 - shift) * scale)
+        e1 = exp_nonpositive((q1 - shift) * scale)
+        e2 = exp_nonpositive((q2 - shift) * scale)
+        e3 = exp_nonpositive((q3 - shift) * scale)
+        total = e0
+        total = total + e1
+        total = total + e2
+        total = total + e3
+        store_output(v_out, out_lo + j, softmin_value(shift, temperature, total))
+        inverse = 1.0 / total if total > 0.0 else 1.0
+        store_output(p0, pol_lo + j, e0 * inverse)
+        store_output(p1, pol_lo + j, e1 * inverse)
+        store_output(p2, pol_lo + j, e2 * inverse)
+        store_output(p3, pol_lo + j, e3 * inverse)
+
+
+@njit(**EXACT_JIT)
 def forward_4x5(
     dense_p,
     policy,
@@ -1787,6 +2209,29 @@ def run(
         backup_4x5_policy(dense_p, *args, policy, pol_lo)
     elif kind == 2:
         backup_4x5(dense_p, *args)
+
+
+@njit(**EXACT_JIT)
+def run_direct(
+    kind, want_policy, weight_p, cost_t, v_next, neighbours_t, c_lo, width, discount,
+    scale, temperature, v_out, out_lo, policy, pol_lo,
+):  # fmt: skip
+    """The direct fixed kernel of shape ``SHAPES[kind - 1]``, with or without the
+    policy: for a run of ``FIXED_SLOTS`` states whose neighbours are runs too (the
+    ``m``-th neighbour of state ``c_lo + j`` is ``neighbours_t[m, c_lo] + j``).
+    """
+    args = (
+        weight_p, cost_t, v_next, neighbours_t, c_lo, width, discount, scale,
+        temperature, v_out, out_lo,
+    )  # fmt: skip
+    if kind == 1 and want_policy:
+        backup_8x8_sparse_fixed_direct_policy(*args, policy, pol_lo)
+    elif kind == 1:
+        backup_8x8_sparse_fixed_direct(*args)
+    elif kind == 2 and want_policy:
+        backup_4x5_sparse_fixed_direct_policy(*args, policy, pol_lo)
+    elif kind == 2:
+        backup_4x5_sparse_fixed_direct(*args)
 
 
 @njit(**EXACT_JIT)

@@ -49,6 +49,12 @@ spills them); same terms, same order, same bits. On the benchmark's 1000 x 1000 
 the states take it: a backup is 5% faster (0-8% when it stores the policy, which varies most
 from run to run).
 
+The fixed kernels also have a *direct* variant (``backup_AxM_sparse_fixed_direct``) for
+runs whose neighbours are runs too (the layout's direct groups: the interior cells of a row
+of a grid): it reads neighbour ``m`` of the run's ``j``-th state from ``V_{t+1}`` itself, at
+``neighbours_t[m, c_lo] + j``, so the block's gather skips those states. Same values, same
+terms, same bits; on an open 1000 x 1000 map backups take 19-23% less.
+
 The forward step from a stored policy gets the same treatment (``forward_AxM``): for each
 state, ``rho[a] = D pi[a]``, ``total_sa[a] = fma(step_weight, rho[a], total_sa[a])``, the
 row sum of ``pi`` (which finds rows with no allowed action) and the flow to each neighbour
@@ -150,14 +156,22 @@ def _prologue(
 
 
 def _function(
-    n_actions: int, n_neighbours: int, policy: bool, sparse: bool, fixed: bool = False
+    n_actions: int,
+    n_neighbours: int,
+    policy: bool,
+    sparse: bool,
+    fixed: bool = False,
+    direct: bool = False,
 ) -> list[str]:
     """The backup kernel of one shape: dense, sparse or (``fixed``) sparse with the literal
-    slots ``FIXED_SLOTS``."""
+    slots ``FIXED_SLOTS``; a ``direct`` fixed kernel reads ``V_{t+1}`` itself, neighbour
+    ``m`` of the run's ``j``-th state at ``neighbours_t[m, c_lo] + j``."""
     name = f"backup_{n_actions}x{n_neighbours}" + ("_sparse" if sparse else "")
-    name += ("_fixed" if fixed else "") + ("_policy" if policy else "")
+    name += ("_fixed" if fixed else "") + ("_direct" if direct else "")
+    name += "_policy" if policy else ""
     table = "weight_p" if fixed else "slot_p, weight_p" if sparse else "dense_p"
-    args = f"{table}, cost_t, vl, c_lo, j_lo, width, discount, scale, temperature, v_out, out_lo"
+    source = "v_next, neighbours_t, c_lo" if direct else "vl, c_lo, j_lo"
+    args = f"{table}, cost_t, {source}, width, discount, scale, temperature, v_out, out_lo"
     if policy:
         args += ", policy, pol_lo"
     what = " of the ``width`` states of one run"
@@ -167,8 +181,15 @@ def _function(
             if fixed
             else f" of a run, {SPARSE} weights per action"
         )
+    if direct:
+        what = " of a run in FIXED_SLOTS with runs of neighbours"
     doc = ("V_t and pi_t" if policy else "V_t") + what
     lines = _prologue(name, args, doc, n_actions, n_neighbours, dense=not sparse)
+    slots = FIXED_SLOTS[(n_actions, n_neighbours)] if fixed else ()
+    used = sorted({m for row in slots for m in row}) if fixed else range(n_neighbours)
+    if direct:
+        for m in used:
+            lines.append(f"    o{m} = np.int64(neighbours_t[{m}, c_lo])")
     if sparse:
         for a in range(n_actions):
             for k in range(SPARSE):
@@ -181,9 +202,10 @@ def _function(
         for a in range(n_actions):
             lines.append(f"    p{a} = policy[{a}]")
     lines.append("    for j in range(width):")
-    slots = FIXED_SLOTS[(n_actions, n_neighbours)] if fixed else ()
-    used = sorted({m for row in slots for m in row}) if fixed else range(n_neighbours)
-    if fixed or not sparse:
+    if direct:
+        for m in used:
+            lines.append(f"        v{m} = load_input(v_next, o{m} + j)")
+    elif fixed or not sparse:
         for m in used:
             lines.append(f"        v{m} = load_input(vl, {m * STRIDE} + j_lo + j)")
     for a in range(n_actions):
@@ -287,6 +309,31 @@ def _dispatcher() -> list[str]:
         "",
         "",
         "@njit(**EXACT_JIT)",
+        "def run_direct(",
+        "    kind, want_policy, weight_p, cost_t, v_next, neighbours_t, c_lo, width, discount,",
+        "    scale, temperature, v_out, out_lo, policy, pol_lo,",
+        "):  # fmt: skip",
+        '    """The direct fixed kernel of shape ``SHAPES[kind - 1]``, with or without the',
+        "    policy: for a run of ``FIXED_SLOTS`` states whose neighbours are runs too (the",
+        "    ``m``-th neighbour of state ``c_lo + j`` is ``neighbours_t[m, c_lo] + j``).",
+        '    """',
+        "    args = (",
+        "        weight_p, cost_t, v_next, neighbours_t, c_lo, width, discount, scale,",
+        "        temperature, v_out, out_lo,",
+        "    )  # fmt: skip",
+    ]
+    for kind, (n_actions, n_neighbours) in enumerate(SHAPES, start=1):
+        name = f"backup_{n_actions}x{n_neighbours}_sparse_fixed_direct"
+        lines += [
+            f"    {'if' if kind == 1 else 'elif'} kind == {kind} and want_policy:",
+            f"        {name}_policy(*args, policy, pol_lo)",
+            f"    elif kind == {kind}:",
+            f"        {name}(*args)",
+        ]
+    lines += [
+        "",
+        "",
+        "@njit(**EXACT_JIT)",
         "def run_forward(",
         "    kind, dense_p, policy, p_lo, mass, total_sa_t, step_weight, s_lo, j_lo, width,",
         "    flow, totals,",
@@ -324,9 +371,14 @@ def render() -> str:
     )
     lines = [header.rstrip("\n")]
     for n_actions, n_neighbours in SHAPES:
-        for sparse, fixed in ((False, False), (True, False), (True, True)):
+        for sparse, fixed, direct in (
+            (False, False, False),
+            (True, False, False),
+            (True, True, False),
+            (True, True, True),
+        ):
             for policy in (False, True):
-                lines.extend(_function(n_actions, n_neighbours, policy, sparse, fixed))
+                lines.extend(_function(n_actions, n_neighbours, policy, sparse, fixed, direct))
         lines.extend(_forward_function(n_actions, n_neighbours))
     lines.extend(_dispatcher())
     return "\n".join(lines) + "\n"

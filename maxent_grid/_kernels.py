@@ -70,6 +70,15 @@ step from a stored float64 policy likewise computes ``rho``, ``total_sa`` and th
 a state in one generated loop (17-21% less per step), before the same scatter; its dense
 flow is kept (a sparse one, reading ``rho`` back from a buffer, was 10% slower).
 
+Where a block's states of one pattern and their neighbours are both runs of consecutive
+states (the interior cells of a row of a grid, :data:`DIRECT_MIN` of them or more: the
+layout's *direct* groups), no neighbour index is read: the fixed kernels' direct variants
+load ``V_{t+1}`` at ``neighbours_t[m, start] + j`` without the gather, and the scatter adds
+each neighbour's flow to a contiguous slice, in the same order (the same bits).  On an open
+1000 x 1000 map that takes backups from 7.9 to 6.4 ms plain and from 8.9 to 6.9 ms with
+the policy, and a whole pass 14% less; the benchmark's walled random map has few such
+runs and keeps its speed.
+
 Small problems: one call
 ------------------------
 Below ``SINGLE_CALL_MAX_WORK`` state-action-steps (and unless a layout or storage option
@@ -169,6 +178,13 @@ BLOCK_SIZE = 4096
 MIN_BLOCK_SIZE = 256
 #: Runs of one pattern shorter than this are computed state by state, not vectorised.
 SMALL_GROUP = 16
+#: Shortest *direct* run (:class:`Layout`): consecutive states of one pattern whose
+#: neighbours are consecutive too, so that kernels address them without an index.  Each
+#: direct run splits a group in up to three, and short runs cost more in loop set-up and
+#: scalar remainders than their index reads: with 16 the benchmark's walled 1000 x 1000
+#: map had 28% of its states in direct runs and backups 35% slower; with 64 it has almost
+#: none and the same speed, while an open map keeps its rows (backups 19-23% faster).
+DIRECT_MIN = 64
 #: Chunks per thread in the parallel schedule (each a contiguous range of blocks).
 CHUNKS_PER_THREAD = 8
 #: The thread count the layout's blocks and chunks are sized for, whatever the number of
@@ -184,6 +200,8 @@ LAYOUT_THREADS = 2
 #: The most chunks a layout has: large problems get up to this many (two blocks each at
 #: least), so that machines with more threads than ``LAYOUT_THREADS`` share them finely.
 MAX_CHUNKS = 64
+#: The :class:`Layout` arrays ``group_<name>`` that the kernels take, in their order.
+GROUP_FIELDS = ("ptr", "pattern", "start", "stop", "direct")
 #: First-arrival time of a state the initial distribution never reaches.
 UNREACHED = np.iinfo(np.int64).max
 
@@ -221,6 +239,40 @@ def _gather(neighbours_t, v_next, s0, n, workspace, stride):
             value = load_input(v_next, idx[j])
             store_output(workspace, row + j, value)
             n_infinite += value == np.inf
+    return n_infinite > 0
+
+
+@njit(inline="always", **_JIT)
+def _gather_groups(
+    neighbours_t, v_next, group_ptr, group_pattern, group_start, group_stop, group_direct,
+    fixed, b, s0, n, workspace, stride,
+):  # fmt: skip
+    """:func:`_gather` of the groups of block ``b`` that the direct kernels do not compute
+    (those that are not both direct and of a ``fixed`` pattern, :func:`fused_tables`);
+    whether any value gathered is ``+inf``.  Consecutive groups to gather are gathered as
+    one range, and a block with nothing to skip by :func:`_gather` itself."""
+    g_end = group_ptr[b + 1]
+    skips = False
+    for g in range(group_ptr[b], g_end):
+        skips = skips or (group_direct[g] and fixed[group_pattern[g]])
+    if not skips:
+        return _gather(neighbours_t, v_next, s0, n, workspace, stride)
+    n_infinite = 0
+    for m in range(neighbours_t.shape[0]):
+        row = m * stride
+        g = group_ptr[b]
+        while g < g_end:
+            if group_direct[g] and fixed[group_pattern[g]]:
+                g += 1
+                continue
+            j0 = group_start[g]
+            while g < g_end and not (group_direct[g] and fixed[group_pattern[g]]):
+                g += 1
+            idx = neighbours_t[m, s0 + j0 : s0 + group_stop[g - 1]]
+            for j in range(idx.size):
+                value = load_input(v_next, idx[j])
+                store_output(workspace, row + j0 + j, value)
+                n_infinite += value == np.inf
     return n_infinite > 0
 
 
@@ -358,19 +410,24 @@ def _fused_fits(tables, group_ptr, group_pattern, b, infinite):
 
 @njit(**EXACT_JIT)
 def _fused_block(
-    kind, tables, cost_t, group_ptr, group_pattern, group_start, group_stop, terminal_cost,
-    discount, temperature, b, s0, workspace, v_out, out_lo, policy, pol_lo, want_policy,
+    kind, tables, cost_t, group_ptr, group_pattern, group_start, group_stop, group_direct,
+    neighbours_t, v_next, terminal_cost, discount, temperature, b, s0, workspace, v_out,
+    out_lo, policy, pol_lo, want_policy,
 ):  # fmt: skip
     """``V_t`` (and with ``want_policy`` ``pi_t``) of block ``b`` by the generated kernels
-    of shape ``kind``, run by run, from the neighbour values in ``workspace``: each run by
-    the sparse kernel of its pattern if it has one, else by the dense one (which needs
-    finite values: :func:`_fused_fits`).  ``tables`` is :func:`fused_tables`.
+    of shape ``kind``, run by run: a direct run of the fixed slot table by the direct kernel,
+    from ``V_{t+1}`` (``v_next``) itself; any other from the neighbour values in
+    ``workspace`` (:func:`_gather_groups`), by the fixed or sparse kernel of its pattern if
+    it has one, else by the dense one (which needs finite values: :func:`_fused_fits`).
+    ``tables`` is :func:`fused_tables`.
 
     Entry ``j`` of the block goes to ``v_out[out_lo + j]`` and ``policy[:, pol_lo + j]``;
-    terminal states (pattern 0) get their terminal cost and a zero policy row.
+    terminal states (pattern 0) get their terminal cost and a zero policy row.  Returns the
+    number of states the direct kernels computed.
     """
     scale = -1.0 / temperature
     dense, slot, weight, fixed = tables
+    n_direct = 0
     for g in range(group_ptr[b], group_ptr[b + 1]):
         p = group_pattern[g]
         j0 = group_start[g]
@@ -382,11 +439,19 @@ def _fused_block(
                     for a in range(policy.shape[0]):
                         policy[a, pol_lo + j] = 0.0
             continue
+        if group_direct[g] and fixed[p]:
+            _fused.run_direct(
+                kind, want_policy, weight[p], cost_t, v_next, neighbours_t, s0 + j0, width,
+                discount, scale, temperature, v_out, out_lo + j0, policy, pol_lo + j0,
+            )  # fmt: skip
+            n_direct += width
+            continue
         _fused.run(
             kind, want_policy, dense[p], slot[p], weight[p], fixed[p], cost_t, workspace,
             s0 + j0, j0, width, discount, scale, temperature, v_out, out_lo + j0, policy,
             pol_lo + j0,
         )  # fmt: skip
+    return n_direct
 
 
 @njit(**EXACT_JIT)
@@ -412,7 +477,7 @@ def _fused_flow(
 @njit(parallel=True, **_JIT)
 def soft_backup(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
-    nz_ptr, nz_neighbour, nz_action, nz_weight, terminal_cost, discount, temperature,
+    group_direct, nz_ptr, nz_neighbour, nz_action, nz_weight, terminal_cost, discount, temperature,
     v_next, v_out, chunk_lo, chunk_hi, chunk_order, block_size, first_arrival, last_live,
     t_now, policy_out, want_policy, fused_kind, tables,
 ):  # fmt: skip
@@ -431,13 +496,18 @@ def soft_backup(
     :func:`fused_kind`) names the generated kernels of :mod:`maxent_grid._fused` that
     compute the blocks they fit (:func:`_fused_fits`), from ``tables`` (the layout's
     transition weights, :func:`fused_tables`); they give the same bits as the general
-    path.
-    Returns the number of states computed.
+    path.  The direct groups of the layout (:class:`Layout`) they compute read
+    ``V_{t+1}`` without the neighbour indices; the other states' neighbour values are
+    gathered first (:func:`_gather_groups`).
+    Returns the number of states computed and the number of them that read no neighbour
+    index.
     """
     n_actions = cost_t.shape[0]
     n_nb = neighbours_t.shape[0]
     stride = _workspace_stride(block_size)
     done = np.zeros(chunk_lo.size, dtype=np.int64)
+    direct = np.zeros(chunk_lo.size, dtype=np.int64)
+    fixed = tables[3]
     for i in prange(chunk_order.size):
         c = chunk_order[i]
         q = np.empty((n_actions, block_size))
@@ -458,12 +528,19 @@ def soft_backup(
                     policy_out[:, s0 : s0 + n] = 0.0
                 continue
             done[c] += n
-            infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
-            if fused_kind != 0 and _fused_fits(tables, group_ptr, group_pattern, b, infinite):
-                _fused_block(fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
-                             group_stop, terminal_cost, discount, temperature, b, s0, workspace,
-                             v_out, s0, policy_out, s0, want_policy)  # fmt: skip
-                continue
+            if fused_kind != 0:
+                infinite = _gather_groups(neighbours_t, v_next, group_ptr, group_pattern,
+                                          group_start, group_stop, group_direct, fixed, b, s0,
+                                          n, workspace, stride)  # fmt: skip
+                if _fused_fits(tables, group_ptr, group_pattern, b, infinite):
+                    direct[c] += _fused_block(
+                        fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
+                        group_stop, group_direct, neighbours_t, v_next, terminal_cost,
+                        discount, temperature, b, s0, workspace, v_out, s0, policy_out, s0,
+                        want_policy,
+                    )  # fmt: skip
+                    continue
+            _gather(neighbours_t, v_next, s0, n, workspace, stride)
             _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr,
                      nz_neighbour, nz_action, nz_weight, discount, b, s0, n, vl, q)  # fmt: skip
             _softmin_block(q, n, temperature, row_min, shift, total, values, want_policy)
@@ -478,7 +555,7 @@ def soft_backup(
                     pa = policy_out[a, s0 : s0 + n]
                     for j in range(n):
                         pa[j] = qa[j]
-    return done.sum()
+    return done.sum(), direct.sum()
 
 
 @njit(**_JIT)
@@ -534,10 +611,11 @@ def _rho_stored(policy, mass, s0, n, q, total, total_sa_t, step_weight):
 
 @njit(**EXACT_JIT)
 def _push_block(
-    neighbours_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr, nz_neighbour,
-    nz_action, nz_weight, b, s0, n, q, flow, out,
+    neighbours_t, group_ptr, group_pattern, group_start, group_stop, group_direct, nz_ptr,
+    nz_neighbour, nz_action, nz_weight, b, s0, n, q, flow, out,
 ):  # fmt: skip
-    """The arrivals ``P^T rho`` of a block into ``out`` (``rho = D_t pi_t`` in ``q``).
+    """The arrivals ``P^T rho`` of a block into ``out`` (``rho = D_t pi_t`` in ``q``); the
+    number of states scattered without reading their neighbour indices (:func:`_scatter`).
 
     Entries of states without mass are scattered too (their ``rho`` is 0): a branch per
     state costs more than the zeros it skips.
@@ -565,23 +643,47 @@ def _push_block(
             qa = q[nz_action[z], j0 : j0 + width]
             for j in range(width):
                 fm[j] = fma(w, qa[j], fm[j])
-    _scatter(neighbours_t, s0, n, flow, out)
+    return _scatter(neighbours_t, group_ptr, group_start, group_stop, group_direct, b, s0,
+                    flow, out)  # fmt: skip
 
 
 @njit(inline="always", **_JIT)
-def _scatter(neighbours_t, s0, n, flow, out):
-    """``out[m-th neighbour of s0 + j] += flow[m, j]``: the arrivals of a block."""
+def _scatter(neighbours_t, group_ptr, group_start, group_stop, group_direct, b, s0, flow, out):
+    """``out[m-th neighbour of s0 + j] += flow[m, j]``: the arrivals of block ``b``; the
+    number of its states (those of direct groups, :class:`Layout`) whose neighbours were
+    addressed without reading an index.
+
+    The additions run in the same order whatever the groups (neighbour by neighbour, then
+    state by state), so the bits do not depend on which groups are direct.
+    """
+    n_direct = 0
+    g_end = group_ptr[b + 1]
     for m in range(neighbours_t.shape[0]):
-        idx = neighbours_t[m, s0 : s0 + n]
-        fm = flow[m, :n]
-        for j in range(n):
-            out[idx[j]] += fm[j]
+        g = group_ptr[b]
+        while g < g_end:
+            j0 = group_start[g]
+            if group_direct[g]:
+                fm = flow[m, j0 : group_stop[g]]
+                base = np.int64(neighbours_t[m, s0 + j0])
+                target = out[base : base + fm.size]
+                for j in range(fm.size):
+                    target[j] += fm[j]
+                n_direct += fm.size if m == 0 else 0
+                g += 1
+                continue
+            while g < g_end and not group_direct[g]:  # consecutive ones as one range
+                g += 1
+            fm = flow[m, j0 : group_stop[g - 1]]
+            idx = neighbours_t[m, s0 + j0 : s0 + group_stop[g - 1]]
+            for j in range(fm.size):
+                out[idx[j]] += fm[j]
+    return n_direct
 
 
 @njit(parallel=True, **_JIT)
 def forward_step(
     cost_t, neighbours_t, pattern, group_ptr, group_pattern, group_start, group_stop,
-    nz_ptr, nz_neighbour, nz_action, nz_weight, discount, temperature, v_next, policy,
+    group_direct, nz_ptr, nz_neighbour, nz_action, nz_weight, discount, temperature, v_next, policy,
     stored, renormalise, arrive_prev, scatter_out, zero_next, total_sa_t, total_s, step_weight,
     chunk_lo, chunk_hi, chunk_buffer, phase_ptr, phase_chunks, block_size, fused_kind, tables,
 ):  # fmt: skip
@@ -601,14 +703,18 @@ def forward_step(
     ``fused_kind`` and ``tables`` choose the generated kernels that recompute the policy,
     as in :func:`soft_backup`.
 
-    Returns the mass that sat on non-terminal states with no allowed action, and the
-    number of states whose policy was used (those of blocks holding mass).
+    Returns the mass that sat on non-terminal states with no allowed action, the number
+    of states whose policy was used (those of blocks holding mass) and the number of them
+    that read no neighbour index (direct groups, :class:`Layout`: scattered by offset, and
+    when the policy is recomputed, by the direct kernels).
     """
     n_actions = cost_t.shape[0]
     n_nb = neighbours_t.shape[0]
     stride = _workspace_stride(block_size)
     lost = np.zeros(chunk_lo.size)
     done = np.zeros(chunk_lo.size, dtype=np.int64)
+    direct = np.zeros(chunk_lo.size, dtype=np.int64)
+    fixed = tables[3]
     for ph in range(phase_ptr.size - 1):
         for i in prange(phase_ptr[ph], phase_ptr[ph + 1]):
             c = phase_chunks[i]
@@ -625,6 +731,8 @@ def forward_step(
             for s0 in range(chunk_lo[c], chunk_hi[c], block_size):
                 b = s0 // block_size
                 n = min(block_size, chunk_hi[c] - s0)
+                fits = False
+                recomputed = 0
                 live = _take_mass(arrive_prev, pattern, total_s, zero_next, step_weight, s0, n,
                                   mass)  # fmt: skip
                 if live == 0.0:
@@ -644,15 +752,21 @@ def forward_step(
                         if mass[j] != 0.0 and total[j] == 0.0:  # a zero policy row
                             lost_c += mass[j]
                 else:
-                    infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
-                    if fused_kind != 0 and _fused_fits(
-                        tables, group_ptr, group_pattern, b, infinite
-                    ):
+                    if fused_kind != 0:
+                        infinite = _gather_groups(neighbours_t, v_next, group_ptr,
+                                                  group_pattern, group_start, group_stop,
+                                                  group_direct, fixed, b, s0, n,
+                                                  workspace, stride)  # fmt: skip
+                        fits = _fused_fits(tables, group_ptr, group_pattern, b, infinite)
+                    if fits:
                         # (V_{t+1} at a terminal state is its terminal cost)
-                        _fused_block(fused_kind, tables, cost_t, group_ptr, group_pattern,
-                                     group_start, group_stop, v_next, discount, temperature, b,
-                                     s0, workspace, values, 0, q, 0, True)  # fmt: skip
+                        recomputed = _fused_block(
+                            fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
+                            group_stop, group_direct, neighbours_t, v_next, v_next, discount,
+                            temperature, b, s0, workspace, values, 0, q, 0, True,
+                        )  # fmt: skip
                     else:
+                        _gather(neighbours_t, v_next, s0, n, workspace, stride)
                         _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop,
                                  nz_ptr, nz_neighbour, nz_action, nz_weight, discount, b, s0,
                                  n, vl, q)  # fmt: skip
@@ -666,14 +780,18 @@ def forward_step(
                                     workspace, total)  # fmt: skip
                     else:
                         _rho_block(mass, s0, n, q, total_sa_t, step_weight)
-                if fused_kind != 0 and not renormalise:
-                    _scatter(neighbours_t, s0, n, vl, out)  # the flow is in the workspace
+                if fused_kind != 0 and not renormalise:  # the flow is in the workspace
+                    scattered = _scatter(neighbours_t, group_ptr, group_start, group_stop,
+                                         group_direct, b, s0, vl, out)  # fmt: skip
                 else:
-                    _push_block(neighbours_t, group_ptr, group_pattern, group_start,
-                                group_stop, nz_ptr, nz_neighbour, nz_action, nz_weight, b, s0,
-                                n, q, vl, out)  # fmt: skip
+                    scattered = _push_block(neighbours_t, group_ptr, group_pattern,
+                                            group_start, group_stop, group_direct, nz_ptr,
+                                            nz_neighbour, nz_action, nz_weight, b, s0, n, q,
+                                            vl, out)  # fmt: skip
+                # stored: the scatter reads the only indices; recomputed: so does the gather
+                direct[c] += scattered if stored else (recomputed if fits else 0)
             lost[c] = lost_c
-    return lost.sum(), done.sum()
+    return lost.sum(), done.sum(), direct.sum()
 
 
 @njit(**_JIT)
@@ -987,6 +1105,15 @@ class Layout:
     of each block of ``block_size`` consecutive states, sorted (stably) by pattern.  The
     arrays below are in the internal numbering.
 
+    A group is a run of states of one pattern in one block.  A *direct* group is also a run
+    of neighbours: ``neighbours_t[m, i + 1] == neighbours_t[m, i] + 1`` for every ``m`` and
+    consecutive states ``i, i + 1`` in it (at least ``DIRECT_MIN`` of them), so that the
+    kernels address neighbour ``m`` of its ``j``-th state as ``neighbours_t[m, start] + j``,
+    reading no index.  The interior cells of a row of a grid are such runs (each of their
+    neighbours is an interior cell of the row above, of its own row or of the row below, in
+    the same order).  Groups are split where a direct run starts and ends, which changes
+    no result: the kernels compute each state on its own.
+
     Attributes
     ----------
     neighbours_t : ndarray of uint32, shape (n_neighbours, n_states)
@@ -995,6 +1122,8 @@ class Layout:
     group_ptr : ndarray of int64, shape (n_blocks + 1,)
     group_pattern, group_start, group_stop : ndarray of uint32, shape (n_groups,)
         Runs of equal pattern inside each block (positions relative to the block start).
+    group_direct : ndarray of bool, shape (n_groups,)
+        Whether each group is direct.
     chunk_lo, chunk_hi : ndarray of int64, shape (n_chunks,)
     chunk_order : ndarray of int64, shape (n_chunks,)
         Chunks interleaved by thread (``r, r + T, r + 2T, ...`` for thread ``r`` of ``T``):
@@ -1016,6 +1145,7 @@ class Layout:
     group_pattern: np.ndarray
     group_start: np.ndarray
     group_stop: np.ndarray
+    group_direct: np.ndarray
     chunk_lo: np.ndarray
     chunk_hi: np.ndarray
     chunk_order: np.ndarray
@@ -1075,12 +1205,28 @@ def _colored_scatter_valid(
     )
 
 
+def _direct_runs(neighbours_t: np.ndarray, key: np.ndarray, direct_min: int) -> np.ndarray:
+    """Start and stop (flattened pairs ``start_0, stop_0, start_1, ...``) of each maximal
+    run of at least ``direct_min`` consecutive states of equal ``key`` whose neighbours are
+    consecutive too (:class:`Layout`); one pass over each row of ``neighbours_t``."""
+    follows = key[1:] == key[:-1]  # follows[i]: state i + 1 may continue the run of i
+    for row in neighbours_t:
+        follows &= np.diff(row.astype(np.int64)) == 1
+    edges = np.flatnonzero(np.diff(np.r_[0, follows.view(np.int8), 0]))
+    first, last = edges[0::2], edges[1::2]  # states first .. last are a run (inclusive)
+    keep = last - first + 1 >= direct_min
+    runs = np.empty(2 * int(keep.sum()), dtype=np.int64)
+    runs[0::2], runs[1::2] = first[keep], last[keep] + 1
+    return runs
+
+
 def make_layout(
     local: LocalTransitions,
     *,
     n_chunks: int | None = None,
     block_size: int | None = None,
     scatter: str = "auto",
+    direct_min: int | None = None,
 ) -> Layout:
     """The internal numbering, the chunks and a race-free scatter plan.
 
@@ -1093,7 +1239,8 @@ def make_layout(
     and for ``scatter="private"``, 16 chunks with a private buffer each (fewer buffers to
     fill and sum).  Both are functions of the problem's size only, so that the results are
     the same bits whatever the number of threads (the thread count decides only which
-    thread computes which chunk, ``chunk_order``).
+    thread computes which chunk, ``chunk_order``).  Runs of at least ``direct_min``
+    (default :data:`DIRECT_MIN`) states become direct groups.
     """
     if scatter not in ("auto", "colored", "private"):
         raise ValueError(f"scatter == {scatter!r}, must be 'auto', 'colored' or 'private'.")
@@ -1102,6 +1249,10 @@ def make_layout(
         block_size = auto_block_size(local.n_states, LAYOUT_THREADS)
     if not (isinstance(block_size, int | np.integer) and block_size >= 1):
         raise ValueError(f"block_size == {block_size!r}, must be an integer >= 1.")
+    if direct_min is None:
+        direct_min = DIRECT_MIN
+    if not (isinstance(direct_min, int | np.integer) and direct_min >= 2):
+        raise ValueError(f"direct_min == {direct_min!r}, must be an integer >= 2.")
     n_states = local.n_states
     block_size = int(block_size)
     n_blocks = -(-n_states // block_size)
@@ -1118,8 +1269,11 @@ def make_layout(
     pattern = local.pattern[perm]
     neighbours_t = np.ascontiguousarray(inv[local.neighbours[perm]].T).astype(np.uint32)
     sorted_key = key[perm]
-    starts = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
+    runs = _direct_runs(neighbours_t, sorted_key, int(direct_min))
+    starts = np.union1d(np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]]), runs)
+    starts = starts[starts < n_states]
     stops = np.r_[starts[1:], n_states]
+    group_direct = np.isin(starts, runs[0::2])
     group_block = block_of[starts]
     group_ptr = np.zeros(n_blocks + 1, dtype=np.int64)
     np.cumsum(np.bincount(group_block, minlength=n_blocks), out=group_ptr[1:])
@@ -1177,6 +1331,7 @@ def make_layout(
         group_pattern=pattern[starts].astype(np.uint32),
         group_start=(starts - group_block * block_size).astype(np.uint32),
         group_stop=(stops - group_block * block_size).astype(np.uint32),
+        group_direct=group_direct,
         chunk_lo=chunk_lo.astype(np.int64),
         chunk_hi=chunk_hi.astype(np.int64),
         chunk_order=np.concatenate(
@@ -1330,7 +1485,9 @@ def streamed_bytes(
     step reads the policy (or, recomputing it, the cost and ``V_{t+1}``), the neighbours,
     the pattern, updates ``total_sa`` (``16 A``) and the arrivals it scatters to (about 16);
     and every state, computed or not, streams its arrival, visit count and next buffer
-    (36).  Write-allocate traffic is not counted.
+    (36).  The ``counts["direct"]`` states of these calls that address their neighbours
+    without an index (direct groups, :class:`Layout`) do not read the neighbours.
+    Write-allocate traffic is not counted.
     """
     a, m = n_actions, n_neighbours
     backup = 8 * a + 4 * m + 28
@@ -1341,6 +1498,7 @@ def streamed_bytes(
         + counts["forward_stored"] * (push + a * policy_itemsize)
         + counts["forward"] * (push + 8 * a + 8)
         + counts["steps"] * 36 * n_states
+        - counts["direct"] * 4 * m
     )
 
 
@@ -1468,10 +1626,10 @@ class _Problem:
     tables: tuple
     no_policy: np.ndarray
 
-    def backup(self, v_next, v_out, first, t_now, policy_out=None) -> int:
+    def backup(self, v_next, v_out, first, t_now, policy_out=None) -> tuple[int, int]:
         """:func:`soft_backup` of ``V_t`` into ``v_out`` (and ``pi_t`` into ``policy_out``,
         ``(A, S)``, if given) on the blocks with ``first[b] <= t_now``; the number of
-        states computed."""
+        states computed and of those that read no neighbour index."""
         lay = self.layout
         want = policy_out is not None
         return soft_backup(
@@ -1526,10 +1684,7 @@ def _problem(
         temperature=tau,
         neighbours_t=nb_t,
         pattern=pat,
-        groups=tuple(
-            _readonly(a)
-            for a in (lay.group_ptr, lay.group_pattern, lay.group_start, lay.group_stop)
-        ),
+        groups=tuple(_readonly(getattr(lay, f"group_{name}")) for name in GROUP_FIELDS),
         nz=(
             _readonly(local.nz_ptr),
             _readonly(local.nz_neighbour.view(np.uint32)),
@@ -1634,6 +1789,7 @@ def expected_visitation(
     dist0 = np.ascontiguousarray(initial[lay.perm], dtype=np.float64)
 
     counts = {"backup": 0, "backup_policy": 0, "forward": 0, "forward_stored": 0, "steps": 0}
+    counts["direct"] = 0
     # float32 rows do not sum to 1 exactly: renormalised on reading; float64 rows are used
     # as stored (normalised when stored, as the numpy path uses them).
     renormalise = keep_policy and itemsize < 8
@@ -1642,10 +1798,9 @@ def expected_visitation(
     no_values = _readonly(np.zeros(1))
 
     def backup(v_next, v_out, first, t_now, policy_out=None):
-        if policy_out is None:
-            counts["backup"] += prob.backup(v_next, v_out, first, t_now)
-        else:
-            counts["backup_policy"] += prob.backup(v_next, v_out, first, t_now, policy_out)
+        done, direct = prob.backup(v_next, v_out, first, t_now, policy_out)
+        counts["backup" if policy_out is None else "backup_policy"] += done
+        counts["direct"] += direct
 
     # Backward pass.  Kept: V_t at the multiples of k (and V_H, V_0), and for segment 0
     # either V_1 .. V_k or pi_0 .. pi_{k-1}.
@@ -1706,11 +1861,12 @@ def expected_visitation(
                 v_next, pol = no_values, _readonly(policies[t - start])
             else:
                 v_next, pol = _readonly(values[t + 1]), _readonly(no_policy)
-            lost, done = forward_step(
+            lost, done, direct = forward_step(
                 cost_t, nb_t, pat, *groups, *nz, plain, gamma, tau, v_next, pol, keep_policy,
                 renormalise, *flow, *steps, kind, tables,
             )  # fmt: skip
             counts["forward_stored" if keep_policy else "forward"] += done
+            counts["direct"] += direct
             counts["steps"] += 1
             if lost > 0.5 * LOST_MASS_TOLERANCE:  # summed in layout order: re-add, maybe raise
                 policy_t = policies[t - start] if keep_policy else None
@@ -1909,7 +2065,7 @@ def count_moments(
         prob.backup(v_next, v_out, prob.everywhere, t, policy)
         mean, second, mean_out, second_out = moments
         _moments_blocks(
-            zero_cost, prob.neighbours_t, *prob.groups, *prob.nz, prob.nz_weight,
+            zero_cost, prob.neighbours_t, *prob.groups[:4], *prob.nz, prob.nz_weight,
             _readonly(policy), phi_t, _readonly(mean), _readonly(second), mean_out,
             second_out, lay.chunk_lo, lay.chunk_hi, lay.block_size,
         )  # fmt: skip
@@ -2161,7 +2317,7 @@ def _single_call_expected_visitation(mdp, cost, terminal_cost, initial, horizon,
         _check_lost_mass(dist, np.flatnonzero(dead), failed)
         raise AssertionError("the kernel's lost mass and _check_lost_mass's differ")
     counts = {"backup": 0, "backup_policy": n_states * horizon, "forward": 0}
-    counts.update(forward_stored=n_states * horizon, steps=horizon)
+    counts.update(forward_stored=n_states * horizon, steps=horizon, direct=0)
     LAST_RUN.clear()
     LAST_RUN.update(counts, segment=horizon, store="single call")
     LAST_RUN["bytes"] = single_call_bytes(operators, n_states, n_actions, horizon)

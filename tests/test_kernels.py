@@ -317,6 +317,61 @@ def test_colored_schedule_is_chosen_for_grids_and_checked(medium):
         )
 
 
+@pytest.mark.parametrize("source", ["room 8", "room 4", "random map", "random MDP"])
+def test_direct_groups_are_the_long_runs_of_neighbours(source):
+    """A direct group is a run of one pattern whose neighbours are runs too, ``direct_min``
+    states or more; every such maximal run is one (a state-by-state search finds the same
+    states); the groups still partition each block into runs of one pattern."""
+    rng = np.random.default_rng(7)
+    mdp = {
+        "room 8": lambda: open_map(8, 0.1).mdp,
+        "room 4": lambda: open_map(4, 0.2).mdp,
+        "random map": lambda: mg.make_random_map((30, 40), rng=2, connectivity=8, slip=0.1).mdp,
+        "random MDP": lambda: random_mdp(rng, 300, 3, max_successors=3),
+    }[source]()
+    lay = _kernels.make_layout(_kernels.local_transitions(mdp), block_size=256, direct_min=16)
+    nb = lay.neighbours_t.astype(np.int64)
+    block = np.arange(lay.n_states) // lay.block_size
+    follows = [
+        i + 1 < lay.n_states
+        and block[i + 1] == block[i]
+        and lay.pattern[i + 1] == lay.pattern[i]
+        and all(nb[m, i + 1] == nb[m, i] + 1 for m in range(nb.shape[0]))
+        for i in range(lay.n_states)
+    ]
+    expected = np.zeros(lay.n_states, dtype=bool)
+    i = 0
+    while i < lay.n_states:  # maximal runs, by hand
+        j = i
+        while follows[j]:
+            j += 1
+        if j - i + 1 >= 16:
+            expected[i : j + 1] = True
+        i = j + 1
+    got = np.zeros(lay.n_states, dtype=bool)
+    g_block = np.repeat(np.arange(lay.n_blocks), np.diff(lay.group_ptr))
+    lo = g_block * lay.block_size + lay.group_start
+    hi = g_block * lay.block_size + lay.group_stop
+    assert np.array_equal(lo[1:], hi[:-1]) and lo[0] == 0 and hi[-1] == lay.n_states
+    for g in range(lay.group_pattern.size):
+        assert (lay.pattern[lo[g] : hi[g]] == lay.group_pattern[g]).all()
+        if lay.group_direct[g]:
+            got[lo[g] : hi[g]] = True
+            assert hi[g] - lo[g] >= 16
+            assert (nb[:, lo[g] : hi[g]] == nb[:, lo[g], None] + np.arange(hi[g] - lo[g])).all()
+    assert np.array_equal(got, expected)
+    if source.startswith("room"):
+        assert got.mean() > 0.5
+    if source == "random MDP":
+        assert not got.any()
+    default = _kernels.make_layout(_kernels.local_transitions(mdp), block_size=256)
+    widths = (default.group_stop - default.group_start)[default.group_direct]
+    assert (widths >= _kernels.DIRECT_MIN).all()
+    for bad in (1, 2.5, "16"):
+        with pytest.raises(ValueError, match="direct_min .* must be an integer >= 2"):
+            _kernels.make_layout(_kernels.local_transitions(mdp), direct_min=bad)
+
+
 def test_local_transitions_reproduce_the_dynamics():
     rng = np.random.default_rng(5)
     mdp = random_mdp(rng, 15, 3, max_successors=4, n_terminal=2)
@@ -440,8 +495,23 @@ def ring_mdp(n_states=600, seed=0):
     return mg.TabularMDP(succ, tables[arc], np.full(n_states, 1.0 / n_states), terminal)
 
 
+def open_map(connectivity: int, slip: float) -> mg.GridWorld:
+    """A 30 x 70 room with a pillar, a wall stub and a goal: long rows of interior cells,
+    which the layout makes direct groups (runs whose neighbours are runs too)."""
+    rows = [["."] * 70 for _ in range(30)]
+    for r in range(8, 14):
+        rows[r][20:26] = ["#"] * 6  # a pillar
+    for r in range(18, 30):
+        rows[r][45] = "#"  # a wall from the bottom edge
+    rows[3][60] = "G"
+    text = "\n".join("".join(row) for row in rows)
+    return mg.GridWorld.from_text(text, connectivity=connectivity, slip=slip)
+
+
 MAPS = {
     "8-connected, slip": lambda: mg.make_random_map((40, 50), rng=3, connectivity=8, slip=0.1).mdp,
+    "8-connected open, slip": lambda: open_map(8, 0.1).mdp,
+    "4-connected open, slip": lambda: open_map(4, 0.2).mdp,
     "8-connected": lambda: mg.make_random_map((40, 50), rng=3, connectivity=8, slip=0.0).mdp,
     "4-connected, slip": lambda: mg.make_random_map((40, 50), rng=3, connectivity=4, slip=0.2).mdp,
     "ring, dense and sparse": ring_mdp,
@@ -463,7 +533,7 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     them to the general path."""
     mdp = MAPS[source]()
     local = _kernels.local_transitions(mdp)
-    layout = _kernels.make_layout(local, block_size=128, n_chunks=2)
+    layout = _kernels.make_layout(local, block_size=128, n_chunks=2, direct_min=16)
     n_nb = layout.neighbours_t.shape[0]
     kind = _kernels.fused_kind(mdp.n_actions, n_nb, 0.3, layout.block_size, 8)
     assert kind != 0
@@ -481,7 +551,11 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
     stride = _kernels._workspace_stride(layout.block_size)
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
     scratch = [np.empty(layout.block_size) for _ in range(4)]
-    counts = dict.fromkeys(["terminal", "sparse", "sparse, infinite", "fixed", "dense", "left"], 0)
+    counts = dict.fromkeys(
+        ["terminal", "sparse", "sparse, infinite", "fixed", "direct", "dense", "left"], 0
+    )
+    widths = (layout.group_stop - layout.group_start).astype(np.int64)
+    direct_fixed = layout.group_direct & fixed[layout.group_pattern]
     blocks_seeing = set()
     for b in range(layout.n_blocks):
         s0 = b * layout.block_size
@@ -514,11 +588,14 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         want_v = np.where(live, values[:n], terminal_cost[s0 : s0 + n])
         got_v = np.full(n, np.nan)
         got_pi = np.full((mdp.n_actions, n), np.nan)
-        _kernels._fused_block(
-            kind, tables, cost_t, layout.group_ptr, layout.group_pattern, layout.group_start,
-            layout.group_stop, terminal_cost, 0.9, 0.3, b, s0, workspace, got_v, 0, got_pi, 0,
-            want_policy,
+        direct = _kernels._fused_block(
+            kind, tables, cost_t, *(getattr(layout, f"group_{f}") for f in _kernels.GROUP_FIELDS),
+            layout.neighbours_t, v_next, terminal_cost, 0.9, 0.3, b, s0, workspace, got_v, 0,
+            got_pi, 0, want_policy,
         )  # fmt: skip
+        in_block = slice(layout.group_ptr[b], layout.group_ptr[b + 1])
+        assert direct == widths[in_block][direct_fixed[in_block]].sum()
+        counts["direct"] += direct
         assert np.array_equal(got_v.view(np.uint64), want_v.view(np.uint64))
         if want_policy:
             want_pi = np.where(live, q[:, :n], 0.0)
@@ -534,11 +611,16 @@ def test_fused_block_is_the_general_backup_bit_for_bit(source, infinite, want_po
         assert counts["left"] > 0 if infinite else counts["left"] == 0
     else:
         assert sparse[1:].all() and counts["dense"] == counts["left"] == 0
-    # the fixed kernels (interior cells of grids with slip) and the sparse ones both ran
+    # the fixed kernels (interior cells of grids with slip) and the sparse ones both ran;
+    # on the open maps, most fixed states in the direct kernels (their long interior rows)
     if source.endswith("slip"):
         assert 0 < counts["fixed"] < counts["sparse"] + counts["sparse, infinite"]
     else:
         assert counts["fixed"] == 0
+    if "open" in source:
+        assert 0.5 * counts["fixed"] < counts["direct"] < counts["fixed"]
+    else:
+        assert counts["direct"] <= counts["fixed"]
 
 
 @pytest.mark.parametrize("kind", [1, 2])
@@ -653,14 +735,18 @@ def test_workspace_has_the_zero_rows_the_fused_kernels_read():
     assert n_nb < width  # a 4-connected grid without slip: fewer neighbours than the kernel
 
 
+@pytest.mark.parametrize("room", [False, True])
 @pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
-def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip):
+def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip, room):
     """A forward step from a stored policy, with mass on every state: arrivals,
-    ``total_sa``, visits and lost mass identical with and without the generated kernel."""
-    grid = mg.make_random_map((30, 40), rng=6, connectivity=connectivity, slip=slip)
-    mdp = grid.mdp
+    ``total_sa``, visits and lost mass identical with and without the generated kernel.
+    In the open room most states are in direct groups, scattered without an index."""
+    if room:
+        mdp = open_map(connectivity, slip).mdp
+    else:
+        mdp = mg.make_random_map((30, 40), rng=6, connectivity=connectivity, slip=slip).mdp
     local = _kernels.local_transitions(mdp)
-    lay = _kernels.make_layout(local, block_size=256)
+    lay = _kernels.make_layout(local, block_size=256, direct_min=16)
     n_states, n_actions = mdp.n_states, mdp.n_actions
     rng = np.random.default_rng(3)
     policy = rng.random((n_actions, n_states)) * (rng.random((n_actions, n_states)) < 0.8)
@@ -668,21 +754,26 @@ def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip):
     policy = np.ascontiguousarray(policy / np.maximum(policy.sum(axis=0), 1e-300))
     arrive = rng.random(n_states)
     nz = (local.nz_ptr, local.nz_neighbour.view(np.uint32), local.nz_action.view(np.uint32))
-    groups = (lay.group_ptr, lay.group_pattern, lay.group_start, lay.group_stop)
+    groups = tuple(getattr(lay, f"group_{f}") for f in _kernels.GROUP_FIELDS)
     steps = (lay.chunk_lo, lay.chunk_hi, lay.chunk_buffer, lay.phase_ptr, lay.phase_chunks)
     results = []
     for kind in (0, _kernels.fused_kind(n_actions, lay.neighbours_t.shape[0], 1.0, 256, 8)):
         out = np.zeros((lay.n_buffers, n_states))
         total_sa, visits = np.full((n_actions, n_states), 0.5), np.zeros(n_states)
-        lost, done = _kernels.forward_step(
+        lost, done, direct = _kernels.forward_step(
             np.zeros((n_actions, n_states)), lay.neighbours_t, lay.pattern, *groups, *nz,
             local.nz_weight, 1.0, 1.0, np.zeros(1), policy, True, False, arrive, out,
             np.zeros(n_states), total_sa, visits, 0.9, *steps, lay.block_size, kind,
             _kernels.fused_tables(local, kind),
         )  # fmt: skip
-        results.append((out, total_sa, visits, lost, done, kind))
-    (out0, sa0, v0, lost0, done0, _), (out1, sa1, v1, lost1, done1, kind) = results
+        results.append((out, total_sa, visits, lost, done, direct, kind))
+    (out0, sa0, v0, lost0, done0, direct0, _), (out1, sa1, v1, lost1, done1, direct1, kind) = (
+        results
+    )
     assert kind != 0 and lost0 > 0 and done0 == done1 == n_states
+    widths = (lay.group_stop - lay.group_start).astype(np.int64)
+    assert direct0 == direct1 == widths[lay.group_direct].sum()  # scattered without an index
+    assert direct0 > 0.5 * n_states if room else direct0 < 0.5 * n_states
     assert np.array_equal(out0, out1) and np.array_equal(sa0, sa1) and np.array_equal(v0, v1)
     assert lost0 == lost1
 
@@ -704,10 +795,31 @@ def test_fused_kernels_change_no_bit_of_the_result(connectivity, slip, store):
     assert_fused_changes_no_bit(mdp, cost, terminal_cost, 120, store, checkpoint_every=9)
 
 
+@pytest.mark.parametrize("connectivity", [8, 4])
+@pytest.mark.parametrize("store", ["values", "policy"])
+def test_direct_groups_change_no_bit_of_the_result(connectivity, store, monkeypatch):
+    """The same in the open room, whose interior rows are direct groups (runs of 16 or
+    more here): the direct kernels and the scatter by offset give the general path's bits,
+    and the pass reports the states that read no neighbour index."""
+    monkeypatch.setattr(_kernels, "DIRECT_MIN", 16)
+    grid = open_map(connectivity, 0.1 if connectivity == 8 else 0.2)
+    mdp = grid.mdp
+    rng = np.random.default_rng(4)
+    cost = rng.uniform(0.5, 3.0, (mdp.n_states, mdp.n_actions))
+    cost[rng.random(cost.shape) < 0.05] = np.inf
+    cols = grid.cell_of(np.arange(grid.n_states))[:, 1]
+    edge = 60 if connectivity == 8 else 25  # (4 moves with slip spread the +inf values)
+    terminal_cost = np.where(cols >= edge, 0.0, np.inf)  # far from it, +inf values mid-way
+    counts = assert_fused_changes_no_bit(mdp, cost, terminal_cost, 90, store, 9)
+    computed = sum(counts[k] for k in ("backup", "backup_policy", "forward", "forward_stored"))
+    assert 0.5 * computed < counts["direct"] < computed
+
+
 def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkpoint_every):
     """The pass with and without the generated kernels (temperature 0.7, discount 0.97),
     from the states whose ``V_0`` is finite, when ``+inf`` values reach the middle of the
-    horizon: the same arrays to the bit, and the numpy backend's visitation."""
+    horizon: the same arrays to the bit, and the numpy backend's visitation.  Returns the
+    counters of the pass with the generated kernels (``LAST_RUN``)."""
     values = mg.soft_value_iteration(
         mdp, cost, horizon=horizon, temperature=0.7, terminal_cost=terminal_cost
     ).values
@@ -716,6 +828,7 @@ def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkp
     args = (mdp, cost, terminal_cost, initial, horizon, 0.7, 0.97)
     kwargs = dict(store=store, checkpoint_every=checkpoint_every, block_size=128)
     fused = _kernels.expected_visitation(*args, **kwargs)
+    counts = dict(_kernels.LAST_RUN)
     general = _kernels.expected_visitation(*args, fused=False, **kwargs)
     for a, b in zip(fused, general, strict=True):
         assert np.array_equal(a.view(np.uint64), b.view(np.uint64))  # -0.0 is not 0.0
@@ -724,6 +837,7 @@ def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkp
         terminal_cost=terminal_cost, initial=initial, backend="numpy",
     )  # fmt: skip
     assert_close(fused[0], ref.state_actions)
+    return counts
 
 
 @pytest.mark.parametrize("store", ["values", "policy"])
