@@ -20,7 +20,7 @@ from ._kernel_math import (
 )
 
 #: Distance between the rows of the neighbour-value workspace.
-STRIDE = 4096
+STRIDE = 4104
 #: The shapes ``(n_actions, n_neighbours)`` that have a fused kernel.
 SHAPES = ((8, 8), (4, 5))
 #: Non-zero weights per action of the sparse kernels.
@@ -118,13 +118,13 @@ def backup_8x8(dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperat
     c7 = cost_t[7]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
-        v5 = load_input(vl, 20480 + j_lo + j)
-        v6 = load_input(vl, 24576 + j_lo + j)
-        v7 = load_input(vl, 28672 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
+        v5 = load_input(vl, 20520 + j_lo + j)
+        v6 = load_input(vl, 24624 + j_lo + j)
+        v7 = load_input(vl, 28728 + j_lo + j)
         q0 = 0.0 + w0_0 * v0
         q0 = q0 + w1_0 * v1
         q0 = q0 + w2_0 * v2
@@ -324,13 +324,13 @@ def backup_8x8_policy(
     p7 = policy[7]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
-        v5 = load_input(vl, 20480 + j_lo + j)
-        v6 = load_input(vl, 24576 + j_lo + j)
-        v7 = load_input(vl, 28672 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
+        v5 = load_input(vl, 20520 + j_lo + j)
+        v6 = load_input(vl, 24624 + j_lo + j)
+        v7 = load_input(vl, 28728 + j_lo + j)
         q0 = 0.0 + w0_0 * v0
         q0 = q0 + w1_0 * v1
         q0 = q0 + w2_0 * v2
@@ -456,53 +456,53 @@ def backup_8x8_sparse(
     out_lo,
 ):
     """V_t of a run, 3 weights per action (8 actions, 8 neighbours)."""
-    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    o0_0 = slot_p[0, 0] * 4104 + j_lo
     u0_0 = weight_p[0, 0]
-    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    o0_1 = slot_p[0, 1] * 4104 + j_lo
     u0_1 = weight_p[0, 1]
-    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    o0_2 = slot_p[0, 2] * 4104 + j_lo
     u0_2 = weight_p[0, 2]
-    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    o1_0 = slot_p[1, 0] * 4104 + j_lo
     u1_0 = weight_p[1, 0]
-    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    o1_1 = slot_p[1, 1] * 4104 + j_lo
     u1_1 = weight_p[1, 1]
-    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    o1_2 = slot_p[1, 2] * 4104 + j_lo
     u1_2 = weight_p[1, 2]
-    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    o2_0 = slot_p[2, 0] * 4104 + j_lo
     u2_0 = weight_p[2, 0]
-    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    o2_1 = slot_p[2, 1] * 4104 + j_lo
     u2_1 = weight_p[2, 1]
-    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    o2_2 = slot_p[2, 2] * 4104 + j_lo
     u2_2 = weight_p[2, 2]
-    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    o3_0 = slot_p[3, 0] * 4104 + j_lo
     u3_0 = weight_p[3, 0]
-    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    o3_1 = slot_p[3, 1] * 4104 + j_lo
     u3_1 = weight_p[3, 1]
-    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    o3_2 = slot_p[3, 2] * 4104 + j_lo
     u3_2 = weight_p[3, 2]
-    o4_0 = slot_p[4, 0] * 4096 + j_lo
+    o4_0 = slot_p[4, 0] * 4104 + j_lo
     u4_0 = weight_p[4, 0]
-    o4_1 = slot_p[4, 1] * 4096 + j_lo
+    o4_1 = slot_p[4, 1] * 4104 + j_lo
     u4_1 = weight_p[4, 1]
-    o4_2 = slot_p[4, 2] * 4096 + j_lo
+    o4_2 = slot_p[4, 2] * 4104 + j_lo
     u4_2 = weight_p[4, 2]
-    o5_0 = slot_p[5, 0] * 4096 + j_lo
+    o5_0 = slot_p[5, 0] * 4104 + j_lo
     u5_0 = weight_p[5, 0]
-    o5_1 = slot_p[5, 1] * 4096 + j_lo
+    o5_1 = slot_p[5, 1] * 4104 + j_lo
     u5_1 = weight_p[5, 1]
-    o5_2 = slot_p[5, 2] * 4096 + j_lo
+    o5_2 = slot_p[5, 2] * 4104 + j_lo
     u5_2 = weight_p[5, 2]
-    o6_0 = slot_p[6, 0] * 4096 + j_lo
+    o6_0 = slot_p[6, 0] * 4104 + j_lo
     u6_0 = weight_p[6, 0]
-    o6_1 = slot_p[6, 1] * 4096 + j_lo
+    o6_1 = slot_p[6, 1] * 4104 + j_lo
     u6_1 = weight_p[6, 1]
-    o6_2 = slot_p[6, 2] * 4096 + j_lo
+    o6_2 = slot_p[6, 2] * 4104 + j_lo
     u6_2 = weight_p[6, 2]
-    o7_0 = slot_p[7, 0] * 4096 + j_lo
+    o7_0 = slot_p[7, 0] * 4104 + j_lo
     u7_0 = weight_p[7, 0]
-    o7_1 = slot_p[7, 1] * 4096 + j_lo
+    o7_1 = slot_p[7, 1] * 4104 + j_lo
     u7_1 = weight_p[7, 1]
-    o7_2 = slot_p[7, 2] * 4096 + j_lo
+    o7_2 = slot_p[7, 2] * 4104 + j_lo
     u7_2 = weight_p[7, 2]
     c0 = cost_t[0]
     c1 = cost_t[1]
@@ -591,53 +591,53 @@ def backup_8x8_sparse_policy(
     pol_lo,
 ):
     """V_t and pi_t of a run, 3 weights per action (8 actions, 8 neighbours)."""
-    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    o0_0 = slot_p[0, 0] * 4104 + j_lo
     u0_0 = weight_p[0, 0]
-    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    o0_1 = slot_p[0, 1] * 4104 + j_lo
     u0_1 = weight_p[0, 1]
-    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    o0_2 = slot_p[0, 2] * 4104 + j_lo
     u0_2 = weight_p[0, 2]
-    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    o1_0 = slot_p[1, 0] * 4104 + j_lo
     u1_0 = weight_p[1, 0]
-    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    o1_1 = slot_p[1, 1] * 4104 + j_lo
     u1_1 = weight_p[1, 1]
-    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    o1_2 = slot_p[1, 2] * 4104 + j_lo
     u1_2 = weight_p[1, 2]
-    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    o2_0 = slot_p[2, 0] * 4104 + j_lo
     u2_0 = weight_p[2, 0]
-    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    o2_1 = slot_p[2, 1] * 4104 + j_lo
     u2_1 = weight_p[2, 1]
-    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    o2_2 = slot_p[2, 2] * 4104 + j_lo
     u2_2 = weight_p[2, 2]
-    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    o3_0 = slot_p[3, 0] * 4104 + j_lo
     u3_0 = weight_p[3, 0]
-    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    o3_1 = slot_p[3, 1] * 4104 + j_lo
     u3_1 = weight_p[3, 1]
-    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    o3_2 = slot_p[3, 2] * 4104 + j_lo
     u3_2 = weight_p[3, 2]
-    o4_0 = slot_p[4, 0] * 4096 + j_lo
+    o4_0 = slot_p[4, 0] * 4104 + j_lo
     u4_0 = weight_p[4, 0]
-    o4_1 = slot_p[4, 1] * 4096 + j_lo
+    o4_1 = slot_p[4, 1] * 4104 + j_lo
     u4_1 = weight_p[4, 1]
-    o4_2 = slot_p[4, 2] * 4096 + j_lo
+    o4_2 = slot_p[4, 2] * 4104 + j_lo
     u4_2 = weight_p[4, 2]
-    o5_0 = slot_p[5, 0] * 4096 + j_lo
+    o5_0 = slot_p[5, 0] * 4104 + j_lo
     u5_0 = weight_p[5, 0]
-    o5_1 = slot_p[5, 1] * 4096 + j_lo
+    o5_1 = slot_p[5, 1] * 4104 + j_lo
     u5_1 = weight_p[5, 1]
-    o5_2 = slot_p[5, 2] * 4096 + j_lo
+    o5_2 = slot_p[5, 2] * 4104 + j_lo
     u5_2 = weight_p[5, 2]
-    o6_0 = slot_p[6, 0] * 4096 + j_lo
+    o6_0 = slot_p[6, 0] * 4104 + j_lo
     u6_0 = weight_p[6, 0]
-    o6_1 = slot_p[6, 1] * 4096 + j_lo
+    o6_1 = slot_p[6, 1] * 4104 + j_lo
     u6_1 = weight_p[6, 1]
-    o6_2 = slot_p[6, 2] * 4096 + j_lo
+    o6_2 = slot_p[6, 2] * 4104 + j_lo
     u6_2 = weight_p[6, 2]
-    o7_0 = slot_p[7, 0] * 4096 + j_lo
+    o7_0 = slot_p[7, 0] * 4104 + j_lo
     u7_0 = weight_p[7, 0]
-    o7_1 = slot_p[7, 1] * 4096 + j_lo
+    o7_1 = slot_p[7, 1] * 4104 + j_lo
     u7_1 = weight_p[7, 1]
-    o7_2 = slot_p[7, 2] * 4096 + j_lo
+    o7_2 = slot_p[7, 2] * 4104 + j_lo
     u7_2 = weight_p[7, 2]
     c0 = cost_t[0]
     c1 = cost_t[1]
@@ -774,13 +774,13 @@ def backup_8x8_sparse_fixed(
     c7 = cost_t[7]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
-        v5 = load_input(vl, 20480 + j_lo + j)
-        v6 = load_input(vl, 24576 + j_lo + j)
-        v7 = load_input(vl, 28672 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
+        v5 = load_input(vl, 20520 + j_lo + j)
+        v6 = load_input(vl, 24624 + j_lo + j)
+        v7 = load_input(vl, 28728 + j_lo + j)
         q0 = 0.0 + u0_0 * v0
         q0 = q0 + u0_1 * v1
         q0 = q0 + u0_2 * v2
@@ -900,13 +900,13 @@ def backup_8x8_sparse_fixed_policy(
     p7 = policy[7]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
-        v5 = load_input(vl, 20480 + j_lo + j)
-        v6 = load_input(vl, 24576 + j_lo + j)
-        v7 = load_input(vl, 28672 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
+        v5 = load_input(vl, 20520 + j_lo + j)
+        v6 = load_input(vl, 24624 + j_lo + j)
+        v7 = load_input(vl, 28728 + j_lo + j)
         q0 = 0.0 + u0_0 * v0
         q0 = q0 + u0_1 * v1
         q0 = q0 + u0_2 * v2
@@ -1391,7 +1391,7 @@ def forward_8x8(
         f1 = fma(w1_5, r5, f1)
         f1 = fma(w1_6, r6, f1)
         f1 = fma(w1_7, r7, f1)
-        store_output(flow, 4096 + j_lo + j, f1)
+        store_output(flow, 4104 + j_lo + j, f1)
         f2 = fma(w2_0, r0, 0.0)
         f2 = fma(w2_1, r1, f2)
         f2 = fma(w2_2, r2, f2)
@@ -1400,7 +1400,7 @@ def forward_8x8(
         f2 = fma(w2_5, r5, f2)
         f2 = fma(w2_6, r6, f2)
         f2 = fma(w2_7, r7, f2)
-        store_output(flow, 8192 + j_lo + j, f2)
+        store_output(flow, 8208 + j_lo + j, f2)
         f3 = fma(w3_0, r0, 0.0)
         f3 = fma(w3_1, r1, f3)
         f3 = fma(w3_2, r2, f3)
@@ -1409,7 +1409,7 @@ def forward_8x8(
         f3 = fma(w3_5, r5, f3)
         f3 = fma(w3_6, r6, f3)
         f3 = fma(w3_7, r7, f3)
-        store_output(flow, 12288 + j_lo + j, f3)
+        store_output(flow, 12312 + j_lo + j, f3)
         f4 = fma(w4_0, r0, 0.0)
         f4 = fma(w4_1, r1, f4)
         f4 = fma(w4_2, r2, f4)
@@ -1418,7 +1418,7 @@ def forward_8x8(
         f4 = fma(w4_5, r5, f4)
         f4 = fma(w4_6, r6, f4)
         f4 = fma(w4_7, r7, f4)
-        store_output(flow, 16384 + j_lo + j, f4)
+        store_output(flow, 16416 + j_lo + j, f4)
         f5 = fma(w5_0, r0, 0.0)
         f5 = fma(w5_1, r1, f5)
         f5 = fma(w5_2, r2, f5)
@@ -1427,7 +1427,7 @@ def forward_8x8(
         f5 = fma(w5_5, r5, f5)
         f5 = fma(w5_6, r6, f5)
         f5 = fma(w5_7, r7, f5)
-        store_output(flow, 20480 + j_lo + j, f5)
+        store_output(flow, 20520 + j_lo + j, f5)
         f6 = fma(w6_0, r0, 0.0)
         f6 = fma(w6_1, r1, f6)
         f6 = fma(w6_2, r2, f6)
@@ -1436,7 +1436,7 @@ def forward_8x8(
         f6 = fma(w6_5, r5, f6)
         f6 = fma(w6_6, r6, f6)
         f6 = fma(w6_7, r7, f6)
-        store_output(flow, 24576 + j_lo + j, f6)
+        store_output(flow, 24624 + j_lo + j, f6)
         f7 = fma(w7_0, r0, 0.0)
         f7 = fma(w7_1, r1, f7)
         f7 = fma(w7_2, r2, f7)
@@ -1445,7 +1445,7 @@ def forward_8x8(
         f7 = fma(w7_5, r5, f7)
         f7 = fma(w7_6, r6, f7)
         f7 = fma(w7_7, r7, f7)
-        store_output(flow, 28672 + j_lo + j, f7)
+        store_output(flow, 28728 + j_lo + j, f7)
 
 
 @njit(**EXACT_JIT)
@@ -1477,10 +1477,10 @@ def backup_4x5(dense_p, cost_t, vl, c_lo, j_lo, width, discount, scale, temperat
     c3 = cost_t[3]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
         q0 = 0.0 + w0_0 * v0
         q0 = q0 + w1_0 * v1
         q0 = q0 + w2_0 * v2
@@ -1568,10 +1568,10 @@ def backup_4x5_policy(
     p3 = policy[3]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
-        v4 = load_input(vl, 16384 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
+        v4 = load_input(vl, 16416 + j_lo + j)
         q0 = 0.0 + w0_0 * v0
         q0 = q0 + w1_0 * v1
         q0 = q0 + w2_0 * v2
@@ -1633,29 +1633,29 @@ def backup_4x5_sparse(
     out_lo,
 ):
     """V_t of a run, 3 weights per action (4 actions, 5 neighbours)."""
-    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    o0_0 = slot_p[0, 0] * 4104 + j_lo
     u0_0 = weight_p[0, 0]
-    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    o0_1 = slot_p[0, 1] * 4104 + j_lo
     u0_1 = weight_p[0, 1]
-    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    o0_2 = slot_p[0, 2] * 4104 + j_lo
     u0_2 = weight_p[0, 2]
-    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    o1_0 = slot_p[1, 0] * 4104 + j_lo
     u1_0 = weight_p[1, 0]
-    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    o1_1 = slot_p[1, 1] * 4104 + j_lo
     u1_1 = weight_p[1, 1]
-    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    o1_2 = slot_p[1, 2] * 4104 + j_lo
     u1_2 = weight_p[1, 2]
-    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    o2_0 = slot_p[2, 0] * 4104 + j_lo
     u2_0 = weight_p[2, 0]
-    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    o2_1 = slot_p[2, 1] * 4104 + j_lo
     u2_1 = weight_p[2, 1]
-    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    o2_2 = slot_p[2, 2] * 4104 + j_lo
     u2_2 = weight_p[2, 2]
-    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    o3_0 = slot_p[3, 0] * 4104 + j_lo
     u3_0 = weight_p[3, 0]
-    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    o3_1 = slot_p[3, 1] * 4104 + j_lo
     u3_1 = weight_p[3, 1]
-    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    o3_2 = slot_p[3, 2] * 4104 + j_lo
     u3_2 = weight_p[3, 2]
     c0 = cost_t[0]
     c1 = cost_t[1]
@@ -1712,29 +1712,29 @@ def backup_4x5_sparse_policy(
     pol_lo,
 ):
     """V_t and pi_t of a run, 3 weights per action (4 actions, 5 neighbours)."""
-    o0_0 = slot_p[0, 0] * 4096 + j_lo
+    o0_0 = slot_p[0, 0] * 4104 + j_lo
     u0_0 = weight_p[0, 0]
-    o0_1 = slot_p[0, 1] * 4096 + j_lo
+    o0_1 = slot_p[0, 1] * 4104 + j_lo
     u0_1 = weight_p[0, 1]
-    o0_2 = slot_p[0, 2] * 4096 + j_lo
+    o0_2 = slot_p[0, 2] * 4104 + j_lo
     u0_2 = weight_p[0, 2]
-    o1_0 = slot_p[1, 0] * 4096 + j_lo
+    o1_0 = slot_p[1, 0] * 4104 + j_lo
     u1_0 = weight_p[1, 0]
-    o1_1 = slot_p[1, 1] * 4096 + j_lo
+    o1_1 = slot_p[1, 1] * 4104 + j_lo
     u1_1 = weight_p[1, 1]
-    o1_2 = slot_p[1, 2] * 4096 + j_lo
+    o1_2 = slot_p[1, 2] * 4104 + j_lo
     u1_2 = weight_p[1, 2]
-    o2_0 = slot_p[2, 0] * 4096 + j_lo
+    o2_0 = slot_p[2, 0] * 4104 + j_lo
     u2_0 = weight_p[2, 0]
-    o2_1 = slot_p[2, 1] * 4096 + j_lo
+    o2_1 = slot_p[2, 1] * 4104 + j_lo
     u2_1 = weight_p[2, 1]
-    o2_2 = slot_p[2, 2] * 4096 + j_lo
+    o2_2 = slot_p[2, 2] * 4104 + j_lo
     u2_2 = weight_p[2, 2]
-    o3_0 = slot_p[3, 0] * 4096 + j_lo
+    o3_0 = slot_p[3, 0] * 4104 + j_lo
     u3_0 = weight_p[3, 0]
-    o3_1 = slot_p[3, 1] * 4096 + j_lo
+    o3_1 = slot_p[3, 1] * 4104 + j_lo
     u3_1 = weight_p[3, 1]
-    o3_2 = slot_p[3, 2] * 4096 + j_lo
+    o3_2 = slot_p[3, 2] * 4104 + j_lo
     u3_2 = weight_p[3, 2]
     c0 = cost_t[0]
     c1 = cost_t[1]
@@ -1815,9 +1815,9 @@ def backup_4x5_sparse_fixed(
     c3 = cost_t[3]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
         q0 = 0.0 + u0_0 * v0
         q0 = q0 + u0_1 * v1
         q0 = q0 + u0_2 * v2
@@ -1889,9 +1889,9 @@ def backup_4x5_sparse_fixed_policy(
     p3 = policy[3]
     for j in range(width):
         v0 = load_input(vl, 0 + j_lo + j)
-        v1 = load_input(vl, 4096 + j_lo + j)
-        v2 = load_input(vl, 8192 + j_lo + j)
-        v3 = load_input(vl, 12288 + j_lo + j)
+        v1 = load_input(vl, 4104 + j_lo + j)
+        v2 = load_input(vl, 8208 + j_lo + j)
+        v3 = load_input(vl, 12312 + j_lo + j)
         q0 = 0.0 + u0_0 * v0
         q0 = q0 + u0_1 * v1
         q0 = q0 + u0_2 * v2
@@ -2156,22 +2156,22 @@ def forward_4x5(
         f1 = fma(w1_1, r1, f1)
         f1 = fma(w1_2, r2, f1)
         f1 = fma(w1_3, r3, f1)
-        store_output(flow, 4096 + j_lo + j, f1)
+        store_output(flow, 4104 + j_lo + j, f1)
         f2 = fma(w2_0, r0, 0.0)
         f2 = fma(w2_1, r1, f2)
         f2 = fma(w2_2, r2, f2)
         f2 = fma(w2_3, r3, f2)
-        store_output(flow, 8192 + j_lo + j, f2)
+        store_output(flow, 8208 + j_lo + j, f2)
         f3 = fma(w3_0, r0, 0.0)
         f3 = fma(w3_1, r1, f3)
         f3 = fma(w3_2, r2, f3)
         f3 = fma(w3_3, r3, f3)
-        store_output(flow, 12288 + j_lo + j, f3)
+        store_output(flow, 12312 + j_lo + j, f3)
         f4 = fma(w4_0, r0, 0.0)
         f4 = fma(w4_1, r1, f4)
         f4 = fma(w4_2, r2, f4)
         f4 = fma(w4_3, r3, f4)
-        store_output(flow, 16384 + j_lo + j, f4)
+        store_output(flow, 16416 + j_lo + j, f4)
 
 
 @njit(**EXACT_JIT)

@@ -76,8 +76,11 @@ SHAPES = ((8, 8), (4, 5))
 #: Non-zero transition weights per action of the sparse kernels (a grid's slip model: the
 #: intended move and the two next to it).
 SPARSE = 3
-#: Distance between workspace rows (the largest block of the kernels' layout).
-STRIDE = 4096
+#: Distance between workspace rows: the largest block of the kernels' layout (4096) plus
+#: 8.  Rows exactly 32 KiB apart put the eight neighbour values of a state in one set of
+#: the 8-way L1 cache; 64 bytes more spread them over eight sets (backups 3% faster on one
+#: thread, 1-4% on two, N = 1000; the same bits).
+STRIDE = 4104
 #: The slot table ``[a][k]`` of the fixed kernels of each shape: that of an interior cell of
 #: a grid with slip, action ``a`` reaching its intended neighbour and the two beside it.
 #: 8 moves (N, NE, E, SE, S, SW, W, NW) over the neighbours NW, N, NE, W, E, SW, S, SE;
