@@ -789,7 +789,7 @@ def forward_step(
                                             nz_neighbour, nz_action, nz_weight, b, s0, n, q,
                                             vl, out)  # fmt: skip
                 # stored: the scatter reads the only indices; recomputed: so does the gather
-                direct[c] += scattered if stored else (recomputed if fits else 0)
+                direct[c] += scattered if stored else recomputed
             lost[c] = lost_c
     return lost.sum(), done.sum(), direct.sum()
 
@@ -1109,10 +1109,11 @@ class Layout:
     of neighbours: ``neighbours_t[m, i + 1] == neighbours_t[m, i] + 1`` for every ``m`` and
     consecutive states ``i, i + 1`` in it (at least ``DIRECT_MIN`` of them), so that the
     kernels address neighbour ``m`` of its ``j``-th state as ``neighbours_t[m, start] + j``,
-    reading no index.  The interior cells of a row of a grid are such runs (each of their
-    neighbours is an interior cell of the row above, of its own row or of the row below, in
-    the same order).  Groups are split where a direct run starts and ends, which changes
-    no result: the kernels compute each state on its own.
+    reading no index.  On an open grid, the interior cells of a row are such runs (their
+    neighbours are interior cells of the rows above and below and of their own row, each
+    numbered in row order); near walls the neighbours' patterns differ, which the sort by
+    pattern numbers apart, and the runs are short.  Groups are split where a direct run
+    starts and ends, which changes no result: the kernels compute each state on its own.
 
     Attributes
     ----------
