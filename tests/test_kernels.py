@@ -776,6 +776,26 @@ def test_fused_forward_step_is_the_general_one_bit_for_bit(connectivity, slip, r
     assert direct0 > 0.5 * n_states if room else direct0 < 0.5 * n_states
     assert np.array_equal(out0, out1) and np.array_equal(sa0, sa1) and np.array_equal(v0, v1)
     assert lost0 == lost1
+    # recomputing the policy from V_{t+1}: with the generated kernels, only the direct groups
+    # of the fixed slot table read no index (their gather is skipped too); without, none
+    tables = _kernels.fused_tables(local, kind)
+    v_next = rng.uniform(0.0, 5.0, n_states)
+    cost_t = rng.uniform(0.5, 2.0, (n_actions, n_states))
+    recomputed = []
+    for k, table in ((0, _kernels.fused_tables(local, 0)), (kind, tables)):
+        out = np.zeros((lay.n_buffers, n_states))
+        total_sa, visits = np.zeros((n_actions, n_states)), np.zeros(n_states)
+        lost, done, direct = _kernels.forward_step(
+            cost_t, lay.neighbours_t, lay.pattern, *groups, *nz, local.nz_weight, 1.0, 0.5,
+            v_next, np.zeros((1, 1)), False, False, arrive, out, np.zeros(n_states),
+            total_sa, visits, 0.9, *steps, lay.block_size, k, table,
+        )  # fmt: skip
+        recomputed.append((out, total_sa, direct))
+    direct_fixed = lay.group_direct & tables[3][lay.group_pattern]
+    assert recomputed[0][2] == 0 and recomputed[1][2] == widths[direct_fixed].sum()
+    assert (recomputed[1][2] > 0.5 * n_states) == room
+    for a, b in zip(recomputed[0][:2], recomputed[1][:2], strict=True):
+        assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
 
 
 @pytest.mark.parametrize(("connectivity", "slip"), [(8, 0.1), (4, 0.2)])
@@ -815,6 +835,59 @@ def test_direct_groups_change_no_bit_of_the_result(connectivity, store, monkeypa
     assert 0.5 * computed < counts["direct"] < computed
 
 
+def test_scatter_adds_in_neighbour_then_state_order():
+    """``_scatter`` adds a block's flows neighbour row by neighbour row, state by state
+    within a row, whether the states are in direct groups (added by offset) or not (by
+    index): the order a plain loop over ``(m, j)`` gives, bit for bit.  Flows of very
+    different sizes make any other order change the sums' bits."""
+    grid = open_map(8, 0.1)
+    lay = _kernels.make_layout(_kernels.local_transitions(grid.mdp), block_size=256, direct_min=16)
+    nb = lay.neighbours_t
+    rng = np.random.default_rng(11)
+    groups = (lay.group_ptr, lay.group_start, lay.group_stop, lay.group_direct)
+    n_direct = 0
+    for b in range(lay.n_blocks):
+        s0 = b * lay.block_size
+        n = min(lay.block_size, lay.n_states - s0)
+        flow = np.exp(rng.uniform(-30.0, 30.0, (nb.shape[0], n)))  # magnitudes 1e-13 .. 1e13
+        start = rng.uniform(0.0, 1.0, lay.n_states)
+        got = start.copy()
+        n_direct += _kernels._scatter(nb, *groups, b, s0, flow, got)
+        want = start.copy()
+        for m in range(nb.shape[0]):
+            for j in range(n):
+                want[nb[m, s0 + j]] += flow[m, j]
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    widths = (lay.group_stop - lay.group_start).astype(np.int64)
+    assert n_direct == widths[lay.group_direct].sum() > 0.5 * lay.n_states
+
+
+def test_streamed_bytes_follow_the_documented_model():
+    """The byte model of ``streamed_bytes`` term by term (8 actions, 8 neighbours): a
+    backup 8 A + 4 M + 28 = 124 bytes per state, 64 more storing a float64 policy; a forward
+    step 16 A + 4 M + 20 = 180 plus the policy read (64) or its recomputation (8 A + 8 = 72);
+    36 bytes per state and step; 4 M = 32 fewer per state that reads no neighbour index.
+    A whole pass reports exactly that for its counters."""
+    zero = dict.fromkeys(("backup", "backup_policy", "forward", "forward_stored", "steps"), 0)
+    one = {**zero, "direct": 0}
+    for key, size in (("backup", 124), ("backup_policy", 188), ("forward_stored", 244),
+                      ("forward", 252), ("steps", 36 * 10)):  # fmt: skip
+        assert _kernels.streamed_bytes({**one, key: 1}, 10, 8, 8, 8) == size
+    assert _kernels.streamed_bytes({**one, "backup": 1, "direct": 1}, 10, 8, 8, 8) == 124 - 32
+    assert _kernels.streamed_bytes({**one, "backup_policy": 1}, 10, 8, 8, 4) == 124 + 32
+    grid = open_map(8, 0.1)
+    cost = np.ones((grid.n_states, 8))
+    _kernels.expected_visitation(
+        grid.mdp, cost, np.zeros(grid.n_states), grid.mdp.initial, 40, 1.0, 1.0,
+        store="policy", checkpoint_every=7, block_size=256,
+    )  # fmt: skip
+    c = _kernels.LAST_RUN
+    assert c["steps"] == 40 and c["backup"] > 0 and c["backup_policy"] > 0
+    by_hand = (124 * c["backup"] + 188 * c["backup_policy"] + 244 * c["forward_stored"]
+               + 36 * grid.n_states * c["steps"] - 32 * c["direct"])  # fmt: skip
+    assert c["bytes"] == by_hand
+
+
 def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkpoint_every):
     """The pass with and without the generated kernels (temperature 0.7, discount 0.97),
     from the states whose ``V_0`` is finite, when ``+inf`` values reach the middle of the
@@ -838,6 +911,42 @@ def assert_fused_changes_no_bit(mdp, cost, terminal_cost, horizon, store, checkp
     )  # fmt: skip
     assert_close(fused[0], ref.state_actions)
     return counts
+
+
+def room_with_dense_cells() -> mg.TabularMDP:
+    """The open room (8-connected, slip 0.1) with a few cells whose every action also slips
+    to a fourth neighbour: 4 non-zero weights per action, which only the dense kernel
+    computes (it multiplies every neighbour value, so it must not see ``+inf`` ones), in
+    blocks that also hold direct groups."""
+    grid = open_map(8, 0.1)
+    mdp = grid.mdp
+    succ = np.concatenate([mdp.successors, mdp.successors[:, :, :1]], axis=2)
+    prob = np.concatenate([mdp.probabilities, np.zeros((mdp.n_states, 8, 1))], axis=2)
+    for r, c in ((5, 10), (5, 33), (5, 50), (20, 12), (20, 30), (25, 60), (15, 66)):
+        s = grid.state_of(r, c)
+        succ[s, :, 3] = grid.state_of(r + 1, c + 1)  # every action may slip south-east
+        prob[s, :, :3] *= 0.9
+        prob[s, :, 3] = 0.1
+    return mg.TabularMDP(succ, prob, mdp.initial, mdp.terminal)
+
+
+@pytest.mark.parametrize("store", ["values", "policy"])
+def test_dense_patterns_beside_direct_groups_see_infinite_values(store, monkeypatch):
+    """Blocks whose direct groups skip the gather and whose other states need the dense
+    kernel: when a gathered neighbour value is ``+inf`` the block must go to the general
+    path (``_gather_groups`` reports it), and the pass gives the general path's bits."""
+    monkeypatch.setattr(_kernels, "DIRECT_MIN", 16)
+    mdp = room_with_dense_cells()
+    local = _kernels.local_transitions(mdp)
+    kind = _kernels.fused_kind(8, local.neighbours.shape[1], 0.7, 128, 8)
+    slot = _kernels.fused_tables(local, kind)[1]
+    assert (slot[1:, 0, 0] < 0).sum() >= 1  # dense patterns exist
+    rows = np.arange(mdp.n_states) // 70  # (rows 0-7 have no wall: 70 states each)
+    terminal_cost = np.where(rows <= 2, 0.0, np.inf)  # +inf values sweep up the room
+    rng = np.random.default_rng(6)
+    cost = rng.uniform(0.5, 3.0, (mdp.n_states, mdp.n_actions))
+    counts = assert_fused_changes_no_bit(mdp, cost, terminal_cost, 60, store, 9)
+    assert counts["direct"] > 0
 
 
 @pytest.mark.parametrize("store", ["values", "policy"])
