@@ -50,8 +50,8 @@ the states take it: a backup is 5% faster (0-8% when it stores the policy, which
 from run to run).
 
 The fixed kernels also have a *direct* variant (``backup_AxM_sparse_fixed_direct``) for
-runs whose neighbours are runs too (the layout's direct groups: the interior cells of a row
-of a grid): it reads neighbour ``m`` of the run's ``j``-th state from ``V_{t+1}`` itself, at
+runs whose neighbours are runs too (the layout's direct groups: the interior cells of the rows
+of an open grid): it reads neighbour ``m`` of the run's ``j``-th state from ``V_{t+1}``, at
 ``neighbours_t[m, c_lo] + j``, so the block's gather skips those states. Same values, same
 terms, same bits; on an open 1000 x 1000 map backups take 19-23% less.
 
