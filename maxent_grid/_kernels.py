@@ -243,20 +243,24 @@ def _gather(neighbours_t, v_next, s0, n, workspace, stride):
 
 
 @njit(inline="always", **_JIT)
+def _has_direct(group_ptr, group_pattern, group_direct, fixed, b):
+    """Whether block ``b`` has a group that the direct kernels compute (direct, and of a
+    ``fixed`` pattern, :func:`fused_tables`), whose gather :func:`_gather_groups` skips."""
+    for g in range(group_ptr[b], group_ptr[b + 1]):
+        if group_direct[g] and fixed[group_pattern[g]]:
+            return True
+    return False
+
+
+@njit(inline="always", **_JIT)
 def _gather_groups(
     neighbours_t, v_next, group_ptr, group_pattern, group_start, group_stop, group_direct,
-    fixed, b, s0, n, workspace, stride,
+    fixed, b, s0, workspace, stride,
 ):  # fmt: skip
     """:func:`_gather` of the groups of block ``b`` that the direct kernels do not compute
-    (those that are not both direct and of a ``fixed`` pattern, :func:`fused_tables`);
-    whether any value gathered is ``+inf``.  Consecutive groups to gather are gathered as
-    one range, and a block with nothing to skip by :func:`_gather` itself."""
+    (see :func:`_has_direct`); whether any value gathered is ``+inf``.  Consecutive groups
+    to gather are gathered as one range."""
     g_end = group_ptr[b + 1]
-    skips = False
-    for g in range(group_ptr[b], g_end):
-        skips = skips or (group_direct[g] and fixed[group_pattern[g]])
-    if not skips:
-        return _gather(neighbours_t, v_next, s0, n, workspace, stride)
     n_infinite = 0
     for m in range(neighbours_t.shape[0]):
         row = m * stride
@@ -528,19 +532,23 @@ def soft_backup(
                     policy_out[:, s0 : s0 + n] = 0.0
                 continue
             done[c] += n
-            if fused_kind != 0:
+            partial = fused_kind != 0 and _has_direct(group_ptr, group_pattern, group_direct,
+                                                      fixed, b)  # fmt: skip
+            if partial:
                 infinite = _gather_groups(neighbours_t, v_next, group_ptr, group_pattern,
                                           group_start, group_stop, group_direct, fixed, b, s0,
-                                          n, workspace, stride)  # fmt: skip
-                if _fused_fits(tables, group_ptr, group_pattern, b, infinite):
-                    direct[c] += _fused_block(
-                        fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
-                        group_stop, group_direct, neighbours_t, v_next, terminal_cost,
-                        discount, temperature, b, s0, workspace, v_out, s0, policy_out, s0,
-                        want_policy,
-                    )  # fmt: skip
-                    continue
-            _gather(neighbours_t, v_next, s0, n, workspace, stride)
+                                          workspace, stride)  # fmt: skip
+            else:
+                infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
+            if fused_kind != 0 and _fused_fits(tables, group_ptr, group_pattern, b, infinite):
+                direct[c] += _fused_block(
+                    fused_kind, tables, cost_t, group_ptr, group_pattern, group_start,
+                    group_stop, group_direct, neighbours_t, v_next, terminal_cost, discount,
+                    temperature, b, s0, workspace, v_out, s0, policy_out, s0, want_policy,
+                )  # fmt: skip
+                continue
+            if partial:  # the general path reads every neighbour value
+                _gather(neighbours_t, v_next, s0, n, workspace, stride)
             _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop, nz_ptr,
                      nz_neighbour, nz_action, nz_weight, discount, b, s0, n, vl, q)  # fmt: skip
             _softmin_block(q, n, temperature, row_min, shift, total, values, want_policy)
@@ -668,7 +676,6 @@ def _scatter(neighbours_t, group_ptr, group_start, group_stop, group_direct, b, 
                 target = out[base : base + fm.size]
                 for j in range(fm.size):
                     target[j] += fm[j]
-                n_direct += fm.size if m == 0 else 0
                 g += 1
                 continue
             while g < g_end and not group_direct[g]:  # consecutive ones as one range
@@ -677,6 +684,8 @@ def _scatter(neighbours_t, group_ptr, group_start, group_stop, group_direct, b, 
             idx = neighbours_t[m, s0 + j0 : s0 + group_stop[g - 1]]
             for j in range(fm.size):
                 out[idx[j]] += fm[j]
+    for g in range(group_ptr[b], g_end):
+        n_direct += (group_stop[g] - group_start[g]) if group_direct[g] else 0
     return n_direct
 
 
@@ -752,11 +761,16 @@ def forward_step(
                         if mass[j] != 0.0 and total[j] == 0.0:  # a zero policy row
                             lost_c += mass[j]
                 else:
-                    if fused_kind != 0:
+                    partial = fused_kind != 0 and _has_direct(group_ptr, group_pattern,
+                                                              group_direct, fixed, b)  # fmt: skip
+                    if partial:
                         infinite = _gather_groups(neighbours_t, v_next, group_ptr,
                                                   group_pattern, group_start, group_stop,
-                                                  group_direct, fixed, b, s0, n,
-                                                  workspace, stride)  # fmt: skip
+                                                  group_direct, fixed, b, s0, workspace,
+                                                  stride)  # fmt: skip
+                    else:
+                        infinite = _gather(neighbours_t, v_next, s0, n, workspace, stride)
+                    if fused_kind != 0:
                         fits = _fused_fits(tables, group_ptr, group_pattern, b, infinite)
                     if fits:
                         # (V_{t+1} at a terminal state is its terminal cost)
@@ -766,7 +780,8 @@ def forward_step(
                             temperature, b, s0, workspace, values, 0, q, 0, True,
                         )  # fmt: skip
                     else:
-                        _gather(neighbours_t, v_next, s0, n, workspace, stride)
+                        if partial:  # the general path reads every neighbour value
+                            _gather(neighbours_t, v_next, s0, n, workspace, stride)
                         _q_block(cost_t, group_ptr, group_pattern, group_start, group_stop,
                                  nz_ptr, nz_neighbour, nz_action, nz_weight, discount, b, s0,
                                  n, vl, q)  # fmt: skip
